@@ -1,0 +1,3 @@
+from bt_manip.cli import main
+
+main()

@@ -1,0 +1,1 @@
+"""Sub-commands of ``bt-manip``; each module defines ``register(subparsers)``."""

@@ -1,0 +1,369 @@
+"""Typed messages of the manipulation action interfaces (after object_manipulation_msgs).
+
+Frozen dataclasses and enums with the original field names and code values. Every message
+converts to and from plain dicts (:func:`to_dict` / ``Cls.from_dict``) for YAML and JSON; enum
+codes are written by name. Poses are :class:`~bt_manip.geometry.Pose` written as
+``{"position": [x, y, z], "orientation": [x, y, z, w]}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+from bt_manip.errors import BtManipError
+from bt_manip.geometry import Pose
+
+T = TypeVar("T")
+
+
+class MessageError(BtManipError, ValueError):
+    """A dict does not describe a message: the path of the bad field and what was expected."""
+
+
+# --------------------------------------------------------------------------- codes
+class ManipulationResult(enum.IntEnum):
+    """object_manipulation_msgs/ManipulationResult."""
+
+    SUCCESS = 1
+    UNFEASIBLE = -1
+    FAILED = -2
+    ERROR = -3
+    ARM_MOVEMENT_PREVENTED = -4
+    LIFT_FAILED = -5
+    RETREAT_FAILED = -6
+    CANCELLED = -7
+
+
+class GraspResultCode(enum.IntEnum):
+    """object_manipulation_msgs/GraspResult.result_code."""
+
+    SUCCESS = 1
+    GRASP_OUT_OF_REACH = 2
+    GRASP_IN_COLLISION = 3
+    GRASP_UNFEASIBLE = 4
+    PREGRASP_OUT_OF_REACH = 5
+    PREGRASP_IN_COLLISION = 6
+    PREGRASP_UNFEASIBLE = 7
+    LIFT_OUT_OF_REACH = 8
+    LIFT_IN_COLLISION = 9
+    LIFT_UNFEASIBLE = 10
+    MOVE_ARM_FAILED = 11
+    GRASP_FAILED = 12
+    LIFT_FAILED = 13
+    RETREAT_FAILED = 14
+
+
+class PlaceLocationResultCode(enum.IntEnum):
+    """object_manipulation_msgs/PlaceLocationResult.result_code."""
+
+    SUCCESS = 1
+    PLACE_OUT_OF_REACH = 2
+    PLACE_IN_COLLISION = 3
+    PLACE_UNFEASIBLE = 4
+    PREPLACE_OUT_OF_REACH = 5
+    PREPLACE_IN_COLLISION = 6
+    PREPLACE_UNFEASIBLE = 7
+    RETREAT_OUT_OF_REACH = 8
+    RETREAT_IN_COLLISION = 9
+    RETREAT_UNFEASIBLE = 10
+    MOVE_ARM_FAILED = 11
+    PLACE_FAILED = 12
+    RETREAT_FAILED = 13
+
+
+# --------------------------------------------------------------------------- messages
+@dataclass(frozen=True)
+class JointState:
+    """sensor_msgs/JointState, reduced to names and positions (a hand posture)."""
+
+    name: tuple[str, ...] = ()
+    position: tuple[float, ...] = ()
+    effort: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class Vector3Stamped:
+    """A direction with the frame it is expressed in."""
+
+    frame_id: str = ""
+    vector: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class GripperTranslation:
+    """object_manipulation_msgs/GripperTranslation: a direction and distances (m)."""
+
+    direction: Vector3Stamped = field(default_factory=Vector3Stamped)
+    desired_distance: float = 0.0
+    min_distance: float = 0.0
+
+
+@dataclass(frozen=True)
+class CollisionObject:
+    """An object of the collision environment (after arm_navigation_msgs/CollisionObject).
+
+    Attributes:
+        name: The collision name.
+        shape: ``box`` (dimensions = full extents x, y, z), ``cylinder`` (radius, height; axis z),
+            ``sphere`` (radius,), or ``mesh`` (``mesh`` = a URDF or mesh file, ``scale``).
+        dimensions: As above, metres.
+        pose: World pose of the shape's centre (a mesh's base frame).
+        mesh: File path for ``mesh``.
+        scale: Mesh scale.
+        is_support: Whether it is a support surface (tables).
+    """
+
+    name: str
+    shape: str
+    dimensions: tuple[float, ...]
+    pose: Pose = field(default_factory=Pose)
+    mesh: str = ""
+    scale: float = 1.0
+    is_support: bool = False
+
+
+@dataclass(frozen=True)
+class ObjectModelPose:
+    """household_objects_database_msgs/DatabaseModelPose: a model id and its pose."""
+
+    model_id: int
+    pose: Pose = field(default_factory=Pose)
+    confidence: float = 1.0
+
+
+@dataclass(frozen=True)
+class PointCluster:
+    """sensor_msgs/PointCloud reduced to points (N, 3) in ``frame_id``."""
+
+    frame_id: str = ""
+    points: tuple[tuple[float, float, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class GraspableObject:
+    """object_manipulation_msgs/GraspableObject."""
+
+    reference_frame_id: str = ""
+    potential_models: tuple[ObjectModelPose, ...] = ()
+    cluster: PointCluster = field(default_factory=PointCluster)
+    collision_name: str = ""
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """object_manipulation_msgs/Grasp: ``grasp_pose`` is the hand_frame in the robot_frame."""
+
+    pre_grasp_posture: JointState = field(default_factory=JointState)
+    grasp_posture: JointState = field(default_factory=JointState)
+    grasp_pose: Pose = field(default_factory=Pose)
+    success_probability: float = 0.0
+    cluster_rep: bool = False
+    desired_approach_distance: float = 0.10
+    min_approach_distance: float = 0.05
+    moved_obstacles: tuple[GraspableObject, ...] = ()
+
+
+@dataclass(frozen=True)
+class GraspResult:
+    """object_manipulation_msgs/GraspResult."""
+
+    result_code: GraspResultCode
+    continuation_possible: bool = False
+
+
+@dataclass(frozen=True)
+class PlaceLocationResult:
+    """object_manipulation_msgs/PlaceLocationResult."""
+
+    result_code: PlaceLocationResultCode
+    continuation_possible: bool = False
+
+
+@dataclass(frozen=True)
+class LinkPadding:
+    """arm_navigation_msgs/LinkPadding."""
+
+    link_name: str
+    padding: float
+
+
+@dataclass(frozen=True)
+class PickupGoal:
+    """object_manipulation_msgs/PickupGoal."""
+
+    arm_name: str = ""
+    target: GraspableObject = field(default_factory=GraspableObject)
+    desired_grasps: tuple[Grasp, ...] = ()
+    lift: GripperTranslation = field(default_factory=lambda: GripperTranslation(
+        Vector3Stamped("", (0.0, 0.0, 1.0)), 0.10, 0.05))
+    collision_object_name: str = ""
+    collision_support_surface_name: str = ""
+    allow_gripper_support_collision: bool = False
+    use_reactive_execution: bool = False
+    use_reactive_lift: bool = False
+    only_perform_feasibility_test: bool = False
+    ignore_collisions: bool = False
+    max_contact_force: float = 0.0
+    additional_link_padding: tuple[LinkPadding, ...] = ()
+    movable_obstacles: tuple[GraspableObject, ...] = ()
+
+
+@dataclass(frozen=True)
+class PickupResult:
+    """object_manipulation_msgs/PickupResult."""
+
+    manipulation_result: ManipulationResult
+    grasp: Grasp | None = None
+    attempted_grasps: tuple[Grasp, ...] = ()
+    attempted_grasp_results: tuple[GraspResult, ...] = ()
+
+
+@dataclass(frozen=True)
+class PlaceGoal:
+    """object_manipulation_msgs/PlaceGoal: ``place_locations`` are object poses in the world."""
+
+    arm_name: str = ""
+    place_locations: tuple[Pose, ...] = ()
+    grasp: Grasp = field(default_factory=Grasp)
+    approach: GripperTranslation = field(default_factory=lambda: GripperTranslation(
+        Vector3Stamped("", (0.0, 0.0, -1.0)), 0.10, 0.05))
+    desired_retreat_distance: float = 0.10
+    min_retreat_distance: float = 0.05
+    collision_object_name: str = ""
+    collision_support_surface_name: str = ""
+    allow_gripper_support_collision: bool = False
+    use_reactive_place: bool = False
+    place_padding: float = 0.0
+    only_perform_feasibility_test: bool = False
+    additional_link_padding: tuple[LinkPadding, ...] = ()
+
+
+@dataclass(frozen=True)
+class PlaceResult:
+    """object_manipulation_msgs/PlaceResult."""
+
+    manipulation_result: ManipulationResult
+    place_location: Pose | None = None
+    attempted_locations: tuple[Pose, ...] = ()
+    attempted_location_results: tuple[PlaceLocationResult, ...] = ()
+
+
+# --------------------------------------------------------------------------- dict conversion
+def to_dict(value: Any) -> Any:
+    """A message (or any nesting of them) as plain data: dicts, lists, numbers, strings, code names."""
+    if isinstance(value, Pose):
+        return value.to_dict()
+    if isinstance(value, enum.Enum):
+        return value.name
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: to_dict(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, (list, tuple)):
+        return [to_dict(v) for v in value]
+    if isinstance(value, dict):
+        return {k: to_dict(v) for k, v in value.items()}
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        return value.tolist()
+    return value
+
+
+def from_dict(cls: type[T], data: Any, path: str = "") -> T:
+    """Build message ``cls`` from plain data; missing fields take their defaults.
+
+    Raises:
+        MessageError: naming the field path, the expected type and the valid keys or codes.
+    """
+    return typing.cast(T, _convert(cls, data, path or cls.__name__))
+
+
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    if cls not in _HINTS:
+        _HINTS[cls] = typing.get_type_hints(cls)
+    return _HINTS[cls]
+
+
+def _convert(tp: Any, data: Any, path: str) -> Any:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if data is None:
+            return None
+        return _convert(args[0], data, path)
+    if tp is Pose:
+        if not isinstance(data, dict) or set(data) - {"position", "orientation"}:
+            raise MessageError(f"{path}: expected a pose {{position: [x, y, z], orientation: [x, y, z, w]}}, "
+                               f"got {data!r}")
+        try:
+            return Pose.of(data.get("position", (0, 0, 0)), data.get("orientation", (0, 0, 0, 1)))
+        except (ValueError, TypeError) as exc:
+            raise MessageError(f"{path}: bad pose: {exc}") from None
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        if isinstance(data, str) and data in tp.__members__:
+            return tp[data]
+        if isinstance(data, int) and not isinstance(data, bool):
+            try:
+                return tp(data)
+            except ValueError:
+                pass
+        raise MessageError(f"{path}: unknown {tp.__name__} {data!r}; valid: {', '.join(tp.__members__)}")
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(data, dict):
+            raise MessageError(f"{path}: expected a mapping for {tp.__name__}, got {type(data).__name__}")
+        hints = _hints(tp)
+        names = [f.name for f in dataclasses.fields(tp)]
+        unknown = [k for k in data if k not in names]
+        if unknown:
+            raise MessageError(f"{path}: unknown field '{unknown[0]}' of {tp.__name__}; valid: {', '.join(names)}")
+        kwargs = {k: _convert(hints[k], v, f"{path}.{k}") for k, v in data.items()}
+        try:
+            return tp(**kwargs)
+        except TypeError as exc:
+            raise MessageError(f"{path}: {exc}") from None
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(data, (list, tuple)):
+            raise MessageError(f"{path}: expected a list, got {type(data).__name__}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{path}[{i}]") for i, v in enumerate(data))
+        if len(args) != len(data):
+            raise MessageError(f"{path}: expected {len(args)} values, got {len(data)}")
+        return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, data)))
+    if tp is float:
+        if isinstance(data, bool) or not isinstance(data, (int, float)):
+            raise MessageError(f"{path}: expected a number, got {data!r}")
+        return float(data)
+    if tp is int:
+        if isinstance(data, bool) or not isinstance(data, int):
+            raise MessageError(f"{path}: expected an integer, got {data!r}")
+        return data
+    if tp is bool:
+        if not isinstance(data, bool):
+            raise MessageError(f"{path}: expected true or false, got {data!r}")
+        return data
+    if tp is str:
+        if not isinstance(data, str):
+            raise MessageError(f"{path}: expected a string, got {data!r}")
+        return data
+    return data
+
+
+def _add_from_dict(cls: type) -> None:
+    def _from(klass: type[T], data: Any, path: str = "") -> T:
+        return from_dict(klass, data, path)
+
+    cls.from_dict = classmethod(_from)  # type: ignore[attr-defined]
+    cls.to_dict = to_dict  # type: ignore[attr-defined]
+
+
+MESSAGES: tuple[type, ...] = (JointState, Vector3Stamped, GripperTranslation, CollisionObject, ObjectModelPose,
+                              PointCluster, GraspableObject, Grasp, GraspResult, PlaceLocationResult, LinkPadding,
+                              PickupGoal, PickupResult, PlaceGoal, PlaceResult)
+for _cls in MESSAGES:
+    _add_from_dict(_cls)

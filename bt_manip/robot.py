@@ -1,0 +1,313 @@
+"""The robot description: ``config/<robot>.yaml`` validated against its URDF.
+
+Nothing outside ``config/`` names a link or joint of a particular robot; everything reaches the
+code through :class:`RobotModel`.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bt_manip.errors import ConfigError, InputError, Problem, choices_text, suggest
+from bt_manip.geometry import FloatArray, Pose
+from bt_manip.yamlio import Checker, YamlDoc, load_yaml
+
+#: Directory of the shipped robot configurations.
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+
+HAND_KEYS = ("hand_frame", "robot_frame", "attached_objects_name", "attach_link", "hand_group_name",
+             "arm_group_name", "hand_database_name", "hand_joints", "hand_touch_links",
+             "hand_fingertip_links", "hand_approach_direction", "arm_joints")
+GRIPPER_KEYS = ("open_position", "closed_position", "max_effort", "velocity", "finger_depth",
+                "finger_width", "occupied_threshold")
+LIMIT_KEYS = ("lower", "upper", "velocity", "acceleration", "effort")
+TOP_KEYS = ("name", "urdf", "base_pose", "control_rate_hz", "home", "joint_limits", "hand", "gripper",
+            "collision")
+
+
+def pybullet_data_path() -> Path:
+    """The directory of pybullet_data's assets."""
+    import pybullet_data  # a data-only package; importing it does not start pybullet
+
+    return Path(pybullet_data.getDataPath())
+
+
+def resolve_asset(name: str, relative_to: Path | None = None) -> Path | None:
+    """Find a file: absolute, relative to ``relative_to``, or inside pybullet_data."""
+    p = Path(name)
+    candidates = [p] if p.is_absolute() else []
+    if not p.is_absolute():
+        if relative_to is not None:
+            candidates.append(relative_to / p)
+        candidates += [Path.cwd() / p, pybullet_data_path() / p]
+    for c in candidates:
+        if c.is_file():
+            return c.resolve()
+    return None
+
+
+@dataclass(frozen=True)
+class HandDescription:
+    """The original object_manipulator's hand description (same key names)."""
+
+    hand_frame: str
+    robot_frame: str
+    attached_objects_name: str
+    attach_link: str
+    hand_group_name: str
+    arm_group_name: str
+    hand_database_name: str
+    hand_joints: tuple[str, ...]
+    hand_touch_links: tuple[str, ...]
+    hand_fingertip_links: tuple[str, ...]
+    hand_approach_direction: tuple[float, float, float]
+    arm_joints: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class GripperDescription:
+    """Parallel gripper figures: finger joint positions (m), effort (N), geometry (m)."""
+
+    open_position: float
+    closed_position: float
+    max_effort: float
+    velocity: float
+    finger_depth: float
+    finger_width: float
+    occupied_threshold: float
+
+    @property
+    def max_opening(self) -> float:
+        """Distance between the finger pads when open (m), two fingers."""
+        return 2.0 * self.open_position
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A validated robot description.
+
+    Attributes:
+        name: Robot name.
+        file: The config file it came from.
+        urdf_path: Absolute path of the URDF.
+        base_pose: Robot base in the world.
+        control_rate_hz: Control rate; one executive tick is one period.
+        hand: The hand description.
+        gripper: Gripper figures.
+        lower, upper, velocity, acceleration, effort: (dof,) arrays in ``hand.arm_joints`` order.
+        home: (dof,) home configuration.
+        default_padding: Collision padding of the arm links in planning (m).
+        links: Every link name of the URDF.
+        joints: Every joint name of the URDF.
+    """
+
+    name: str
+    file: str
+    urdf_path: Path
+    base_pose: Pose
+    control_rate_hz: float
+    hand: HandDescription
+    gripper: GripperDescription
+    lower: FloatArray
+    upper: FloatArray
+    velocity: FloatArray
+    acceleration: FloatArray
+    effort: FloatArray
+    home: FloatArray
+    default_padding: float
+    links: tuple[str, ...]
+    joints: tuple[str, ...]
+
+    @property
+    def dof(self) -> int:
+        """Number of arm joints."""
+        return len(self.hand.arm_joints)
+
+    @property
+    def arm_joints(self) -> tuple[str, ...]:
+        """Arm joint names in planning order."""
+        return self.hand.arm_joints
+
+    @property
+    def control_period(self) -> float:
+        """Seconds per control period."""
+        return 1.0 / self.control_rate_hz
+
+    def hand_posture(self, opening: str) -> tuple[float, ...]:
+        """Finger joint positions for ``"open"`` or ``"closed"``."""
+        value = {"open": self.gripper.open_position, "closed": self.gripper.closed_position}[opening]
+        return tuple(value for _ in self.hand.hand_joints)
+
+    def within_limits(self, q: FloatArray, tol: float = 1e-9) -> bool:
+        """Whether configuration(s) ``q`` (..., dof) lie within the position limits."""
+        q = np.asarray(q)
+        return bool(np.all((q >= self.lower - tol) & (q <= self.upper + tol)))
+
+
+def _urdf_names(path: Path) -> tuple[list[str], dict[str, dict[str, Any]]]:
+    root = ET.parse(path).getroot()
+    links = [e.get("name", "") for e in root.findall("link")]
+    joints: dict[str, dict[str, Any]] = {}
+    for e in root.findall("joint"):
+        lim = e.find("limit")
+        joints[e.get("name", "")] = {
+            "type": e.get("type"),
+            "lower": float(lim.get("lower", "nan")) if lim is not None else None,
+            "upper": float(lim.get("upper", "nan")) if lim is not None else None,
+        }
+    return links, joints
+
+
+def load_robot(name_or_path: str | Path = "panda") -> RobotModel:
+    """Load and validate a robot configuration.
+
+    Args:
+        name_or_path: A robot name (``config/<name>.yaml``) or a path to a robot file.
+
+    Raises:
+        ConfigError: every problem found, each with file, line and key.
+    """
+    p = Path(name_or_path)
+    if p.suffix not in (".yaml", ".yml"):
+        cand = CONFIG_DIR / f"{name_or_path}.yaml"
+        if not cand.is_file():
+            known = sorted(f.stem for f in CONFIG_DIR.glob("*.yaml"))
+            raise ConfigError([Problem(str(name_or_path), 0, 0, "",
+                                       f"unknown robot '{name_or_path}'{suggest(str(name_or_path), known)}; "
+                                       f"known robots: {choices_text(known)}, or give a path to a .yaml file")])
+        p = cand
+    try:
+        doc = load_yaml(p)
+    except InputError as exc:
+        raise ConfigError(exc.problems) from None
+    return robot_from_doc(doc, p.parent)
+
+
+def robot_from_doc(doc: YamlDoc, base_dir: Path) -> RobotModel:
+    """Validate a parsed robot document (see :func:`load_robot`)."""
+    c = Checker(doc)
+    d = doc.data
+    if not c.mapping(d, (), TOP_KEYS, TOP_KEYS):
+        c.raise_if_any(ConfigError)
+    name = c.string(d.get("name"), ("name",)) or "robot"
+    urdf_path: Path | None = None
+    if c.string(d.get("urdf"), ("urdf",)):
+        urdf_path = resolve_asset(d["urdf"], base_dir)
+        if urdf_path is None:
+            c.error(("urdf",), f"URDF '{d['urdf']}' not found (relative to the config file, the "
+                               "working directory, or pybullet_data)")
+    links: list[str] = []
+    ujoints: dict[str, dict[str, Any]] = {}
+    if urdf_path is not None:
+        try:
+            links, ujoints = _urdf_names(urdf_path)
+        except ET.ParseError as exc:
+            c.error(("urdf",), f"cannot parse URDF '{urdf_path.name}': {exc}")
+
+    base = Pose()
+    bp = d.get("base_pose")
+    if c.mapping(bp, ("base_pose",), ("position", "orientation"), ("position",)):
+        pos = c.vector(bp.get("position"), ("base_pose", "position"), 3)
+        ori = c.vector(bp.get("orientation", [0, 0, 0, 1]), ("base_pose", "orientation"), 4)
+        if pos is not None and ori is not None:
+            if np.linalg.norm(ori) < 1e-9:
+                c.error(("base_pose", "orientation"), "zero quaternion")
+            else:
+                base = Pose.of(pos, ori)
+    rate = c.number(d.get("control_rate_hz"), ("control_rate_hz",), positive=True) or 1.0
+
+    def check_link(value: Any, path: tuple[Any, ...]) -> None:
+        if isinstance(value, str) and links and value not in links:
+            c.error(path, f"link '{value}' is not in the URDF{suggest(value, links)}; links: {choices_text(links)}")
+
+    def check_joint(value: Any, path: tuple[Any, ...]) -> None:
+        if isinstance(value, str) and ujoints and value not in ujoints:
+            names = list(ujoints)
+            c.error(path, f"joint '{value}' is not in the URDF{suggest(value, names)}; joints: {choices_text(names)}")
+
+    hand = d.get("hand")
+    hand_desc: HandDescription | None = None
+    if c.mapping(hand, ("hand",), HAND_KEYS, HAND_KEYS):
+        hp = ("hand",)
+        for key in ("hand_frame", "robot_frame", "attach_link"):
+            if c.string(hand.get(key), hp + (key,)) is not None:
+                check_link(hand[key], hp + (key,))
+        for key in ("attached_objects_name", "hand_group_name", "arm_group_name", "hand_database_name"):
+            c.string(hand.get(key), hp + (key,))
+        for key in ("hand_touch_links", "hand_fingertip_links"):
+            vals = c.string_list(hand.get(key), hp + (key,))
+            for i, v in enumerate(vals or []):
+                check_link(v, hp + (key, i))
+        for key in ("hand_joints", "arm_joints"):
+            vals = c.string_list(hand.get(key), hp + (key,))
+            if vals is not None and not vals:
+                c.error(hp + (key,), "must not be empty")
+            for i, v in enumerate(vals or []):
+                check_joint(v, hp + (key, i))
+        approach = c.vector(hand.get("hand_approach_direction"), hp + ("hand_approach_direction",), 3)
+        if approach is not None and np.linalg.norm(approach) < 1e-9:
+            c.error(hp + ("hand_approach_direction",), "must not be the zero vector")
+        if not c.problems:
+            a = np.asarray(approach) / np.linalg.norm(approach)
+            hand_desc = HandDescription(
+                hand["hand_frame"], hand["robot_frame"], hand["attached_objects_name"], hand["attach_link"],
+                hand["hand_group_name"], hand["arm_group_name"], hand["hand_database_name"],
+                tuple(hand["hand_joints"]), tuple(hand["hand_touch_links"]), tuple(hand["hand_fingertip_links"]),
+                (float(a[0]), float(a[1]), float(a[2])), tuple(hand["arm_joints"]))
+
+    arm_joints = list(hand.get("arm_joints") or []) if isinstance(hand, dict) else []
+    limits = d.get("joint_limits")
+    arrays: dict[str, list[float]] = {k: [] for k in LIMIT_KEYS}
+    if c.mapping(limits, ("joint_limits",), arm_joints, arm_joints):
+        for jn in arm_joints:
+            if jn not in limits:
+                continue
+            jp = ("joint_limits", jn)
+            lim = limits[jn]
+            if not c.mapping(lim, jp, LIMIT_KEYS, LIMIT_KEYS):
+                continue
+            vals = {}
+            for k in LIMIT_KEYS:
+                vals[k] = c.number(lim.get(k), jp + (k,), positive=k in ("velocity", "acceleration", "effort"))
+            if vals["lower"] is not None and vals["upper"] is not None:
+                if not vals["lower"] < vals["upper"]:
+                    c.error(jp + ("upper",), f"upper ({vals['upper']}) must be greater than lower ({vals['lower']})")
+                u = ujoints.get(jn, {})
+                if u.get("lower") is not None and (vals["lower"] < u["lower"] - 1e-6 or vals["upper"] > u["upper"] + 1e-6):
+                    c.error(jp, f"limits [{vals['lower']}, {vals['upper']}] exceed the URDF's "
+                                f"[{u['lower']}, {u['upper']}]")
+            for k in LIMIT_KEYS:
+                if vals[k] is not None:
+                    arrays[k].append(vals[k])
+    dof = len(arm_joints)
+    home = c.vector(d.get("home"), ("home",), dof) if dof else None
+    if home is not None and len(arrays["lower"]) == dof and not c.problems:
+        lo, hi = np.array(arrays["lower"]), np.array(arrays["upper"])
+        if np.any(np.array(home) < lo) or np.any(np.array(home) > hi):
+            c.error(("home",), "home configuration is outside the joint limits")
+
+    grip = d.get("gripper")
+    gvals: dict[str, float | None] = {}
+    if c.mapping(grip, ("gripper",), GRIPPER_KEYS, GRIPPER_KEYS):
+        for k in GRIPPER_KEYS:
+            gvals[k] = c.number(grip.get(k), ("gripper", k), nonneg=True)
+        if gvals.get("open_position") is not None and gvals.get("closed_position") is not None:
+            if not gvals["open_position"] > gvals["closed_position"]:  # type: ignore[operator]
+                c.error(("gripper", "open_position"), "open_position must be greater than closed_position")
+    col = d.get("collision")
+    padding = 0.0
+    if c.mapping(col, ("collision",), ("default_padding",), ("default_padding",)):
+        padding = c.number(col.get("default_padding"), ("collision", "default_padding"), nonneg=True) or 0.0
+    c.raise_if_any(ConfigError)
+    assert hand_desc is not None and urdf_path is not None and home is not None
+    return RobotModel(
+        name=name, file=doc.file, urdf_path=urdf_path, base_pose=base, control_rate_hz=rate, hand=hand_desc,
+        gripper=GripperDescription(**{k: float(v) for k, v in gvals.items() if v is not None}),
+        lower=np.array(arrays["lower"]), upper=np.array(arrays["upper"]), velocity=np.array(arrays["velocity"]),
+        acceleration=np.array(arrays["acceleration"]), effort=np.array(arrays["effort"]), home=np.array(home),
+        default_padding=padding, links=tuple(links), joints=tuple(ujoints))

@@ -1,0 +1,387 @@
+"""The service protocols behaviours depend on, and the plain data they exchange.
+
+Each backend service is a small :class:`typing.Protocol`; the default implementations live in
+the sibling modules (``kinematics``, ``planning_scene``, ``motion_planner``, ``cartesian``,
+``retimer``, ``grasp_planning``) and in ``sim_world`` for the simulated robot (controllers,
+perception, clock). Frames: every pose is in the robot's ``robot_frame`` unless said otherwise;
+joint vectors are in ``RobotModel.arm_joints`` order, shape (dof,) or (N, dof).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from collections.abc import Sequence
+
+import numpy as np
+
+from bt_manip.geometry import FloatArray, Pose
+
+if TYPE_CHECKING:
+    from bt_manip.msgs import CollisionObject, GraspableObject, Grasp
+    from bt_manip.robot import RobotModel
+
+#: The special name that, in an allowed pair, stands for every object and link.
+ALL = "all"
+
+
+# --------------------------------------------------------------------------- collision context
+@dataclass(frozen=True)
+class CollisionContext:
+    """What a collision query allows and how much it pads, for one stage of a task.
+
+    Attributes:
+        allowed: Pairs ``(a, b)`` that may touch; each name is an object's collision name, a
+            robot link name, or :data:`ALL`. Order within a pair does not matter.
+        default_padding: Padding (m) of every robot link; ``None`` means the robot's default.
+        link_padding: Per-link padding overrides (m), e.g. 0 for the fingertips on approach.
+        attached_padding: Padding (m) of attached objects (``place_padding``).
+        ignore_all: ``ignore_collisions``: every query is valid.
+    """
+
+    allowed: frozenset[tuple[str, str]] = frozenset()
+    default_padding: float | None = None
+    link_padding: tuple[tuple[str, float], ...] = ()
+    attached_padding: float = 0.0
+    ignore_all: bool = False
+
+    def allows(self, a: str, b: str) -> bool:
+        """Whether ``a`` may touch ``b`` under this context."""
+        if self.ignore_all:
+            return True
+        for x, y in self.allowed:
+            if (x in (a, ALL) and y in (b, ALL)) or (x in (b, ALL) and y in (a, ALL)):
+                return True
+        return False
+
+    def with_allowed(self, *pairs: tuple[str, str]) -> CollisionContext:
+        """A copy with more allowed pairs."""
+        return CollisionContext(self.allowed | frozenset(pairs), self.default_padding, self.link_padding,
+                                self.attached_padding, self.ignore_all)
+
+    def padding_of(self, link: str, default: float) -> float:
+        """Padding (m) of a robot link under this context."""
+        for name, pad in self.link_padding:
+            if name == link:
+                return pad
+        return default if self.default_padding is None else self.default_padding
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One contact (or padded near-contact) found by a collision query, for explanations."""
+
+    a: str  # link name or object name
+    b: str
+    distance: float  # m; negative is penetration (before padding)
+
+
+# --------------------------------------------------------------------------- kinematics
+@dataclass(frozen=True, eq=False)
+class IKResult:
+    """Batched IK answer for N targets.
+
+    Attributes:
+        solutions: (N, dof) joint vectors (the best seed per target; meaningless where not converged).
+        converged: (N,) bool: position error <= 1 mm and orientation error <= 0.01 rad, by FK.
+        position_error: (N,) m.
+        orientation_error: (N,) rad.
+    """
+
+    solutions: FloatArray
+    converged: np.ndarray
+    position_error: FloatArray
+    orientation_error: FloatArray
+
+
+@runtime_checkable
+class Kinematics(Protocol):
+    """Forward and inverse kinematics of the arm, poses in ``robot_frame``."""
+
+    def fk(self, q: FloatArray, link: str | None = None) -> FloatArray:
+        """Link pose(s) as (4, 4) for q (dof,) or (N, 4, 4) for q (N, dof); default link hand_frame."""
+        ...
+
+    def ik(self, targets: Sequence[Pose], q_near: FloatArray | None = None, num_seeds: int = 8,
+           rng: np.random.Generator | None = None) -> IKResult:
+        """IK of ``hand_frame`` poses; seeds near ``q_near`` (dof,) or (N, dof) when given."""
+        ...
+
+
+# --------------------------------------------------------------------------- planning scene
+@runtime_checkable
+class PlanningScene(Protocol):
+    """The robot's belief of its collision environment (never the physics ground truth)."""
+
+    def add_object(self, obj: CollisionObject) -> None:
+        """Add (or replace) an object under its collision name."""
+        ...
+
+    def remove_object(self, name: str) -> None:
+        """Remove an object; unknown names raise ServiceError listing the known ones."""
+        ...
+
+    def move_object(self, name: str, pose: Pose) -> None:
+        """Move an object (not attached) to a new world pose."""
+        ...
+
+    def object_names(self) -> list[str]:
+        """Collision names of every object, attached ones included."""
+        ...
+
+    def object_pose(self, name: str) -> Pose:
+        """Current pose of an object (an attached object's pose follows the last checked q)."""
+        ...
+
+    def attach(self, name: str, q: FloatArray) -> None:
+        """Attach an object to ``attach_link`` rigidly, at its pose relative to the hand at ``q``."""
+        ...
+
+    def detach(self, name: str, q: FloatArray) -> Pose:
+        """Detach at the hand pose of ``q``; the object stays in the scene there. Returns that pose."""
+        ...
+
+    def attached_objects(self) -> list[str]:
+        """Names of the attached objects."""
+        ...
+
+    def valid(self, q: FloatArray, ctx: CollisionContext | None = None,
+              fingers: Sequence[float] | None = None) -> Any:
+        """Collision-free? q (dof,) -> bool; q (N, dof) -> bool array (N,)."""
+        ...
+
+    def hand_valid(self, hand_pose: Pose, fingers: Sequence[float], ctx: CollisionContext | None = None) -> bool:
+        """The floating hand alone (no arm) with ``hand_frame`` at ``hand_pose``: collision-free?"""
+        ...
+
+    def contacts(self, q: FloatArray, ctx: CollisionContext | None = None,
+                 fingers: Sequence[float] | None = None) -> list[Contact]:
+        """The disallowed contacts at q, for explanations."""
+        ...
+
+
+# --------------------------------------------------------------------------- motion planning
+class PlanCode(enum.Enum):
+    """Outcome of a motion planning request."""
+
+    SUCCESS = "SUCCESS"
+    START_STATE_IN_COLLISION = "START_STATE_IN_COLLISION"
+    GOAL_IN_COLLISION = "GOAL_IN_COLLISION"
+    TIMED_OUT = "TIMED_OUT"
+    PLANNING_FAILED = "PLANNING_FAILED"
+    INVALID_GOAL = "INVALID_GOAL"
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """A motion planner's answer.
+
+    Attributes:
+        code: The outcome; ``success`` is ``code is PlanCode.SUCCESS``.
+        message: Human-readable detail.
+        path: (M, dof) waypoints from start to goal (empty (0, dof) on failure).
+        goal_index: Which of the goals was reached (-1 on failure).
+        planning_time: s.
+        simplification_time: s.
+        validity_checks: Number of configurations checked.
+    """
+
+    code: PlanCode
+    message: str
+    path: FloatArray
+    goal_index: int = -1
+    planning_time: float = 0.0
+    simplification_time: float = 0.0
+    validity_checks: int = 0
+
+    @property
+    def success(self) -> bool:
+        return self.code is PlanCode.SUCCESS
+
+
+@runtime_checkable
+class MotionPlanner(Protocol):
+    """Joint-space planning in the planning scene."""
+
+    def plan(self, start: FloatArray, goals: FloatArray, ctx: CollisionContext | None = None,
+             time_budget: float = 1.0, seed: int | None = None) -> PlanResult:
+        """Plan from ``start`` (dof,) to any of ``goals`` (dof,) or (G, dof)."""
+        ...
+
+
+# --------------------------------------------------------------------------- Cartesian paths
+class StopReason(enum.Enum):
+    """Why an interpolated (Cartesian) path stopped."""
+
+    COMPLETE = "COMPLETE"          # the whole distance
+    COLLISION = "COLLISION"        # -> *_IN_COLLISION
+    OUT_OF_REACH = "OUT_OF_REACH"  # joint limits -> *_OUT_OF_REACH
+    UNFEASIBLE = "UNFEASIBLE"      # IK failure or joint jump -> *_UNFEASIBLE
+
+
+@dataclass(frozen=True, eq=False)
+class CartesianResult:
+    """An interpolated-IK path.
+
+    Attributes:
+        path: (M, dof) the valid part, in execution order (M >= 1 when the anchor is valid).
+        poses: the hand poses of ``path`` (robot_frame).
+        distance: Distance achieved along the line (m).
+        requested: Distance asked for (m).
+        reason: Why it stopped.
+        message: Detail (e.g. the colliding pair).
+    """
+
+    path: FloatArray
+    poses: list[Pose]
+    distance: float
+    requested: float
+    reason: StopReason
+    message: str = ""
+
+
+@runtime_checkable
+class CartesianPlanner(Protocol):
+    """Straight-line hand motion by interpolated IK."""
+
+    def line(self, anchor_q: FloatArray, direction: Sequence[float], distance: float, *,
+             frame: str = "robot", reverse: bool = False, ctx: CollisionContext | None = None,
+             fingers: Sequence[float] | None = None) -> CartesianResult:
+        """Move the hand from its pose at ``anchor_q`` along ``direction`` by ``distance``.
+
+        ``frame`` is ``"robot"`` (direction in robot_frame, pre-multiplied) or ``"hand"``
+        (in hand_frame, post-multiplied). With ``reverse`` the path is returned in reverse order
+        (from the far end back to the anchor) and is the longest valid suffix: the original's
+        way of computing an approach from the grasp back to the pregrasp.
+        """
+        ...
+
+
+# --------------------------------------------------------------------------- timing
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A timed joint trajectory sampled at the control rate.
+
+    Attributes:
+        times: (K,) s from the start, times[0] == 0.
+        positions, velocities, accelerations: (K, dof).
+    """
+
+    times: FloatArray
+    positions: FloatArray
+    velocities: FloatArray
+    accelerations: FloatArray
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1]) if len(self.times) else 0.0
+
+
+@runtime_checkable
+class Retimer(Protocol):
+    """Time parameterisation (TOPP-RA) under joint velocity and acceleration limits."""
+
+    def retime(self, path: FloatArray, velocity_scale: float = 1.0, acceleration_scale: float = 1.0) -> Trajectory:
+        """Time a (M, dof) path; a single point or repeated waypoints give a valid trajectory."""
+        ...
+
+
+# --------------------------------------------------------------------------- controllers
+class ExecStatus(enum.Enum):
+    """State of a non-blocking controller."""
+
+    IDLE = "IDLE"
+    RUNNING = "RUNNING"
+    SUCCEEDED = "SUCCEEDED"
+    FAILED = "FAILED"
+
+
+class HandPosture(enum.Enum):
+    """Hand commands of the original's GraspHandPostureExecution."""
+
+    PRE_GRASP = "PRE_GRASP"
+    GRASP = "GRASP"
+    RELEASE = "RELEASE"
+
+
+@runtime_checkable
+class ArmController(Protocol):
+    """Executes timed trajectories without blocking; progress is polled each tick."""
+
+    def execute(self, trajectory: Trajectory) -> None: ...
+
+    def status(self) -> tuple[ExecStatus, str]: ...
+
+    def joint_positions(self) -> FloatArray: ...
+
+    def stop(self) -> None: ...
+
+
+@runtime_checkable
+class HandController(Protocol):
+    """Sets hand postures without blocking; reports whether something is held."""
+
+    def set_posture(self, posture: HandPosture, max_effort: float | None = None) -> None: ...
+
+    def status(self) -> tuple[ExecStatus, str]: ...
+
+    def finger_positions(self) -> tuple[float, ...]: ...
+
+    def is_occupied(self) -> bool: ...
+
+
+@runtime_checkable
+class WorldClock(Protocol):
+    """The world's clock: one :meth:`step` is one control period."""
+
+    @property
+    def time(self) -> float: ...
+
+    def step(self) -> None: ...
+
+
+# --------------------------------------------------------------------------- perception, grasps
+@dataclass(frozen=True)
+class PerceptionResult:
+    """What perception saw: graspable objects, collision objects, the support surface's name."""
+
+    objects: tuple[GraspableObject, ...]
+    collision_objects: tuple[CollisionObject, ...]
+    support_surface: str
+
+
+@runtime_checkable
+class Perception(Protocol):
+    def perceive(self) -> PerceptionResult: ...
+
+
+@runtime_checkable
+class GraspPlanner(Protocol):
+    """Grasp candidates for one object, best first (hand_frame poses in robot_frame)."""
+
+    def plan(self, target: GraspableObject) -> list[Grasp]: ...
+
+
+@dataclass
+class Services:
+    """Every service a tree's behaviours may call, for one robot.
+
+    ``clock`` advances the world by one control period per executive tick (a no-op clock for
+    stub services). ``database_planner`` is ``None`` when no grasp database is configured.
+    """
+
+    robot: RobotModel
+    kinematics: Kinematics
+    scene: PlanningScene
+    motion_planner: MotionPlanner
+    cartesian: CartesianPlanner
+    retimer: Retimer
+    arm: ArmController
+    hand: HandController
+    perception: Perception
+    clock: WorldClock
+    cluster_planner: GraspPlanner | None = None
+    database_planner: GraspPlanner | None = None
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    extras: dict[str, Any] = field(default_factory=dict)
