@@ -1,0 +1,61 @@
+"""How a world (simulated or real) plugs into bt_manip: backends found by entry point.
+
+``bt_manip`` never imports a backend package directly. A backend registers a factory under the
+entry-point group ``bt_manip.backends``; the default is ``sim`` (``sim_world``'s pybullet world).
+A factory is called as ``factory(scene, *, robot=None, seed=0, gui=False, options=None)`` and
+returns a :class:`Session`.
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import entry_points
+from typing import Any, Protocol, runtime_checkable
+from collections.abc import Callable
+
+from bt_manip.errors import BtManipError, choices_text
+from bt_manip.geometry import Pose
+from bt_manip.services.base import Services
+
+GROUP = "bt_manip.backends"
+
+
+@runtime_checkable
+class Session(Protocol):
+    """A running world: its services, and ground truth for results and pictures only.
+
+    Attributes:
+        services: The services the tree's behaviours call.
+        scene_name: The scene's name (file stem).
+    """
+
+    services: Services
+    scene_name: str
+
+    def object_poses(self) -> dict[str, Pose]:
+        """Ground-truth world poses of the movable objects (for result files, never for planning)."""
+        ...
+
+    def render(self, width: int = 640, height: int = 480) -> Any:
+        """An RGB image (H, W, 3) uint8 of the world from the scene camera."""
+        ...
+
+    def close(self) -> None:
+        """Release the world's resources."""
+        ...
+
+
+def backend_names() -> list[str]:
+    """Names of the installed backends."""
+    return sorted(ep.name for ep in entry_points(group=GROUP))
+
+
+def load_backend(name: str = "sim") -> Callable[..., Session]:
+    """The session factory registered as ``name``.
+
+    Raises:
+        BtManipError: no such backend; the message lists the installed ones.
+    """
+    for ep in entry_points(group=GROUP):
+        if ep.name == name:
+            return ep.load()  # type: ignore[no-any-return]
+    raise BtManipError(f"no backend '{name}'; installed backends: {choices_text(backend_names()) or 'none'}")
