@@ -8,9 +8,9 @@ returns a :class:`Session`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from importlib.metadata import entry_points
 from typing import Any, Protocol, runtime_checkable
-from collections.abc import Callable
 
 from bt_manip.errors import BtManipError, choices_text
 from bt_manip.geometry import Pose

@@ -7,9 +7,9 @@ exceptions: they are data (result codes) returned by services and behaviours.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from difflib import get_close_matches
-from collections.abc import Iterable, Sequence
 
 
 class BtManipError(Exception):

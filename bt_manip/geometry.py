@@ -7,9 +7,9 @@ A :class:`Pose` ``T_a_b`` maps points of frame ``b`` into frame ``a``; ``T_a_b @
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
-from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray

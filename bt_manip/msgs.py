@@ -334,7 +334,7 @@ def _convert(tp: Any, data: Any, path: str) -> Any:
             return tuple(_convert(args[0], v, f"{path}[{i}]") for i, v in enumerate(data))
         if len(args) != len(data):
             raise MessageError(f"{path}: expected {len(args)} values, got {len(data)}")
-        return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, data)))
+        return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, data, strict=True)))
     if tp is float:
         if isinstance(data, bool) or not isinstance(data, (int, float)):
             raise MessageError(f"{path}: expected a number, got {data!r}")

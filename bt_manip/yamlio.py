@@ -8,10 +8,10 @@ node, keyed by its path (a tuple of keys and indices). Checkers use it to report
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-from collections.abc import Iterable, Mapping
 
 import yaml
 
@@ -70,6 +70,10 @@ class YamlDoc:
 def _build(loader: yaml.SafeLoader, node: yaml.Node, path: PathT, marks: dict[PathT, tuple[int, int]],
            problems: list[Problem], file: str) -> Any:
     marks.setdefault(path, (node.start_mark.line + 1, node.start_mark.column + 1))
+    if node.tag not in loader.yaml_constructors:
+        problems.append(Problem(file, node.start_mark.line + 1, node.start_mark.column + 1, path_text(path),
+                                f"unsupported YAML tag '{node.tag}' (only plain YAML data is accepted)"))
+        return None
     if isinstance(node, yaml.MappingNode):
         loader.flatten_mapping(node)
         out: dict[Any, Any] = {}

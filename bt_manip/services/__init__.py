@@ -3,9 +3,29 @@
 from __future__ import annotations
 
 from bt_manip.services.base import (
-    ALL, ArmController, CartesianPlanner, CartesianResult, CollisionContext, Contact, ExecStatus, GraspPlanner,
-    HandController, HandPosture, IKResult, Kinematics, MotionPlanner, Perception, PerceptionResult, PlanCode,
-    PlanningScene, PlanResult, Retimer, Services, StopReason, Trajectory, WorldClock,
+    ALL,
+    ArmController,
+    CartesianPlanner,
+    CartesianResult,
+    CollisionContext,
+    Contact,
+    ExecStatus,
+    GraspPlanner,
+    HandController,
+    HandPosture,
+    IKResult,
+    Kinematics,
+    MotionPlanner,
+    Perception,
+    PerceptionResult,
+    PlanCode,
+    PlanningScene,
+    PlanResult,
+    Retimer,
+    Services,
+    StopReason,
+    Trajectory,
+    WorldClock,
 )
 
 __all__ = [

@@ -10,16 +10,16 @@ joint vectors are in ``RobotModel.arm_joints`` order, shape (dof,) or (N, dof).
 from __future__ import annotations
 
 import enum
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
-from collections.abc import Sequence
 
 import numpy as np
 
 from bt_manip.geometry import FloatArray, Pose
 
 if TYPE_CHECKING:
-    from bt_manip.msgs import CollisionObject, GraspableObject, Grasp
+    from bt_manip.msgs import CollisionObject, Grasp, GraspableObject
     from bt_manip.robot import RobotModel
 
 #: The special name that, in an allowed pair, stands for every object and link.
