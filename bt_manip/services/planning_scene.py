@@ -1,0 +1,1145 @@
+"""The robot's collision environment: a pybullet client of its own (never the physics world's).
+
+:class:`PybulletPlanningScene` implements :class:`bt_manip.services.base.PlanningScene`. It holds
+the robot (loaded from ``robot.urdf_path``, fixed at ``robot.base_pose``), a floating copy of the
+hand sub-tree for :meth:`~PybulletPlanningScene.hand_valid`, and one pybullet body per collision
+object. Frames: the scene's world frame is the frame of the collision objects' poses; the robot's
+base sits at ``robot.base_pose`` in it (identity for the shipped Panda, so world == robot_frame).
+Hand poses given to :meth:`~PybulletPlanningScene.hand_valid` are ``hand_frame`` in ``robot_frame``.
+
+How a query is answered (the same code for one configuration and for a batch):
+
+1. Forward kinematics of every collision link, vectorised in numpy over the batch (from the
+   URDF's joint origins; pybullet is not asked).
+2. Broad phase: every pair that may collide under the query's :class:`CollisionContext` (the
+   pair list is cached per context) is tested with oriented bounding boxes (separating-axis test
+   on the boxes' face axes), each box inflated by the pair's padding plus a safety margin. A
+   configuration whose pairs are all separated is free, without any pybullet call.
+3. Narrow phase, only for the pairs the broad phase could not separate: the arm and finger joints
+   are set in ONE ``resetJointStatesMultiDof`` call, attached objects are moved, and
+   ``getClosestPoints(distance=padding)`` is asked per pair, stopping at the first contact.
+
+Collision rules:
+
+* Robot link vs object: in contact when the closest distance is below the link's padding
+  (``ctx.padding_of(link, robot.default_padding)``); objects themselves are not padded.
+* Attached object vs object and vs arm links: closest distance below ``ctx.attached_padding``.
+  Never checked against ``attach_link`` and the ``hand_touch_links`` (it is held by them), nor
+  against other attached objects (they move rigidly together).
+* Self-collision: unpadded (the robot's own geometry is known exactly), over every pair of links
+  with collision geometry except (a) URDF-adjacent links, where links without collision geometry
+  (e.g. ``panda_link8``) are collapsed into their parent, (b) parent-grandparent pairs that are in
+  contact in *every* one of 256 seeded random configurations (they always touch; for the Panda
+  none is found, so none is excluded), and (c) links whose relative motion comes only from the
+  hand joints (the two fingers, which close onto each other by design). No pair is excluded
+  because it is "never" or "often" in collision in samples.
+* ``ctx.allowed`` pairs by name (object collision names, robot link names, :data:`ALL`) are not
+  checked; ``ctx.ignore_all`` makes every query valid.
+
+Joint limits are not checked here (the planners bound their samples). Primitive objects are exact;
+``.obj`` meshes are their convex hull (pybullet's default for a mesh collision shape); URDF meshes
+are loaded as pybullet loads them.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bt_manip.errors import ServiceError, choices_text, suggest
+from bt_manip.geometry import FloatArray, Pose
+from bt_manip.msgs import CollisionObject
+from bt_manip.robot import RobotModel, resolve_asset
+from bt_manip.services.base import ALL, CollisionContext, Contact
+
+log = logging.getLogger(__name__)
+
+#: Broad-phase inflation (m) on top of a pair's padding: covers Bullet's collision margins and
+#: float32 rounding, so that the broad phase never rejects a pair pybullet would report.
+BROAD_PHASE_MARGIN = 0.005
+#: Random configurations sampled to find the parent-grandparent pairs that always touch.
+ALWAYS_TOUCH_SAMPLES = 256
+#: Configurations per vectorised chunk of a batched query (bounds the temporary arrays).
+CHUNK = 1024
+
+
+# --------------------------------------------------------------------------- small math helpers
+def _rpy_matrix(r: float, p: float, y: float) -> FloatArray:
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _origin(elem: ET.Element | None) -> FloatArray:
+    """A URDF ``<origin>`` as a 4x4 matrix (identity when absent)."""
+    m = np.eye(4)
+    if elem is None:
+        return m
+    xyz = [float(v) for v in elem.get("xyz", "0 0 0").split()]
+    rpy = [float(v) for v in elem.get("rpy", "0 0 0").split()]
+    m[:3, :3] = _rpy_matrix(*rpy)
+    m[:3, 3] = xyz
+    return m
+
+
+def _pose_matrix(pose: Pose) -> FloatArray:
+    return pose.matrix()
+
+
+def _skew(a: FloatArray) -> FloatArray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _obj_vertices(path: Path) -> FloatArray:
+    """Vertices (V, 3) of a Wavefront .obj file."""
+    pts = []
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for line in f:
+            if line.startswith("v "):
+                parts = line.split()
+                pts.append((float(parts[1]), float(parts[2]), float(parts[3])))
+    if not pts:
+        raise ServiceError(f"mesh '{path}' has no vertices")
+    return np.array(pts)
+
+
+def _box_of_points(points: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Centre (3,) and half extents (3,) of the axis-aligned box of points (V, 3)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return (lo + hi) / 2, (hi - lo) / 2
+
+
+def _corners(center: FloatArray, half: FloatArray) -> FloatArray:
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    return center + signs * half
+
+
+@dataclass
+class _Box:
+    """An oriented bounding box in some frame: ``x = R @ u * half + center`` for u in [-1, 1]^3."""
+
+    center: FloatArray  # (3,)
+    rot: FloatArray  # (3, 3)
+    half: FloatArray  # (3,)
+
+
+def _box_of_geoms(geoms: list[tuple[FloatArray, FloatArray]]) -> _Box:
+    """One axis-aligned box (in the link frame) enclosing point sets given as (points, _)."""
+    pts = np.concatenate([g[0] for g in geoms])
+    c, h = _box_of_points(pts)
+    return _Box(c, np.eye(3), h)
+
+
+# --------------------------------------------------------------------------- URDF kinematics
+@dataclass
+class _Link:
+    index: int  # pybullet link index (-1 = base)
+    name: str
+    parent: int  # pybullet index of the parent link (-2 for the base)
+    origin: FloatArray  # (4, 4) parent link frame -> joint frame
+    jtype: str  # revolute, continuous, prismatic, fixed
+    axis: FloatArray  # (3,) in the joint frame
+    joint: str
+    box: _Box | None = None  # collision geometry bound in the link frame
+
+
+@dataclass
+class _BodyModel:
+    """Kinematics and collision bounds of one pybullet multibody built from a URDF.
+
+    ``links`` are in pybullet order (base first, parents before children). Joint values are
+    given per movable joint in ``movable`` order.
+    """
+
+    body: int
+    links: list[_Link]
+    by_name: dict[str, int]  # link name -> position in ``links``
+    movable: list[str]  # joint names with a degree of freedom, pybullet order
+    inertial: FloatArray  # (4, 4) base URDF frame -> base inertial frame (pybullet's base pose)
+
+    def fk(self, base: FloatArray, qj: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Link frames in the world.
+
+        Args:
+            base: (N, 4, 4) or (4, 4) world pose of the base link's URDF frame.
+            qj: (N, len(movable)) joint values.
+
+        Returns:
+            Rotations (N, L, 3, 3) and positions (N, L, 3) of every link's URDF frame.
+        """
+        n = qj.shape[0]
+        L = len(self.links)
+        rot = np.empty((n, L, 3, 3))
+        pos = np.empty((n, L, 3))
+        base = np.broadcast_to(base, (n, 4, 4))
+        rot[:, 0] = base[:, :3, :3]
+        pos[:, 0] = base[:, :3, 3]
+        slot = {j: i for i, j in enumerate(self.movable)}
+        pos_of = {lk.index: k for k, lk in enumerate(self.links)}
+        for k in range(1, L):
+            lk = self.links[k]
+            pk = pos_of[lk.parent]
+            rp, pp = rot[:, pk], pos[:, pk]
+            ro = rp @ lk.origin[:3, :3]
+            po = pp + rp @ lk.origin[:3, 3]
+            if lk.jtype in ("revolute", "continuous"):
+                th = qj[:, slot[lk.joint]]
+                K = _skew(lk.axis)
+                rj = (np.eye(3) + np.sin(th)[:, None, None] * K
+                      + (1.0 - np.cos(th))[:, None, None] * (K @ K))
+                rot[:, k] = ro @ rj
+                pos[:, k] = po
+            elif lk.jtype == "prismatic":
+                d = qj[:, slot[lk.joint]]
+                rot[:, k] = ro
+                pos[:, k] = po + (ro @ lk.axis) * d[:, None]
+            else:
+                rot[:, k] = ro
+                pos[:, k] = po
+        return rot, pos
+
+
+def _parse_urdf(path: Path) -> tuple[ET.Element, str, dict[str, ET.Element], dict[str, ET.Element]]:
+    """Root element, base link name, links by name, joints by child link name."""
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise ServiceError(f"cannot read URDF '{path}': {exc}") from None
+    links = {e.get("name", ""): e for e in root.findall("link")}
+    joints = {}
+    for j in root.findall("joint"):
+        child = j.find("child")
+        if child is not None:
+            joints[child.get("link", "")] = j
+    bases = [n for n in links if n not in joints]
+    if len(bases) != 1:
+        raise ServiceError(f"URDF '{path}' must have exactly one root link, found {choices_text(bases)}")
+    return root, bases[0], links, joints
+
+
+def _mesh_file(name: str, urdf_dir: Path) -> Path | None:
+    for prefix in ("package://", "file://"):
+        if name.startswith(prefix):
+            name = name[len(prefix):]
+    p = Path(name)
+    if p.is_absolute():
+        return p if p.is_file() else None
+    for cand in (urdf_dir / p, Path.cwd() / p):
+        if cand.is_file():
+            return cand.resolve()
+    return resolve_asset(name)
+
+
+def _collision_points(link: ET.Element, urdf_dir: Path) -> FloatArray | None:
+    """Points (V, 3) in the link frame whose box bounds the link's collision geometry, or None."""
+    out = []
+    for col in link.findall("collision"):
+        o = _origin(col.find("origin"))
+        g = col.find("geometry")
+        if g is None or len(g) == 0:
+            continue
+        shape = g[0]
+        if shape.tag == "box":
+            size = np.array([float(v) for v in shape.get("size", "0 0 0").split()])
+            pts = _corners(np.zeros(3), size / 2)
+        elif shape.tag == "cylinder":
+            r, h = float(shape.get("radius", "0")), float(shape.get("length", "0"))
+            pts = _corners(np.zeros(3), np.array([r, r, h / 2]))
+        elif shape.tag == "sphere":
+            r = float(shape.get("radius", "0"))
+            pts = _corners(np.zeros(3), np.array([r, r, r]))
+        elif shape.tag == "mesh":
+            f = _mesh_file(shape.get("filename", ""), urdf_dir)
+            scale = np.array([float(v) for v in shape.get("scale", "1 1 1").split()])
+            if f is None or f.suffix.lower() != ".obj":
+                return None  # unknown bounds: the caller falls back to pybullet's AABB
+            pts = _obj_vertices(f) * scale
+        else:
+            continue
+        out.append(pts @ o[:3, :3].T + o[:3, 3])
+    if not out:
+        return np.zeros((0, 3))
+    return np.concatenate(out)
+
+
+def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
+    """The kinematic model and link boxes of a body loaded from ``urdf`` (with useFixedBase)."""
+    _, base_name, links_xml, joints_xml = _parse_urdf(urdf)
+    name_to_index = {base_name: -1}
+    for i in range(pb.getNumJoints(body, physicsClientId=cid)):
+        info = pb.getJointInfo(body, i, physicsClientId=cid)
+        name_to_index[info[12].decode()] = i
+    links: list[_Link] = [_Link(-1, base_name, -2, np.eye(4), "fixed", np.zeros(3), "")]
+    movable: list[str] = []
+    for i in range(pb.getNumJoints(body, physicsClientId=cid)):
+        info = pb.getJointInfo(body, i, physicsClientId=cid)
+        lname = info[12].decode()
+        j = joints_xml[lname]
+        jtype = j.get("type", "fixed")
+        axis_e = j.find("axis")
+        axis = np.array([float(v) for v in (axis_e.get("xyz", "1 0 0") if axis_e is not None else "1 0 0").split()])
+        if np.linalg.norm(axis) > 0:
+            axis = axis / np.linalg.norm(axis)
+        parent = j.find("parent")
+        pname = parent.get("link", "") if parent is not None else ""
+        links.append(_Link(i, lname, name_to_index[pname], _origin(j.find("origin")), jtype, axis,
+                           j.get("name", "")))
+        if jtype in ("revolute", "continuous", "prismatic"):
+            movable.append(j.get("name", ""))
+    dyn = pb.getDynamicsInfo(body, -1, physicsClientId=cid)
+    inertial = Pose.of(dyn[3], dyn[4]).matrix()
+    model = _BodyModel(body, links, {lk.name: k for k, lk in enumerate(links)}, movable, inertial)
+    urdf_dir = urdf.parent
+    fallback = []
+    for lk in links:
+        has_geom = bool(pb.getCollisionShapeData(body, lk.index, physicsClientId=cid))
+        if not has_geom:
+            continue
+        pts = _collision_points(links_xml[lk.name], urdf_dir)
+        if pts is None or len(pts) == 0:
+            fallback.append(lk)
+            continue
+        c, h = _box_of_points(pts)
+        lk.box = _Box(c, np.eye(3), h)
+    if fallback:  # bound by pybullet's world AABB at the zero configuration, expressed in the link frame
+        qz = np.zeros((1, len(movable)))
+        base = _body_base_matrix(pb, cid, body, model)
+        rot, pos = model.fk(base, qz)
+        for lk in fallback:
+            k = model.by_name[lk.name]
+            lo, hi = pb.getAABB(body, lk.index, physicsClientId=cid)
+            corners = _corners((np.array(lo) + np.array(hi)) / 2, (np.array(hi) - np.array(lo)) / 2)
+            local = (corners - pos[0, k]) @ rot[0, k]
+            c, h = _box_of_points(local)
+            lk.box = _Box(c, np.eye(3), h)
+    return model
+
+
+def _body_base_matrix(pb: Any, cid: int, body: int, model: _BodyModel) -> FloatArray:
+    """World pose (4, 4) of a body's base URDF frame (pybullet reports the inertial frame)."""
+    p, q = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
+    return Pose.of(p, q).matrix() @ np.linalg.inv(model.inertial)
+
+
+# --------------------------------------------------------------------------- objects and pairs
+@dataclass
+class _Object:
+    msg: CollisionObject
+    body: int
+    box: _Box  # bound in the object's frame
+    inertial: FloatArray  # (4, 4) object frame -> pybullet base (inertial) frame
+    pose: FloatArray  # (4, 4) world pose of the object frame
+    rel: FloatArray | None = None  # (4, 4) attach_link -> object frame when attached
+
+    @property
+    def name(self) -> str:
+        return self.msg.name
+
+
+@dataclass
+class _Pairs:
+    """The pairs a context checks, in a vectorised layout.
+
+    Volumes: 0..M-1 move with the query (robot links, then attached objects), M.. are the static
+    objects. ``a``/``b`` index volumes, ``thr`` is the contact threshold (padding) per pair and
+    ``calls`` the pybullet ``getClosestPoints`` arguments per pair.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    thr: FloatArray
+    calls: list[tuple[int, int, float, dict[str, int]]]
+    names: list[tuple[str, str]]
+    uses_attached: np.ndarray  # (P,) bool
+
+
+@dataclass
+class _Frame:
+    """Volumes of one query kind (arm or hand): moving boxes and static boxes."""
+
+    link_keys: list[int]  # positions in the body model of the links with boxes
+    attached: list[str]
+    static: list[str]
+    cache: dict[CollisionContext, _Pairs] = field(default_factory=dict)
+
+
+class PybulletPlanningScene:
+    """The planning scene of one robot in its own pybullet DIRECT client.
+
+    Args:
+        robot: The robot model; its URDF is loaded at ``robot.base_pose`` with a fixed base.
+        fingers: Initial finger joint positions (``robot.hand.hand_joints`` order); default open.
+
+    Raises:
+        ServiceError: the URDF cannot be loaded or the hand description does not match it.
+    """
+
+    def __init__(self, robot: RobotModel, fingers: Sequence[float] | None = None) -> None:
+        import pybullet as pb
+
+        self._pb = pb
+        self.robot = robot
+        self._cid: int | None = pb.connect(pb.DIRECT)
+        try:
+            self._setup(fingers)
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ setup
+    def _setup(self, fingers: Sequence[float] | None) -> None:
+        pb, cid, robot = self._pb, self.cid, self.robot
+        urdf = Path(robot.urdf_path)
+        bp = robot.base_pose
+        try:
+            body = pb.loadURDF(str(urdf), bp.position, bp.orientation, useFixedBase=True,
+                               flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+        except pb.error as exc:
+            raise ServiceError(f"pybullet cannot load the robot URDF '{urdf}': {exc}") from None
+        self._robot = _body_model(pb, cid, body, urdf)
+        names = [lk.name for lk in self._robot.links]
+        hd = robot.hand
+        for key, link in (("attach_link", hd.attach_link), ("hand_frame", hd.hand_frame),
+                          ("robot_frame", hd.robot_frame)):
+            if link not in self._robot.by_name:
+                raise ServiceError(f"hand.{key} '{link}' is not a link of '{urdf.name}'; links: {choices_text(names)}")
+        jmap = {pb.getJointInfo(body, i, physicsClientId=cid)[1].decode(): i
+                for i in range(pb.getNumJoints(body, physicsClientId=cid))}
+        for j in (*robot.arm_joints, *hd.hand_joints):
+            if j not in jmap:
+                raise ServiceError(f"joint '{j}' is not in '{urdf.name}'{suggest(j, jmap)}")
+            if j not in self._robot.movable:
+                raise ServiceError(f"joint '{j}' of '{urdf.name}' is not movable")
+        self._joint_ids = [jmap[j] for j in (*robot.arm_joints, *hd.hand_joints)]
+        self._dof = robot.dof
+        self._nh = len(hd.hand_joints)
+        # columns of the model's movable-joint vector fed from (q, fingers); others stay 0
+        mov = self._robot.movable
+        self._cols = np.array([mov.index(j) for j in (*robot.arm_joints, *hd.hand_joints)])
+        self._base = bp.matrix()
+        self._fingers = self._check_fingers(fingers if fingers is not None else robot.hand_posture("open"))
+
+        # the robot frame in the world (fixed: not moved by the arm joints)
+        rot, pos = self._robot_fk(robot.home[None, :], self._fingers)
+        k_rf = self._robot.by_name[hd.robot_frame]
+        self._T_world_rf = np.eye(4)
+        self._T_world_rf[:3, :3], self._T_world_rf[:3, 3] = rot[0, k_rf], pos[0, k_rf]
+        k_att, k_hf = self._robot.by_name[hd.attach_link], self._robot.by_name[hd.hand_frame]
+        T_att, T_hf = np.eye(4), np.eye(4)
+        T_att[:3, :3], T_att[:3, 3] = rot[0, k_att], pos[0, k_att]
+        T_hf[:3, :3], T_hf[:3, 3] = rot[0, k_hf], pos[0, k_hf]
+        self._T_hf_att = np.linalg.inv(T_hf) @ T_att  # hand_frame -> attach_link (fixed in the hand)
+
+        # geometry-collapsed tree for adjacency
+        model = self._robot
+        self._link_keys = [k for k, lk in enumerate(model.links) if lk.box is not None]
+        idx_to_key = {lk.index: k for k, lk in enumerate(model.links)}
+
+        def geom_parent(k: int) -> int | None:
+            p = model.links[k].parent
+            while p != -2:
+                kp = idx_to_key[p]
+                if model.links[kp].box is not None:
+                    return kp
+                p = model.links[kp].parent
+            return None
+
+        def moved_by(k: int) -> list[str]:
+            out = []
+            while model.links[k].parent != -2:
+                if model.links[k].jtype != "fixed":
+                    out.append(model.links[k].joint)
+                k = idx_to_key[model.links[k].parent]
+            return out
+
+        gp = {k: geom_parent(k) for k in self._link_keys}
+        adjacent = {frozenset((k, p)) for k, p in gp.items() if p is not None}
+        grand = set()
+        for k, p in gp.items():
+            if p is not None and gp.get(p) is not None:
+                grand.add(frozenset((k, gp[p])))  # type: ignore[arg-type]
+        hand_joints = set(hd.hand_joints)
+        by_hand = set()
+        for i, ka in enumerate(self._link_keys):
+            for kb in self._link_keys[i + 1:]:
+                ma, mb = set(moved_by(ka)), set(moved_by(kb))
+                diff = ma ^ mb
+                if diff and diff <= hand_joints and ma & hand_joints and mb & hand_joints:
+                    by_hand.add(frozenset((ka, kb)))
+        by_hand -= adjacent
+        always = self._always_touching(sorted(grand - adjacent, key=sorted), body)
+        excluded = adjacent | always | by_hand
+        self.excluded_self_pairs: list[tuple[str, str]] = sorted(
+            tuple(sorted(model.links[k].name for k in pr)) for pr in excluded)  # type: ignore[misc]
+        self._self_pairs = [(ka, kb) for i, ka in enumerate(self._link_keys) for kb in self._link_keys[i + 1:]
+                            if frozenset((ka, kb)) not in excluded]
+        log.debug("planning scene: %d self-collision pairs; excluded %s", len(self._self_pairs),
+                  self.excluded_self_pairs)
+
+        # the floating hand: the attach_link sub-tree as a body of its own
+        self._hand_body, self._hand = self._load_hand(urdf)
+        self._hand_cols = np.array([self._hand.movable.index(j) for j in hd.hand_joints if j in self._hand.movable])
+        self._hand_joint_ids = []
+        hmap = {pb.getJointInfo(self._hand_body, i, physicsClientId=cid)[1].decode(): i
+                for i in range(pb.getNumJoints(self._hand_body, physicsClientId=cid))}
+        for j in hd.hand_joints:
+            if j not in hmap:
+                raise ServiceError(f"hand joint '{j}' is not below attach_link '{hd.attach_link}'")
+            self._hand_joint_ids.append(hmap[j])
+        self._hand_keys = [k for k, lk in enumerate(self._hand.links) if lk.box is not None]
+        self._park_hand()
+
+        self._objects: dict[str, _Object] = {}
+        self._attached: list[str] = []
+        self._version = 0
+        self._frames: dict[str, _Frame] = {}
+        self._static_cache: tuple[int, FloatArray, FloatArray, FloatArray] | None = None
+        self._last_q = robot.home.copy()
+        self._last_fingers = self._fingers
+
+    def _always_touching(self, pairs: list[frozenset[int]], body: int) -> set[frozenset[int]]:
+        """Pairs in contact in every one of ALWAYS_TOUCH_SAMPLES seeded random configurations."""
+        if not pairs:
+            return set()
+        pb, cid = self._pb, self.cid
+        rng = np.random.default_rng(0)
+        lo = np.array([self._joint_limit(j)[0] for j in (*self.robot.arm_joints, *self.robot.hand.hand_joints)])
+        hi = np.array([self._joint_limit(j)[1] for j in (*self.robot.arm_joints, *self.robot.hand.hand_joints)])
+        alive = list(pairs)
+        model = self._robot
+        for _ in range(ALWAYS_TOUCH_SAMPLES):
+            x = rng.uniform(lo, hi)
+            pb.resetJointStatesMultiDof(body, self._joint_ids, [[v] for v in x], physicsClientId=cid)
+            still = []
+            for pr in alive:
+                ka, kb = sorted(pr)
+                if pb.getClosestPoints(body, body, 0.0, model.links[ka].index, model.links[kb].index,
+                                       physicsClientId=cid):
+                    still.append(pr)
+            alive = still
+            if not alive:
+                break
+        return set(alive)
+
+    def _joint_limit(self, joint: str) -> tuple[float, float]:
+        if joint in self.robot.arm_joints:
+            i = self.robot.arm_joints.index(joint)
+            return float(self.robot.lower[i]), float(self.robot.upper[i])
+        g = self.robot.gripper
+        return min(g.closed_position, g.open_position), max(g.closed_position, g.open_position)
+
+    def _load_hand(self, urdf: Path) -> tuple[int, _BodyModel]:
+        """Write the attach_link sub-tree as a URDF (absolute mesh paths) and load it."""
+        pb, cid = self._pb, self.cid
+        root, _, links_xml, joints_xml = _parse_urdf(urdf)
+        keep = {self.robot.hand.attach_link}
+        changed = True
+        while changed:
+            changed = False
+            for child, j in joints_xml.items():
+                parent = j.find("parent")
+                if parent is not None and parent.get("link") in keep and child not in keep:
+                    keep.add(child)
+                    changed = True
+        out = ET.Element("robot", {"name": "floating_hand"})
+        for name in keep:
+            e = ET.fromstring(ET.tostring(links_xml[name]))
+            for m in e.iter("mesh"):
+                f = _mesh_file(m.get("filename", ""), urdf.parent)
+                if f is not None:
+                    m.set("filename", str(f))
+            out.append(e)
+        for child, j in joints_xml.items():
+            if child in keep and child != self.robot.hand.attach_link:
+                out.append(ET.fromstring(ET.tostring(j)))
+        fd, tmp = tempfile.mkstemp(suffix=".urdf", prefix="bt_manip_hand_")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(ET.tostring(out, encoding="unicode"))
+            body = pb.loadURDF(tmp, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+            model = _body_model(pb, cid, body, Path(tmp))
+        except pb.error as exc:
+            raise ServiceError(f"pybullet cannot load the hand sub-tree of '{urdf.name}': {exc}") from None
+        finally:
+            os.unlink(tmp)
+        return body, model
+
+    def _park_hand(self) -> None:
+        self._set_base(self._hand_body, self._hand.inertial, np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -100.0],
+                                                                        [0, 0, 0, 1]]))
+
+    # ------------------------------------------------------------------ lifetime
+    @property
+    def cid(self) -> int:
+        """The pybullet client id owned by this scene."""
+        if self._cid is None:
+            raise ServiceError("the planning scene is closed")
+        return self._cid
+
+    def close(self) -> None:
+        """Disconnect the pybullet client (idempotent)."""
+        if self._cid is not None:
+            try:
+                self._pb.disconnect(physicsClientId=self._cid)
+            except self._pb.error:
+                pass
+            self._cid = None
+
+    def __enter__(self) -> PybulletPlanningScene:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # ------------------------------------------------------------------ helpers
+    def _check_fingers(self, fingers: Sequence[float] | None) -> FloatArray:
+        if fingers is None:
+            return self._fingers
+        f = np.asarray(fingers, dtype=float).reshape(-1)
+        if f.shape != (self._nh,):
+            raise ServiceError(f"expected {self._nh} finger positions ({', '.join(self.robot.hand.hand_joints)}), "
+                               f"got {f.shape[0]}")
+        return f
+
+    def _check_q(self, q: FloatArray) -> FloatArray:
+        a = np.asarray(q, dtype=float)
+        if a.ndim not in (1, 2) or a.shape[-1] != self._dof:
+            raise ServiceError(f"expected q of shape ({self._dof},) or (N, {self._dof}), got {a.shape}")
+        return a
+
+    def _robot_fk(self, q: FloatArray, fingers: FloatArray) -> tuple[FloatArray, FloatArray]:
+        n = q.shape[0]
+        qj = np.zeros((n, len(self._robot.movable)))
+        qj[:, self._cols[: self._dof]] = q
+        qj[:, self._cols[self._dof:]] = fingers
+        return self._robot.fk(self._base, qj)
+
+    def _attach_matrix(self, q: FloatArray) -> FloatArray:
+        rot, pos = self._robot_fk(np.asarray(q, dtype=float).reshape(1, -1), self._fingers)
+        k = self._robot.by_name[self.robot.hand.attach_link]
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = rot[0, k], pos[0, k]
+        return T
+
+    def _set_base(self, body: int, inertial: FloatArray, T: FloatArray) -> None:
+        M = T @ inertial
+        self._pb.resetBasePositionAndOrientation(body, M[:3, 3].tolist(), Pose.from_matrix(M).orientation,
+                                                 physicsClientId=self.cid)
+
+    def _unknown(self, name: str, pool: Sequence[str], what: str = "object") -> ServiceError:
+        return ServiceError(f"unknown {what} '{name}'{suggest(name, pool)}; known: "
+                            f"{choices_text(pool) if pool else '(none)'}")
+
+    def _get(self, name: str) -> _Object:
+        try:
+            return self._objects[name]
+        except KeyError:
+            raise self._unknown(name, list(self._objects)) from None
+
+    def _changed(self) -> None:
+        self._version += 1
+        self._frames.clear()
+        self._static_cache = None
+
+    # ------------------------------------------------------------------ objects
+    def add_object(self, obj: CollisionObject) -> None:
+        """Add (or replace) an object under its collision name (pose in the world frame).
+
+        Shapes: ``box`` (full extents x, y, z), ``cylinder`` (radius, height; axis z), ``sphere``
+        (radius,), ``mesh`` (``obj.mesh`` = a ``.urdf`` file or a ``.obj`` mesh, ``obj.scale``).
+
+        Raises:
+            ServiceError: bad shape or dimensions, a name that is a robot link or ``all``, or a
+                mesh file that cannot be found or loaded.
+        """
+        pb, cid = self._pb, self.cid
+        name = obj.name
+        if not name:
+            raise ServiceError("a collision object needs a non-empty name")
+        if name == ALL or name in self._robot.by_name:
+            raise ServiceError(f"collision name '{name}' is reserved (the special name '{ALL}' or a robot link)")
+        shapes = ("box", "cylinder", "sphere", "mesh")
+        if obj.shape not in shapes:
+            raise ServiceError(f"object '{name}': unknown shape '{obj.shape}'{suggest(obj.shape, shapes)}; "
+                               f"shapes: {choices_text(shapes)}")
+        need = {"box": 3, "cylinder": 2, "sphere": 1}
+        dims = tuple(float(d) for d in obj.dimensions)
+        if obj.shape in need and (len(dims) != need[obj.shape] or any(not d > 0 for d in dims)):
+            raise ServiceError(f"object '{name}': a {obj.shape} needs {need[obj.shape]} positive dimensions, "
+                               f"got {list(dims)}")
+        if name in self._objects:
+            self.remove_object(name)
+        T = obj.pose.matrix()
+        inertial = np.eye(4)
+        if obj.shape == "mesh":
+            path = resolve_asset(obj.mesh) if obj.mesh else None
+            if path is None:
+                raise ServiceError(f"object '{name}': mesh file '{obj.mesh}' not found (absolute, relative to "
+                                   "the working directory, or in pybullet_data)")
+            if not obj.scale > 0:
+                raise ServiceError(f"object '{name}': mesh scale must be positive, got {obj.scale}")
+            try:
+                if path.suffix.lower() == ".urdf":
+                    body = pb.loadURDF(str(path), obj.pose.position, obj.pose.orientation, useFixedBase=True,
+                                       globalScaling=obj.scale, physicsClientId=cid)
+                    dyn = pb.getDynamicsInfo(body, -1, physicsClientId=cid)
+                    inertial = Pose.of(dyn[3], dyn[4]).matrix()
+                    box = self._box_from_aabbs(body, T)
+                elif path.suffix.lower() == ".obj":
+                    s = pb.createCollisionShape(pb.GEOM_MESH, fileName=str(path), meshScale=[obj.scale] * 3,
+                                                physicsClientId=cid)
+                    body = pb.createMultiBody(0.0, s, basePosition=obj.pose.position,
+                                              baseOrientation=obj.pose.orientation, physicsClientId=cid)
+                    c, h = _box_of_points(_obj_vertices(path) * obj.scale)
+                    box = _Box(c, np.eye(3), h)
+                else:
+                    raise ServiceError(f"object '{name}': mesh '{obj.mesh}' must be a .urdf or .obj file")
+            except pb.error as exc:
+                raise ServiceError(f"object '{name}': pybullet cannot load '{path}': {exc}") from None
+        else:
+            if obj.shape == "box":
+                s = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[d / 2 for d in dims], physicsClientId=cid)
+                half = np.array(dims) / 2
+            elif obj.shape == "cylinder":
+                s = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=dims[0], height=dims[1], physicsClientId=cid)
+                half = np.array([dims[0], dims[0], dims[1] / 2])
+            else:
+                s = pb.createCollisionShape(pb.GEOM_SPHERE, radius=dims[0], physicsClientId=cid)
+                half = np.array([dims[0]] * 3)
+            body = pb.createMultiBody(0.0, s, basePosition=obj.pose.position, baseOrientation=obj.pose.orientation,
+                                      physicsClientId=cid)
+            box = _Box(np.zeros(3), np.eye(3), half)
+        self._objects[name] = _Object(obj, body, box, inertial, T)
+        self._changed()
+
+    def _box_from_aabbs(self, body: int, T: FloatArray) -> _Box:
+        """A box in the object frame enclosing pybullet's AABBs of every link of ``body``."""
+        pb, cid = self._pb, self.cid
+        pts = []
+        for li in range(-1, pb.getNumJoints(body, physicsClientId=cid)):
+            lo, hi = pb.getAABB(body, li, physicsClientId=cid)
+            lo, hi = np.array(lo), np.array(hi)
+            pts.append(_corners((lo + hi) / 2, (hi - lo) / 2))
+        local = (np.concatenate(pts) - T[:3, 3]) @ T[:3, :3]
+        c, h = _box_of_points(local)
+        return _Box(c, np.eye(3), h)
+
+    def remove_object(self, name: str) -> None:
+        """Remove an object (attached or not); unknown names raise ServiceError listing the known ones."""
+        o = self._get(name)
+        self._pb.removeBody(o.body, physicsClientId=self.cid)
+        del self._objects[name]
+        if name in self._attached:
+            self._attached.remove(name)
+        self._changed()
+
+    def move_object(self, name: str, pose: Pose) -> None:
+        """Move an object (not attached) to a new world pose."""
+        o = self._get(name)
+        if o.rel is not None:
+            raise ServiceError(f"object '{name}' is attached to '{self.robot.hand.attach_link}'; detach it first")
+        o.pose = pose.matrix()
+        self._set_base(o.body, o.inertial, o.pose)
+        self._static_cache = None
+
+    def object_names(self) -> list[str]:
+        """Collision names of every object, attached ones included (insertion order)."""
+        return list(self._objects)
+
+    def object_pose(self, name: str) -> Pose:
+        """World pose of an object; an attached object's follows the last queried configuration."""
+        o = self._get(name)
+        if o.rel is not None:
+            return Pose.from_matrix(self._attach_matrix(self._last_q) @ o.rel)
+        return Pose.from_matrix(o.pose)
+
+    def object(self, name: str) -> CollisionObject:
+        """The collision object as added (its ``pose`` is the pose when added)."""
+        return self._get(name).msg
+
+    def attach(self, name: str, q: FloatArray) -> None:
+        """Attach an object rigidly to ``attach_link``, keeping its pose relative to the hand at ``q``."""
+        o = self._get(name)
+        if o.rel is not None:
+            raise ServiceError(f"object '{name}' is already attached")
+        q = self._check_q(q).reshape(-1)
+        o.rel = np.linalg.inv(self._attach_matrix(q)) @ o.pose
+        self._attached.append(name)
+        self._last_q = q.copy()
+        self._changed()
+
+    def detach(self, name: str, q: FloatArray) -> Pose:
+        """Detach at the hand pose of ``q``: the object stays in the scene there; returns that pose."""
+        o = self._get(name)
+        if o.rel is None:
+            raise self._unknown(name, self._attached, "attached object")
+        q = self._check_q(q).reshape(-1)
+        o.pose = self._attach_matrix(q) @ o.rel
+        o.rel = None
+        self._attached.remove(name)
+        self._set_base(o.body, o.inertial, o.pose)
+        self._last_q = q.copy()
+        self._changed()
+        return Pose.from_matrix(o.pose)
+
+    def attached_objects(self) -> list[str]:
+        """Names of the attached objects (attach order)."""
+        return list(self._attached)
+
+    def set_fingers(self, fingers: Sequence[float]) -> None:
+        """Default finger joint positions (``hand_joints`` order, m) for queries that give none."""
+        self._fingers = self._check_fingers(fingers)
+
+    @property
+    def fingers(self) -> tuple[float, ...]:
+        """The default finger joint positions."""
+        return tuple(float(f) for f in self._fingers)
+
+    # ------------------------------------------------------------------ pair lists
+    def _frame(self, kind: str) -> _Frame:
+        fr = self._frames.get(kind)
+        if fr is None:
+            keys = self._link_keys if kind == "arm" else self._hand_keys
+            fr = _Frame(keys, list(self._attached), [n for n in self._objects if n not in self._attached])
+            self._frames[kind] = fr
+        return fr
+
+    def _pairs(self, kind: str, ctx: CollisionContext) -> _Pairs:
+        fr = self._frame(kind)
+        cached = fr.cache.get(ctx)
+        if cached is not None:
+            return cached
+        model = self._robot if kind == "arm" else self._hand
+        body = model.body
+        hd = self.robot.hand
+        nl, na = len(fr.link_keys), len(fr.attached)
+        a: list[int] = []
+        b: list[int] = []
+        thr: list[float] = []
+        calls: list[tuple[int, int, float, dict[str, int]]] = []
+        names: list[tuple[str, str]] = []
+        uses: list[bool] = []
+        default = self.robot.default_padding
+
+        def add(ia: int, ib: int, t: float, call: tuple[int, int, float, dict[str, int]], nm: tuple[str, str],
+                att: bool) -> None:
+            if ctx.allows(*nm):
+                return
+            a.append(ia)
+            b.append(ib)
+            thr.append(t)
+            calls.append(call)
+            names.append(nm)
+            uses.append(att)
+
+        for i, k in enumerate(fr.link_keys):
+            lk = model.links[k]
+            pad = ctx.padding_of(lk.name, default)
+            for j, oname in enumerate(fr.static):
+                o = self._objects[oname]
+                add(i, nl + na + j, pad, (body, o.body, pad, {"linkIndexA": lk.index}), (lk.name, oname), False)
+        exempt = {hd.attach_link, *hd.hand_touch_links}
+        for i, aname in enumerate(fr.attached):
+            o = self._objects[aname]
+            pad = ctx.attached_padding
+            for j, oname in enumerate(fr.static):
+                add(nl + i, nl + na + j, pad, (o.body, self._objects[oname].body, pad, {}), (aname, oname), True)
+            for li, k in enumerate(fr.link_keys):
+                lk = model.links[k]
+                if lk.name in exempt:
+                    continue
+                add(nl + i, li, pad, (o.body, body, pad, {"linkIndexB": lk.index}), (aname, lk.name), True)
+        if kind == "arm":
+            pos = {k: i for i, k in enumerate(fr.link_keys)}
+            for ka, kb in self._self_pairs:
+                la, lb = model.links[ka], model.links[kb]
+                add(pos[ka], pos[kb], 0.0, (body, body, 0.0, {"linkIndexA": la.index, "linkIndexB": lb.index}),
+                    (la.name, lb.name), False)
+        pairs = _Pairs(np.array(a, dtype=int), np.array(b, dtype=int), np.array(thr, dtype=float), calls, names,
+                       np.array(uses, dtype=bool))
+        fr.cache[ctx] = pairs
+        return pairs
+
+    def _static_boxes(self, fr: _Frame) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """World boxes (rot (S,3,3), centre (S,3), half (S,3)) of the static objects."""
+        c = self._static_cache
+        if c is not None and c[0] == self._version:
+            return c[1], c[2], c[3]
+        S = len(fr.static)
+        rot, cen, half = np.zeros((S, 3, 3)), np.zeros((S, 3)), np.zeros((S, 3))
+        for j, n in enumerate(fr.static):
+            o = self._objects[n]
+            rot[j] = o.pose[:3, :3] @ o.box.rot
+            cen[j] = o.pose[:3, :3] @ o.box.center + o.pose[:3, 3]
+            half[j] = o.box.half
+        self._static_cache = (self._version, rot, cen, half)
+        return rot, cen, half
+
+    def _moving_boxes(self, model: _BodyModel, fr: _Frame, rot: FloatArray, pos: FloatArray,
+                      att_T: FloatArray | None) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """World boxes of the moving volumes (links, then attached objects) per configuration."""
+        n = rot.shape[0]
+        keys = fr.link_keys
+        lr = rot[:, keys]  # (N, L, 3, 3)
+        lp = pos[:, keys]
+        brot = np.stack([model.links[k].box.rot for k in keys])  # type: ignore[union-attr]
+        bcen = np.stack([model.links[k].box.center for k in keys])  # type: ignore[union-attr]
+        bhalf = np.stack([model.links[k].box.half for k in keys])  # type: ignore[union-attr]
+        R = lr @ brot
+        C = lp + np.einsum("nlij,lj->nli", lr, bcen)
+        H = np.broadcast_to(bhalf, (n, len(keys), 3))
+        if fr.attached and att_T is not None:
+            Rs, Cs, Hs = [R], [C], [H]
+            for name in fr.attached:
+                o = self._objects[name]
+                Tw = att_T @ o.rel  # (N, 4, 4)
+                Rs.append((Tw[:, :3, :3] @ o.box.rot)[:, None])
+                Cs.append((Tw[:, :3, :3] @ o.box.center + Tw[:, :3, 3])[:, None])
+                Hs.append(np.broadcast_to(o.box.half, (n, 1, 3)))
+            R, C, H = np.concatenate(Rs, 1), np.concatenate(Cs, 1), np.concatenate(Hs, 1)
+        return R, C, H
+
+    @staticmethod
+    def _overlap(Ra: FloatArray, Ca: FloatArray, Ha: FloatArray, Rb: FloatArray, Cb: FloatArray,
+                 Hb: FloatArray) -> np.ndarray:
+        """Separating-axis test on the 6 face axes of box pairs (..., ); True = may overlap."""
+        Rab = np.swapaxes(Ra, -1, -2) @ Rb  # b's axes in a's frame
+        A = np.abs(Rab) + 1e-9
+        d = Cb - Ca
+        t = np.einsum("...ji,...j->...i", Ra, d)  # centre offset in a's frame
+        sep_a = np.abs(t) > Ha + np.einsum("...ik,...k->...i", A, Hb)
+        tb = np.einsum("...ji,...j->...i", Rb, d)
+        sep_b = np.abs(tb) > Hb + np.einsum("...ik,...i->...k", A, Ha)
+        return ~(sep_a.any(-1) | sep_b.any(-1))
+
+    def _candidates(self, model: _BodyModel, fr: _Frame, pairs: _Pairs, rot: FloatArray, pos: FloatArray,
+                    att_T: FloatArray | None) -> np.ndarray:
+        """(N, P) bool: pairs the broad phase cannot separate."""
+        n = rot.shape[0]
+        if len(pairs.a) == 0:
+            return np.zeros((n, 0), dtype=bool)
+        Rm, Cm, Hm = self._moving_boxes(model, fr, rot, pos, att_T)
+        if fr.static:
+            Rs, Cs, Hs = self._static_boxes(fr)
+            R = np.concatenate([Rm, np.broadcast_to(Rs, (n, *Rs.shape))], 1)
+            C = np.concatenate([Cm, np.broadcast_to(Cs, (n, *Cs.shape))], 1)
+            H = np.concatenate([Hm, np.broadcast_to(Hs, (n, *Hs.shape))], 1)
+        else:
+            R, C, H = Rm, Cm, Hm
+        grow = (pairs.thr + BROAD_PHASE_MARGIN)[None, :, None]
+        return self._overlap(R[:, pairs.a], C[:, pairs.a], H[:, pairs.a] + grow, R[:, pairs.b], C[:, pairs.b],
+                             H[:, pairs.b])
+
+    # ------------------------------------------------------------------ narrow phase
+    @contextmanager
+    def _hand_placed(self) -> Iterator[None]:
+        """Park the floating hand far away again after a hand query."""
+        try:
+            yield
+        finally:
+            self._park_hand()
+
+    def _set_robot(self, q: FloatArray, fingers: FloatArray) -> None:
+        vals = [[float(v)] for v in q] + [[float(v)] for v in fingers]
+        self._pb.resetJointStatesMultiDof(self._robot.body, self._joint_ids, vals, physicsClientId=self.cid)
+
+    def _place_attached(self, att_T: FloatArray) -> None:
+        for name in self._attached:
+            o = self._objects[name]
+            self._set_base(o.body, o.inertial, att_T @ o.rel)  # type: ignore[operator]
+
+    def _first_contact(self, pairs: _Pairs, cand: np.ndarray) -> int:
+        """Index of the first candidate pair in contact, or -1."""
+        gcp = self._pb.getClosestPoints
+        cid = self.cid
+        for p in np.flatnonzero(cand):
+            ba, bb, thr, kw = pairs.calls[p]
+            pts = gcp(ba, bb, thr, physicsClientId=cid, **kw)
+            if pts and any(pt[8] < thr for pt in pts):
+                return int(p)
+        return -1
+
+    # ------------------------------------------------------------------ queries
+    def valid(self, q: FloatArray, ctx: CollisionContext | None = None,
+              fingers: Sequence[float] | None = None) -> Any:
+        """Whether configuration(s) are collision-free under ``ctx``.
+
+        Args:
+            q: (dof,) or (N, dof) arm joint positions (rad), ``robot.arm_joints`` order.
+            ctx: Allowed pairs and padding; default: nothing allowed, ``robot.default_padding``.
+            fingers: Finger joint positions (``hand_joints`` order); default :attr:`fingers`.
+
+        Returns:
+            ``bool`` for q (dof,), a bool array (N,) for q (N, dof).
+        """
+        qa = self._check_q(q)
+        ctx = ctx or CollisionContext()
+        f = self._check_fingers(fingers)
+        single = qa.ndim == 1
+        Q = qa.reshape(1, -1) if single else qa
+        out = np.ones(len(Q), dtype=bool)
+        if len(Q):
+            self._last_q = Q[-1].copy()
+        if ctx.ignore_all or len(Q) == 0:
+            return bool(out[0]) if single else out
+        pairs = self._pairs("arm", ctx)
+        fr = self._frame("arm")
+        kat = self._robot.by_name[self.robot.hand.attach_link]
+        for s in range(0, len(Q), CHUNK):
+            Qc = Q[s:s + CHUNK]
+            rot, pos = self._robot_fk(Qc, f)
+            att_T = None
+            if fr.attached:
+                att_T = np.zeros((len(Qc), 4, 4))
+                att_T[:, :3, :3], att_T[:, :3, 3], att_T[:, 3, 3] = rot[:, kat], pos[:, kat], 1.0
+            cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T)
+            need = np.flatnonzero(cand.any(axis=1))
+            for i in need:
+                self._set_robot(Qc[i], f)
+                if att_T is not None and pairs.uses_attached[cand[i]].any():
+                    self._place_attached(att_T[i])
+                if self._first_contact(pairs, cand[i]) >= 0:
+                    out[s + i] = False
+        return bool(out[0]) if single else out
+
+    def hand_valid(self, hand_pose: Pose, fingers: Sequence[float], ctx: CollisionContext | None = None) -> bool:
+        """The floating hand alone (attach_link and the links below it), no arm, collision-free?
+
+        Args:
+            hand_pose: ``hand_frame`` in ``robot_frame``.
+            fingers: Finger joint positions (``hand_joints`` order, m).
+            ctx: Allowed pairs and padding (per hand link); attached objects move with the hand.
+        """
+        ctx = ctx or CollisionContext()
+        f = self._check_fingers(fingers)
+        if ctx.ignore_all:
+            return True
+        T_att = self._T_world_rf @ hand_pose.matrix() @ self._T_hf_att
+        pairs = self._pairs("hand", ctx)
+        fr = self._frame("hand")
+        qj = np.zeros((1, len(self._hand.movable)))
+        qj[0, self._hand_cols] = f
+        rot, pos = self._hand.fk(T_att, qj)
+        att_T = T_att[None] if fr.attached else None
+        cand = self._candidates(self._hand, fr, pairs, rot, pos, att_T)[0]
+        if not cand.any():
+            return True
+        with self._hand_placed():
+            self._set_base(self._hand_body, self._hand.inertial, T_att)
+            self._pb.resetJointStatesMultiDof(self._hand_body, self._hand_joint_ids, [[float(v)] for v in f],
+                                              physicsClientId=self.cid)
+            if fr.attached and pairs.uses_attached[cand].any():
+                self._place_attached(T_att)
+            return self._first_contact(pairs, cand) < 0
+
+    def contacts(self, q: FloatArray, ctx: CollisionContext | None = None,
+                 fingers: Sequence[float] | None = None) -> list[Contact]:
+        """The disallowed contacts at q (dof,): one per pair, its closest distance (m, < padding).
+
+        The distance is the true distance (negative = penetration); a pair is reported when it
+        is below the pair's padding. Sorted by distance.
+        """
+        qa = self._check_q(q)
+        if qa.ndim != 1:
+            raise ServiceError(f"contacts() takes one configuration ({self._dof},), got {qa.shape}")
+        ctx = ctx or CollisionContext()
+        f = self._check_fingers(fingers)
+        self._last_q = qa.copy()
+        if ctx.ignore_all:
+            return []
+        pairs = self._pairs("arm", ctx)
+        fr = self._frame("arm")
+        rot, pos = self._robot_fk(qa[None], f)
+        kat = self._robot.by_name[self.robot.hand.attach_link]
+        att_T = None
+        if fr.attached:
+            att_T = np.eye(4)[None].copy()
+            att_T[0, :3, :3], att_T[0, :3, 3] = rot[0, kat], pos[0, kat]
+        cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T)[0]
+        out: list[Contact] = []
+        if not cand.any():
+            return out
+        self._set_robot(qa, f)
+        if att_T is not None:
+            self._place_attached(att_T[0])
+        gcp = self._pb.getClosestPoints
+        for p in np.flatnonzero(cand):
+            ba, bb, thr, kw = pairs.calls[p]
+            pts = gcp(ba, bb, thr, physicsClientId=self.cid, **kw)
+            ds = [pt[8] for pt in pts or () if pt[8] < thr]
+            if ds:
+                out.append(Contact(pairs.names[p][0], pairs.names[p][1], float(min(ds))))
+        out.sort(key=lambda c: c.distance)
+        return out
+
+    # ------------------------------------------------------------------ reference and helpers
+    def valid_reference(self, q: FloatArray, ctx: CollisionContext | None = None,
+                        fingers: Sequence[float] | None = None) -> bool:
+        """The same answer as :meth:`valid` for one q, without the broad phase (every pair asked).
+
+        Slow; for tests and for checking a replacement checker.
+        """
+        qa = self._check_q(q).reshape(-1)
+        ctx = ctx or CollisionContext()
+        f = self._check_fingers(fingers)
+        if ctx.ignore_all:
+            return True
+        pairs = self._pairs("arm", ctx)
+        self._set_robot(qa, f)
+        if self._attached:
+            self._place_attached(self._attach_matrix(qa))
+        return self._first_contact(pairs, np.ones(len(pairs.a), dtype=bool)) < 0
+
+    def link_poses(self, q: FloatArray, fingers: Sequence[float] | None = None) -> dict[str, Pose]:
+        """World poses of every robot link's URDF frame at q (dof,) (this scene's own FK)."""
+        qa = self._check_q(q).reshape(1, -1)
+        rot, pos = self._robot_fk(qa, self._check_fingers(fingers))
+        out = {}
+        for k, lk in enumerate(self._robot.links):
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = rot[0, k], pos[0, k]
+            out[lk.name] = Pose.from_matrix(T)
+        return out
+
+
+def approach_context(robot: RobotModel, target: str, support: str | None = None, allow_support: bool = False,
+                     base: CollisionContext | None = None) -> CollisionContext:
+    """The context of an approach (pregrasp -> grasp): the original's rules.
+
+    The target may touch every ``hand_touch_links`` link, the support surface too when
+    ``allow_support``; the fingertip links are unpadded.
+    """
+    base = base or CollisionContext()
+    pairs = [(target, link) for link in robot.hand.hand_touch_links]
+    if allow_support and support:
+        pairs += [(support, link) for link in robot.hand.hand_touch_links]
+    pads = dict(base.link_padding)
+    pads.update({link: 0.0 for link in robot.hand.hand_fingertip_links})
+    return CollisionContext(base.allowed | frozenset(pairs), base.default_padding, tuple(sorted(pads.items())),
+                            base.attached_padding, base.ignore_all)
+
+
+def lift_context(robot: RobotModel, target: str, support: str | None = None,
+                 base: CollisionContext | None = None) -> CollisionContext:
+    """The context of a lift with ``target`` attached: it may touch the hand and the support."""
+    ctx = approach_context(robot, target, support, allow_support=True, base=base)
+    if support:
+        ctx = ctx.with_allowed((target, support))
+    return ctx
