@@ -1,0 +1,261 @@
+"""Simulated arm and hand controllers and the world clock.
+
+The controllers are non-blocking: a command returns at once; each :meth:`SimClock.step` (one
+control period) advances physics, during which every controller registered with the world
+commands its motors (``before_step``) and then checks its progress (``after_step``).
+
+Units: rad and rad/s for the arm, m for finger joints, N for efforts, s for time.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from bt_manip.errors import ServiceError
+from bt_manip.geometry import FloatArray
+from bt_manip.services.base import ExecStatus, HandPosture, Trajectory
+from sim_world.world import OPEN_EFFORT, SimWorld
+
+log = logging.getLogger(__name__)
+
+
+class SimArmController:
+    """Follows timed joint trajectories with position control in the physics world.
+
+    While idle (and after a trajectory) it holds the last commanded configuration, so the arm
+    does not sag. Each control period it commands the trajectory's sample at the end of that
+    period (position and feed-forward velocity) at the joints' effort limits.
+
+    Status: ``IDLE`` before the first trajectory; ``RUNNING``; ``SUCCEEDED`` once the trajectory
+    ended and the arm settled within ``settle_tolerance`` of its last point; ``FAILED`` with a
+    reason on tracking error beyond ``tracking_tolerance``, an unexpected contact (an arm link
+    that is not a hand touch link touching anything), a start far from the current
+    configuration, no settling within ``settle_timeout``, or :meth:`stop`.
+
+    Args:
+        world: The physics world.
+        tracking_tolerance: Max joint error (rad) while following.
+        settle_tolerance: Max joint error (rad) at the end for success.
+        settle_timeout: Time (s) allowed to settle after the trajectory's end.
+        start_tolerance: Max distance (rad, per joint) of the trajectory's start from the current q.
+        contact_force: Contacts with less normal force (N) are ignored.
+    """
+
+    def __init__(self, world: SimWorld, tracking_tolerance: float = 0.05, settle_tolerance: float = 0.01,
+                 settle_timeout: float = 1.0, start_tolerance: float = 0.1, contact_force: float = 0.5) -> None:
+        self.world = world
+        self.tracking_tolerance = tracking_tolerance
+        self.settle_tolerance = settle_tolerance
+        self.settle_timeout = settle_timeout
+        self.start_tolerance = start_tolerance
+        self.contact_force = contact_force
+        self._touch = set(world.robot.hand.hand_touch_links)
+        self._hold = world.arm_positions()
+        self._traj: Trajectory | None = None
+        self._t0 = 0.0
+        self._status = ExecStatus.IDLE
+        self._reason = ""
+        self.max_tracking_error = 0.0
+        world.add_listener(self)
+
+    # ------------------------------------------------------------------ protocol
+    def execute(self, trajectory: Trajectory) -> None:
+        """Start following ``trajectory`` (times (K,), positions (K, dof)); returns at once.
+
+        Raises:
+            ServiceError: malformed trajectory (shapes, times not increasing from 0).
+        """
+        dof = self.world.robot.dof
+        pos = np.asarray(trajectory.positions, dtype=float)
+        times = np.asarray(trajectory.times, dtype=float)
+        if pos.ndim != 2 or pos.shape[1] != dof or len(times) != len(pos) or len(times) == 0:
+            raise ServiceError(f"trajectory must have times (K,) and positions (K, {dof}); got times "
+                               f"{times.shape} and positions {pos.shape}")
+        if abs(times[0]) > 1e-9 or np.any(np.diff(times) < 0):
+            raise ServiceError("trajectory times must start at 0 and not decrease")
+        q = self.world.arm_positions()
+        err = np.abs(pos[0] - q)
+        self.max_tracking_error = 0.0
+        if err.max() > self.start_tolerance:
+            j = int(err.argmax())
+            self._traj = None
+            self._hold = q
+            self._fail(f"trajectory starts {err[j]:.3f} rad from the current position at "
+                       f"{self.world.robot.arm_joints[j]} (tolerance {self.start_tolerance} rad)")
+            return
+        self._traj = trajectory
+        self._t0 = self.world.time
+        self._status, self._reason = ExecStatus.RUNNING, ""
+
+    def status(self) -> tuple[ExecStatus, str]:
+        """(status, reason); reason is empty unless failed."""
+        return self._status, self._reason
+
+    def joint_positions(self) -> FloatArray:
+        """Measured arm joint positions (dof,), rad."""
+        return self.world.arm_positions()
+
+    def stop(self) -> None:
+        """Abort a running trajectory and hold the current position (status FAILED "stopped")."""
+        self._hold = self.world.arm_positions()
+        if self._status is ExecStatus.RUNNING:
+            self._fail("stopped before the end of the trajectory")
+        self._traj = None
+
+    # ------------------------------------------------------------------ control loop
+    def _sample(self, t: float) -> tuple[FloatArray, FloatArray]:
+        assert self._traj is not None
+        times = np.asarray(self._traj.times, dtype=float)
+        pos = np.asarray(self._traj.positions, dtype=float)
+        vel = np.asarray(self._traj.velocities, dtype=float) if len(self._traj.velocities) else np.zeros_like(pos)
+        if t >= times[-1]:
+            return pos[-1], np.zeros(pos.shape[1])
+        q = np.array([np.interp(t, times, pos[:, j]) for j in range(pos.shape[1])])
+        qd = np.array([np.interp(t, times, vel[:, j]) for j in range(pos.shape[1])])
+        return q, qd
+
+    def before_step(self) -> None:
+        if self._traj is not None and self._status is ExecStatus.RUNNING:
+            t = self.world.time + self.world.robot.control_period - self._t0
+            q, qd = self._sample(t)
+            self.world.set_arm_targets(q, qd)
+            self._hold = q
+        else:
+            self.world.set_arm_targets(self._hold)
+
+    def after_step(self) -> None:
+        if self._traj is None or self._status is not ExecStatus.RUNNING:
+            return
+        t = self.world.time - self._t0
+        q_des, _ = self._sample(t)
+        q = self.world.arm_positions()
+        err = np.abs(q - q_des)
+        self.max_tracking_error = max(self.max_tracking_error, float(err.max()))
+        names = self.world.robot.arm_joints
+        if err.max() > self.tracking_tolerance:
+            j = int(err.argmax())
+            self._fail(f"tracking error {err[j]:.3f} rad at {names[j]} at t={t:.2f} s "
+                       f"(tolerance {self.tracking_tolerance} rad)")
+            return
+        for c in self.world.robot_contacts():
+            if c.link not in self._touch and c.normal_force > self.contact_force:
+                self._fail(f"unexpected contact of {c.link} with {c.other} at t={t:.2f} s "
+                           f"({c.normal_force:.1f} N)")
+                return
+        duration = self._traj.duration
+        if t >= duration:
+            if err.max() <= self.settle_tolerance and np.abs(self.world.arm_velocities()).max() < 0.05:
+                self._status, self._reason = ExecStatus.SUCCEEDED, ""
+                self._traj = None
+            elif t > duration + self.settle_timeout:
+                j = int(err.argmax())
+                self._fail(f"did not settle within {self.settle_timeout} s of the end: {err[j]:.3f} rad at {names[j]}")
+
+    def _fail(self, reason: str) -> None:
+        self._status, self._reason = ExecStatus.FAILED, reason
+        self._hold = self.world.arm_positions()
+        self._traj = None
+        log.info("arm: %s", reason)
+
+
+class SimHandController:
+    """The parallel gripper: open (PRE_GRASP, RELEASE) or close with an effort limit (GRASP).
+
+    Non-blocking. ``RUNNING`` while the fingers move; ``SUCCEEDED`` when they reached the target,
+    or, when closing, stopped against something; ``FAILED`` when opening stalls or a command does
+    not finish within its time.
+
+    Args:
+        world: The physics world.
+        stall_time: Time (s) of no finger motion that ends a command.
+    """
+
+    def __init__(self, world: SimWorld, stall_time: float = 0.1) -> None:
+        self.world = world
+        self.g = world.robot.gripper
+        self.stall_time = stall_time
+        self._posture: HandPosture | None = None
+        self._status = ExecStatus.IDLE
+        self._reason = ""
+        self._target = self.g.open_position
+        self._force = OPEN_EFFORT
+        self._elapsed = 0.0
+        self._still = 0.0
+        self._timeout = 1.0
+        world.add_listener(self)
+
+    def set_posture(self, posture: HandPosture, max_effort: float | None = None) -> None:
+        """Start moving to ``posture``; GRASP closes with at most ``max_effort`` (N, default the gripper's)."""
+        if not isinstance(posture, HandPosture):
+            raise ServiceError(f"unknown hand posture {posture!r}; valid: {', '.join(p.name for p in HandPosture)}")
+        if max_effort is not None and not max_effort > 0:
+            raise ServiceError(f"max_effort must be positive, got {max_effort}")
+        self._posture = posture
+        if posture is HandPosture.GRASP:
+            self._target = self.g.closed_position
+            self._force = float(max_effort if max_effort is not None else self.g.max_effort)
+        else:
+            self._target = self.g.open_position
+            self._force = float(max_effort if max_effort is not None else OPEN_EFFORT)
+        travel = abs(self.g.open_position - self.g.closed_position)
+        self._timeout = travel / max(self.g.velocity, 1e-6) + 1.0
+        self._elapsed = 0.0
+        self._still = 0.0
+        self._status, self._reason = ExecStatus.RUNNING, ""
+
+    def status(self) -> tuple[ExecStatus, str]:
+        """(status, reason)."""
+        return self._status, self._reason
+
+    def finger_positions(self) -> tuple[float, ...]:
+        """Finger joint positions (m) in ``hand_joints`` order."""
+        return tuple(float(v) for v in self.world.finger_positions())
+
+    def is_occupied(self) -> bool:
+        """After a GRASP: whether the fingers stopped apart by more than ``occupied_threshold``."""
+        if self._posture is not HandPosture.GRASP:
+            return False
+        opening = float(np.sum(self.world.finger_positions()))
+        return opening > self.g.occupied_threshold
+
+    def before_step(self) -> None:
+        self.world.set_finger_targets(self._target, self._force, self.g.velocity)
+
+    def after_step(self) -> None:
+        if self._status is not ExecStatus.RUNNING:
+            return
+        dt = self.world.robot.control_period
+        self._elapsed += dt
+        pos = self.world.finger_positions()
+        vel = self.world.finger_velocities()
+        if np.all(np.abs(pos - self._target) < 1e-3):
+            self._status = ExecStatus.SUCCEEDED
+            return
+        self._still = self._still + dt if np.all(np.abs(vel) < 2e-3) and self._elapsed > 0.05 else 0.0
+        if self._still >= self.stall_time:
+            if self._posture is HandPosture.GRASP:
+                self._status = ExecStatus.SUCCEEDED  # closed on something; is_occupied() tells
+            else:
+                self._status, self._reason = ExecStatus.FAILED, f"fingers blocked at {pos.round(4).tolist()} m"
+            return
+        if self._elapsed > self._timeout:
+            self._status, self._reason = ExecStatus.FAILED, (
+                f"fingers did not reach {self._target} m within {self._timeout:.1f} s (at {pos.round(4).tolist()})")
+
+
+class SimClock:
+    """The simulated world clock: :meth:`step` advances one control period and drives every controller."""
+
+    def __init__(self, world: SimWorld) -> None:
+        self.world = world
+
+    @property
+    def time(self) -> float:
+        """Simulated time (s) since the world was built."""
+        return self.world.time
+
+    def step(self) -> None:
+        """Advance one control period (``robot.control_period``)."""
+        self.world.step()
