@@ -1,0 +1,44 @@
+"""Helpers shared by sub-commands: building an executive from command-line arguments."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from bt_manip.errors import BtManipError
+from bt_manip.executive import Executive
+from bt_manip.language import load_tree
+from bt_manip.yamlio import load_yaml
+
+
+def make_executive(tree_path: str, scene: str | None = None, goal: str | None = None, seed: int = 0,
+                   log_path: str | None = None, *, keep_log: bool = False) -> Executive:
+    """The executive for ``bt-manip step`` / ``run``: the tree validated first, then built.
+
+    Args:
+        tree_path: The tree file.
+        scene: A scene file for the simulated world (not supported here yet).
+        goal: A YAML file whose mapping is the tree's ``goal`` input (converted by its declared type).
+        seed: Seed of the world's random generator (used with scenes).
+        log_path: Where to write the tick log.
+        keep_log: Keep log records in memory (for the stepping session's ``log`` command).
+
+    Raises:
+        TreeError: the tree is invalid (every problem, located).
+        BtManipError: a scene was asked for, or the goal file is bad.
+    """
+    del seed  # used once scenes are supported
+    spec = load_tree(tree_path)
+    if scene is not None:
+        raise BtManipError(f"scene support: this build cannot open scene '{scene}' yet; run trees of generic "
+                           f"nodes without --scene")
+    inputs: dict[str, Any] = {}
+    if goal is not None:
+        if "goal" not in spec.inputs:
+            raise BtManipError(f"{tree_path}: tree '{spec.name}' has no 'goal' input, so --goal cannot be used")
+        inputs["goal"] = load_yaml(goal).data
+    return Executive(spec, services=None, inputs=inputs, log_path=log_path, keep_log=keep_log)
+
+
+def register(sub: Any) -> None:
+    """Not a sub-command: :mod:`bt_manip.cli` calls ``register`` on every module here, so this
+    helper module defines one that adds nothing."""

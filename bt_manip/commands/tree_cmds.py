@@ -1,0 +1,261 @@
+"""Tree sub-commands: ``validate``, ``nodes``, ``show``, ``step`` and ``replay``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import IO, Any
+
+from bt_manip.errors import BtManipError
+from bt_manip.executive import Executive, ExecutiveError, replay, summarise
+from bt_manip.language import build, default_registry, load_tree, validate_files
+from bt_manip.language.render import render
+
+FORMATS = ("unicode", "ascii", "dot", "png", "svg")
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the tree sub-commands."""
+    p = sub.add_parser("validate", help="check tree files; exit 0 when all are valid, 2 otherwise")
+    p.add_argument("files", nargs="+", metavar="FILE")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("nodes", help="print every node type with its ports")
+    p.add_argument("--json", action="store_true", help="machine-readable manifest")
+    p.set_defaults(func=cmd_nodes)
+
+    p = sub.add_parser("show", help="render a tree without running it")
+    p.add_argument("tree", metavar="TREE")
+    p.add_argument("--format", choices=FORMATS, default="unicode")
+    p.add_argument("--out", metavar="FILE", help="write to FILE (required for png/svg)")
+    p.set_defaults(func=cmd_show)
+
+    p = sub.add_parser("step", help="tick a tree interactively (commands from standard input; 'help' lists them)")
+    p.add_argument("tree", metavar="TREE")
+    p.add_argument("--scene", metavar="S", help="scene file of the simulated world")
+    p.add_argument("--goal", metavar="G", help="goal file (the tree's 'goal' input)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--log", metavar="FILE", help="also write the tick log to FILE")
+    p.add_argument("--ascii", action="store_true", help="ascii tree display")
+    p.set_defaults(func=cmd_step)
+
+    p = sub.add_parser("replay", help="print a tick log's tree at tick N (default: every tick in turn)")
+    p.add_argument("log", metavar="LOG")
+    p.add_argument("--tick", type=int, metavar="N")
+    p.add_argument("--ascii", action="store_true", help="ascii tree display")
+    p.set_defaults(func=cmd_replay)
+
+
+# --------------------------------------------------------------------------- validate, nodes, show
+def cmd_validate(args: argparse.Namespace) -> int:
+    results = validate_files(args.files)
+    bad = 0
+    for file, problems in results.items():
+        if problems:
+            bad += 1
+            for p in problems:
+                print(p, file=sys.stderr)
+        else:
+            print(f"{file}: ok")
+    if bad:
+        print(f"{bad} of {len(results)} file(s) invalid", file=sys.stderr)
+    return 2 if bad else 0
+
+
+def _default_text(port: dict[str, Any]) -> str:
+    if port["direction"] == "output":
+        return "out"
+    if port["required"]:
+        return "in, required"
+    return f"in, default {json.dumps(port.get('default'), default=str)}"
+
+
+def cmd_nodes(args: argparse.Namespace) -> int:
+    reg = default_registry()
+    if args.json:
+        print(json.dumps(reg.manifest(), indent=2, default=str))
+    else:
+        for t in reg.manifest():
+            print(f"{t['type']} [{t['kind']}]: {t['description']}")
+            for p in t["ports"]:
+                choices = f" one of {', '.join(p['choices'])}" if p.get("choices") else ""
+                print(f"    {p['name']}: {p['type']} ({_default_text(p)}){choices} - {p['description']}")
+    for err in reg.load_errors:
+        print(f"warning: {err}", file=sys.stderr)
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    spec = load_tree(args.tree)
+    built = build(spec, None, strict_inputs=False)
+    fmt = args.format
+    if fmt in ("unicode", "ascii"):
+        text = render(built.nodes, None, fmt)
+    else:
+        import py_trees
+
+        graph = py_trees.display.dot_tree(built.root)
+        if fmt == "dot":
+            text = graph.to_string()
+        else:
+            if shutil.which("dot") is None:
+                raise BtManipError(f"--format {fmt} needs graphviz's 'dot' program, which is not installed: install "
+                                   f"graphviz (e.g. 'apt-get install graphviz' or 'brew install graphviz'), or use "
+                                   f"--format dot and render the file elsewhere")
+            out = args.out or f"{spec.name}.{fmt}"
+            (graph.write_png if fmt == "png" else graph.write_svg)(out)
+            print(f"wrote {out}")
+            return 0
+    if args.out:
+        Path(args.out).write_text(text + "\n", encoding="utf-8")
+        print(f"wrote {args.out}")
+    else:
+        print(text)
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    for block in replay(args.log, args.tick, "ascii" if args.ascii else "unicode"):
+        print(block)
+    return 0
+
+
+# --------------------------------------------------------------------------- step
+HELP = """commands:
+  tick [N]          tick once (or N times); Enter repeats the last command
+  continue          run until a breakpoint or the end of the tree (also: c)
+  break NODE [before|change]
+                    pause before NODE is ticked (default) or when its status changes
+  clear NODE        remove NODE's breakpoint
+  tree              print the tree with statuses and feedback
+  bb [KEY]          print the blackboard (or one key)
+  log               print this session's tick log records
+  help              this text
+  quit              leave (also: q, exit, end of input)"""
+
+
+class StepSession:
+    """The interactive stepping session of ``bt-manip step`` (reads commands from ``stdin``)."""
+
+    def __init__(self, executive: Executive, stdin: IO[str], stdout: IO[str], style: str = "unicode",
+                 max_continue: int = 100000) -> None:
+        self.ex = executive
+        self.stdin = stdin
+        self.out = stdout
+        self.style = style
+        self.max_continue = max_continue
+        self.last = "tick"
+
+    def say(self, text: str) -> None:
+        self.out.write(text + "\n")
+
+    def print_tree(self, marks: bool = True) -> None:
+        """The heading and the tree; ``marks`` flags breakpoints (``<B>`` before, ``<C>`` on change)."""
+        if self.ex.paused is not None:
+            self.say(f"tick {self.ex.tick_count} (in progress): {self.ex.paused.describe()}")
+        else:
+            self.say(self.ex.heading())
+        self.say(self.ex.render(self.style, marks=marks))
+
+    def after_tick(self) -> None:
+        self.print_tree(marks=False)  # as `bt-manip replay` prints it
+        if self.ex.finished:
+            self.say(f"tree finished: {self.ex.status.name} (tick again to restart it)")
+
+    def run(self) -> int:
+        tree = self.ex.spec
+        self.say(f"stepping tree '{tree.name}' ({len(self.ex.nodes)} nodes); 'help' lists the commands")
+        self.say(self.ex.render(self.style, statuses=False))
+        interactive = self.stdin.isatty()
+        while True:
+            if interactive:
+                self.out.write("bt> ")
+                self.out.flush()
+            line = self.stdin.readline()
+            if not line:
+                return 0
+            text = line.strip() or self.last
+            if not interactive:
+                self.say(f"> {text}")
+            if not self.command(text):
+                return 0
+
+    def command(self, text: str) -> bool:
+        """Run one command; False to end the session."""
+        words = text.split()
+        cmd, rest = words[0], words[1:]
+        try:
+            if cmd in ("quit", "q", "exit"):
+                return False
+            if cmd in ("tick", "t"):
+                n = int(rest[0]) if rest else 1
+                if n < 1:
+                    raise ValueError
+                for _ in range(n):
+                    self.ex.tick()
+                    self.after_tick()
+                    if self.ex.paused is not None:
+                        break
+                self.last = text
+            elif cmd in ("continue", "c"):
+                self.ex.continue_(self.max_continue)
+                self.after_tick()
+                self.last = text
+            elif cmd in ("break", "b"):
+                if not rest or len(rest) > 2:
+                    self.say("usage: break NODE [before|change]")
+                else:
+                    found = self.ex.add_breakpoint(rest[0], rest[1] if len(rest) > 1 else "before")
+                    for n in found:
+                        self.say(f"breakpoint ({self.ex.breakpoints[n.index]}) at '{n.path}' ({n.type})")
+            elif cmd == "clear":
+                if len(rest) != 1:
+                    self.say("usage: clear NODE")
+                else:
+                    removed = self.ex.remove_breakpoint(rest[0])
+                    self.say(f"cleared {len(removed)} breakpoint(s)" if removed else f"'{rest[0]}' had no breakpoint")
+            elif cmd == "tree":
+                self.print_tree()
+            elif cmd == "bb":
+                self.blackboard(rest[0] if rest else None)
+            elif cmd == "log":
+                for rec in self.ex.records:
+                    self.say(json.dumps(rec, default=str))
+            elif cmd in ("help", "h", "?"):
+                self.say(HELP)
+            else:
+                self.say(f"unknown command '{cmd}'; 'help' lists the commands")
+        except ValueError:
+            self.say(f"bad count in '{text}': expected a positive integer")
+        except ExecutiveError as exc:
+            self.say(str(exc))
+        return True
+
+    def blackboard(self, key: str | None) -> None:
+        bb = self.ex.blackboard
+        if key is not None:
+            if key in bb:
+                self.say(f"{key} = {summarise(bb[key], 400)}")
+            else:
+                from bt_manip.errors import suggest
+
+                self.say(f"'{key}' is not set{suggest(key, bb.keys())}")
+            return
+        if not bb.keys():
+            self.say("(blackboard is empty)")
+        for k, v in bb.items():
+            self.say(f"{k} = {summarise(v)}")
+
+
+def cmd_step(args: argparse.Namespace) -> int:
+    from bt_manip.commands._common import make_executive
+
+    ex = make_executive(args.tree, scene=args.scene, goal=args.goal, seed=args.seed, log_path=args.log,
+                        keep_log=True)
+    try:
+        return StepSession(ex, sys.stdin, sys.stdout, "ascii" if args.ascii else "unicode").run()
+    finally:
+        ex.close()

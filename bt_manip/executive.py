@@ -1,0 +1,375 @@
+"""The executive: owns a built tree, its services and the world clock; ticks, runs, pauses at
+breakpoints and writes a replayable tick log.
+
+Each :meth:`Executive.tick` ticks the tree once, then advances the world by one control period
+(``services.clock.step()``; nothing when there are no services). Breakpoints by node name pause
+*before* the node is ticked or *when its status changes*, in the middle of a tick; the next
+:meth:`~Executive.tick` or :meth:`~Executive.continue_` resumes it.
+
+Tick log (JSON Lines): a ``header`` record (tree name, file, the node table, the initial blackboard)
+then one ``tick`` record per completed tick: ``tick``, ``time`` (world time when the tick started,
+seconds, or null), ``status`` (the root's), ``changes`` (each node whose status or feedback changed:
+``id``, ``name``, ``type``, ``status``, ``feedback``) and ``writes`` (each blackboard write: ``key``,
+``value`` summarised).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import logging
+import os
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any
+
+import py_trees
+from py_trees.common import Status
+
+from bt_manip.errors import BtManipError
+from bt_manip.language import BuiltTree, NodeInfo, TreeSpec, build, load_tree
+from bt_manip.language.node import Blackboard
+from bt_manip.language.registry import Registry
+from bt_manip.language.render import render, tick_heading
+
+if TYPE_CHECKING:
+    from bt_manip.services.base import Services
+
+log = logging.getLogger(__name__)
+
+WHEN = ("before", "change")
+DONE = (Status.SUCCESS, Status.FAILURE)
+
+
+class ExecutiveError(BtManipError):
+    """Misuse of the executive (unknown node for a breakpoint, unreadable log, ...)."""
+
+
+@dataclass(frozen=True)
+class Pause:
+    """Where a tick stopped at a breakpoint.
+
+    Attributes:
+        node: The node.
+        when: ``before`` (about to be ticked) or ``change`` (its status just changed).
+        old: Status before (``change`` only).
+        new: Status after (``change`` only).
+    """
+
+    node: NodeInfo
+    when: str
+    old: Status | None = None
+    new: Status | None = None
+
+    def describe(self) -> str:
+        """One line for the user."""
+        if self.when == "before":
+            return f"paused before '{self.node.path}' ({self.node.type})"
+        assert self.old is not None and self.new is not None
+        return f"paused: '{self.node.path}' ({self.node.type}) changed {self.old.name} -> {self.new.name}"
+
+
+def summarise(value: Any, limit: int = 120) -> Any:
+    """A JSON-friendly short form of a blackboard value for the log."""
+    if value is None or isinstance(value, (bool, int, float)):
+        return value
+    if isinstance(value, str):
+        return value if len(value) <= limit else value[: limit - 3] + "..."
+    if isinstance(value, enum.Enum):
+        return value.name
+    if isinstance(value, (list, tuple)):
+        kinds = sorted({type(v).__name__ for v in value})
+        if len(value) <= 5 and all(v is None or isinstance(v, (bool, int, float, str)) for v in value):
+            text = json.dumps(list(value))
+            if len(text) <= limit:
+                return list(value)
+        return f"{type(value).__name__} of {len(value)} {'/'.join(kinds)}" if value else f"empty {type(value).__name__}"
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        text = repr(value)
+    elif hasattr(value, "shape") and hasattr(value, "dtype"):
+        text = f"array{tuple(value.shape)} {value.dtype}"
+    else:
+        text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class Executive:
+    """Runs one tree: tick by tick, to completion, or to a breakpoint.
+
+    Args:
+        spec_or_path: A validated :class:`TreeSpec`, or a tree file (validated first; an invalid
+            tree raises :class:`~bt_manip.errors.TreeError`).
+        services: The services bundle for the nodes (None for trees of generic nodes).
+        inputs: Values of the tree's inputs.
+        log_path: Where to write the tick log (JSON Lines); None for no file.
+        keep_log: Keep the log records in :attr:`records` as well (the stepping session does).
+        registry: Node types for loading a path (default registry otherwise).
+    """
+
+    def __init__(self, spec_or_path: TreeSpec | str | os.PathLike[str], services: Services | None = None,
+                 inputs: Mapping[str, Any] | None = None, log_path: str | os.PathLike[str] | None = None, *,
+                 keep_log: bool = False, registry: Registry | None = None) -> None:
+        spec = spec_or_path if isinstance(spec_or_path, TreeSpec) else load_tree(spec_or_path, registry)
+        self.spec = spec
+        self.services = services
+        self.tree: BuiltTree = build(spec, services, inputs)
+        self.root: py_trees.behaviour.Behaviour = self.tree.root
+        self.nodes: list[NodeInfo] = self.tree.nodes
+        self.tick_count = 0
+        self.paused: Pause | None = None
+        self.breakpoints: dict[int, str] = {}
+        self.records: list[dict[str, Any]] = []
+        self._keep = keep_log
+        self._gen: Iterator[Any] | None = None
+        self._tick_time: float | None = None
+        self._file: IO[str] | None = None
+        self._logging = bool(log_path) or keep_log
+        self.log_path = Path(log_path) if log_path else None
+        self._last: list[tuple[Status, str]] = [(n.behaviour.status, n.behaviour.feedback_message) for n in self.nodes]
+        self.tree.blackboard.record = self._logging
+        if self.log_path is not None:
+            self.log_path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = self.log_path.open("w", encoding="utf-8")
+        if self._logging:
+            self._emit({"type": "header", "tree": spec.name, "file": spec.file,
+                        "nodes": [n.to_dict() for n in self.nodes],
+                        "blackboard": {k: summarise(v) for k, v in self.tree.blackboard.items()}})
+            self.tree.blackboard.writes.clear()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def status(self) -> Status:
+        """The root's status (INVALID before the first tick)."""
+        return self.root.status
+
+    @property
+    def blackboard(self) -> Blackboard:
+        """The tree's blackboard."""
+        return self.tree.blackboard
+
+    def get(self, key: str, default: Any = None) -> Any:
+        """The value of blackboard ``key`` (``default`` when unset)."""
+        return self.tree.blackboard.get(key, default)
+
+    @property
+    def time(self) -> float | None:
+        """World time (seconds), or None without services."""
+        return float(self.services.clock.time) if self.services is not None else None
+
+    @property
+    def finished(self) -> bool:
+        """Whether the root has ended (SUCCESS or FAILURE) and no tick is in progress."""
+        return self._gen is None and self.root.status in DONE
+
+    # ------------------------------------------------------------------ ticking
+    def tick(self) -> Status:
+        """Tick once (or finish the tick a breakpoint paused). Returns the root's status; check
+        :attr:`paused` to know whether the tick stopped at a breakpoint."""
+        if self._gen is None:
+            self.tick_count += 1
+            self._tick_time = self.time
+            self._gen = self.root.tick()
+        self.paused = None
+        for item in self._gen:
+            if item.__class__ is Pause:
+                self.paused = item
+                return self.root.status
+        self._gen = None
+        if self._logging:
+            self._record()
+        if self.services is not None:
+            self.services.clock.step()
+        return self.root.status
+
+    def run(self, max_ticks: int | None = None) -> Status:
+        """Tick until the root ends, a breakpoint pauses, or ``max_ticks`` ticks; the root's status."""
+        n = 0
+        while True:
+            status = self.tick()
+            n += 1
+            if self.paused is not None or (self._gen is None and status in DONE):
+                return status
+            if max_ticks is not None and n >= max_ticks:
+                return status
+
+    def continue_(self, max_ticks: int | None = None) -> Status:
+        """Resume after a breakpoint and run on until the next one or the end (see :meth:`run`)."""
+        return self.run(max_ticks)
+
+    # ------------------------------------------------------------------ breakpoints
+    def find(self, name: str) -> list[NodeInfo]:
+        """Nodes named ``name`` (or whose path is ``name``)."""
+        return self.tree.find(name)
+
+    def add_breakpoint(self, name: str, when: str = "before") -> list[NodeInfo]:
+        """Pause before every node named ``name`` is ticked (``when="before"``) or when its status
+        changes (``"change"``). Returns the nodes.
+
+        Raises:
+            ExecutiveError: no node of that name (with a suggestion), or a bad ``when``.
+        """
+        if when not in WHEN:
+            raise ExecutiveError(f"breakpoint mode must be one of {', '.join(WHEN)}, got '{when}'")
+        found = self.find(name)
+        if not found:
+            raise ExecutiveError(f"no node named '{name}'{self.tree.suggest(name)}")
+        for info in found:
+            self.breakpoints[info.index] = when
+            self._wrap(info, when)
+        return found
+
+    def remove_breakpoint(self, name: str) -> list[NodeInfo]:
+        """Remove the breakpoints of the nodes named ``name``; returns those that had one.
+
+        Raises:
+            ExecutiveError: no node of that name.
+        """
+        found = self.find(name)
+        if not found:
+            raise ExecutiveError(f"no node named '{name}'{self.tree.suggest(name)}")
+        out = []
+        for info in found:
+            if self.breakpoints.pop(info.index, None) is not None:
+                info.behaviour.__dict__.pop("tick", None)
+                out.append(info)
+        return out
+
+    def _wrap(self, info: NodeInfo, when: str) -> None:
+        b = info.behaviour
+        b.__dict__.pop("tick", None)
+        original: Callable[[], Iterator[Any]] = b.tick
+
+        def tick() -> Iterator[Any]:
+            if when == "before":
+                yield Pause(info, "before")
+                yield from original()
+                return
+            old = b.status
+            yield from original()
+            if b.status != old:
+                yield Pause(info, "change", old, b.status)
+
+        b.tick = tick  # type: ignore[method-assign]
+
+    # ------------------------------------------------------------------ log and display
+    def states(self) -> list[tuple[str, str]]:
+        """``(status name, feedback)`` of every node, depth first."""
+        return [(n.behaviour.status.name, n.behaviour.feedback_message) for n in self.nodes]
+
+    def render(self, style: str = "unicode", *, statuses: bool = True, marks: bool = False) -> str:
+        """The tree with each node's status and feedback (the format :func:`replay` prints); ``marks``
+        flags nodes with a breakpoint (``<B>`` before, ``<C>`` on change)."""
+        flags = [("B" if self.breakpoints[n.index] == "before" else "C") if n.index in self.breakpoints else ""
+                 for n in self.nodes] if marks and self.breakpoints else None
+        return render(self.nodes, self.states() if statuses else None, style, flags)
+
+    def heading(self) -> str:
+        """``tick N (t=...): STATUS`` for the last completed tick."""
+        return tick_heading(self.tick_count, self._tick_time, self.root.status.name)
+
+    def _record(self) -> None:
+        changes = []
+        for n in self.nodes:
+            b = n.behaviour
+            state = (b.status, b.feedback_message)
+            if state != self._last[n.index]:
+                self._last[n.index] = state
+                changes.append({"id": n.index, "name": n.name, "type": n.type, "status": b.status.name,
+                                "feedback": b.feedback_message})
+        bb = self.tree.blackboard
+        writes = [{"key": k, "value": summarise(v)} for k, v in bb.writes]
+        bb.writes.clear()
+        self._emit({"type": "tick", "tick": self.tick_count, "time": self._tick_time,
+                    "status": self.root.status.name, "changes": changes, "writes": writes})
+
+    def _emit(self, record: dict[str, Any]) -> None:
+        if self._keep:
+            self.records.append(record)
+        if self._file is not None:
+            self._file.write(json.dumps(record, default=str) + "\n")
+            self._file.flush()
+
+    def close(self) -> None:
+        """Close the log file."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def __enter__(self) -> Executive:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------- replay
+@dataclass
+class TickLog:
+    """A tick log read back: the header and the tick records."""
+
+    header: dict[str, Any]
+    ticks: list[dict[str, Any]]
+
+    @property
+    def nodes(self) -> list[dict[str, Any]]:
+        return list(self.header["nodes"])
+
+    def states(self) -> Iterator[tuple[dict[str, Any], list[tuple[str, str]]]]:
+        """Each tick record with every node's ``(status, feedback)`` after it."""
+        state = [("INVALID", "") for _ in self.header["nodes"]]
+        for rec in self.ticks:
+            for ch in rec["changes"]:
+                state[ch["id"]] = (ch["status"], ch["feedback"])
+            yield rec, list(state)
+
+    def render_tick(self, record: dict[str, Any], states: list[tuple[str, str]], style: str = "unicode") -> str:
+        """The heading and the tree, as the live session printed them."""
+        return tick_heading(record["tick"], record["time"], record["status"]) + "\n" + render(
+            self.header["nodes"], states, style)
+
+
+def read_log(path: str | os.PathLike[str]) -> TickLog:
+    """Read a tick log.
+
+    Raises:
+        ExecutiveError: the file is missing or not a tick log.
+    """
+    try:
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+    except OSError as exc:
+        raise ExecutiveError(f"{path}: cannot read tick log: {exc}") from None
+    header: dict[str, Any] | None = None
+    ticks = []
+    for i, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise ExecutiveError(f"{path}:{i}: not a JSON line: {exc.msg}") from None
+        if rec.get("type") == "header":
+            header = rec
+        elif rec.get("type") == "tick":
+            ticks.append(rec)
+    if header is None:
+        raise ExecutiveError(f"{path}: not a tick log (no header record)")
+    return TickLog(header, ticks)
+
+
+def replay(path: str | os.PathLike[str], tick: int | None = None, style: str = "unicode") -> list[str]:
+    """The rendered tree at tick ``tick`` (one block), or at each tick in turn (default).
+
+    Raises:
+        ExecutiveError: unreadable log, or no such tick (the message gives the range).
+    """
+    tl = read_log(path)
+    blocks = []
+    for rec, states in tl.states():
+        if tick is None or rec["tick"] == tick:
+            blocks.append(tl.render_tick(rec, states, style))
+    if tick is not None and not blocks:
+        n = len(tl.ticks)
+        raise ExecutiveError(f"{path}: no tick {tick}; the log has ticks 1..{n}" if n else f"{path}: the log has no ticks")
+    return blocks

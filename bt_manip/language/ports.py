@@ -1,0 +1,259 @@
+"""Typed ports of node types and the converters of their type names.
+
+A port type is a *name*: ``int``, ``float``, ``bool``, ``str``, ``list``, ``dict``, ``any``,
+``pose`` (a :class:`~bt_manip.geometry.Pose` from ``{position: [x, y, z], orientation: [x, y, z, w]}``),
+``status`` (a py_trees status name), every message class of :mod:`bt_manip.msgs` by class name
+(``PickupGoal``, ``Grasp``, ...; literals are converted with ``Cls.from_dict``) and its result-code
+enums, and ``list[T]`` for a list whose elements are converted as ``T``. More types are added with
+:func:`register_port_type`.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import py_trees
+
+from bt_manip import msgs
+from bt_manip.errors import BtManipError, choices_text, suggest
+from bt_manip.geometry import Pose
+
+Converter = Callable[[Any], Any]
+"""``converter(value) -> converted value``; raises ``ValueError``/``TypeError``/``MessageError`` with a
+message saying what was expected."""
+
+RESERVED_PORT_NAMES = frozenset({"name", "child", "children"})
+
+
+class PortError(BtManipError):
+    """A node read or wrote a port it does not have, or a required value is missing at run time."""
+
+
+class _Missing:
+    def __repr__(self) -> str:
+        return "<missing>"
+
+
+MISSING: Any = _Missing()
+
+
+@dataclass(frozen=True)
+class Port:
+    """One typed port of a node type.
+
+    Attributes:
+        name: The key used in tree files and in ``read``/``write``.
+        direction: ``"input"`` or ``"output"``.
+        type: A port type name (see the module docstring).
+        required: Inputs only: the tree must give a value (literal or blackboard reference).
+        default: Inputs only: the value when the port is not given or its blackboard key is unset.
+        description: One line for the manifest.
+        choices: For string ports: the allowed values.
+        literal_only: The value is needed when the tree is built (e.g. a composite's policy), so a
+            blackboard reference is not allowed.
+    """
+
+    name: str
+    direction: str
+    type: str = "any"
+    required: bool = False
+    default: Any = None
+    description: str = ""
+    choices: tuple[str, ...] | None = None
+    literal_only: bool = False
+
+    @classmethod
+    def input(cls, name: str, type: str = "any", *, required: bool = False, default: Any = None,  # noqa: A002
+              description: str = "", choices: Sequence[str] | None = None, literal_only: bool = False) -> Port:
+        """An input port (read by the node)."""
+        return cls(name, "input", type, required, default, description,
+                   tuple(choices) if choices is not None else None, literal_only)
+
+    @classmethod
+    def output(cls, name: str, type: str = "any", *, description: str = "") -> Port:  # noqa: A002
+        """An output port (written by the node, always bound to a blackboard reference)."""
+        return cls(name, "output", type, False, None, description)
+
+    @property
+    def is_input(self) -> bool:
+        return self.direction == "input"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The port for the manifest (plain data)."""
+        out: dict[str, Any] = {"name": self.name, "direction": self.direction, "type": self.type}
+        if self.is_input:
+            out["required"] = self.required
+            if not self.required:
+                out["default"] = msgs.to_dict(self.default)
+        if self.choices is not None:
+            out["choices"] = list(self.choices)
+        if self.literal_only:
+            out["literal_only"] = True
+        out["description"] = self.description
+        return out
+
+
+# --------------------------------------------------------------------------- converters
+def _int(v: Any) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ValueError(f"expected an integer, got {_what(v)}")
+    return v
+
+
+def _float(v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValueError(f"expected a number, got {_what(v)}")
+    return float(v)
+
+
+def _bool(v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise ValueError(f"expected true or false, got {_what(v)}")
+    return v
+
+
+def _str(v: Any) -> str:
+    if not isinstance(v, str):
+        raise ValueError(f"expected a string, got {_what(v)}")
+    return v
+
+
+def _list(v: Any) -> list[Any]:
+    if not isinstance(v, (list, tuple)):
+        raise ValueError(f"expected a list, got {_what(v)}")
+    return list(v)
+
+
+def _dict(v: Any) -> dict[Any, Any]:
+    if not isinstance(v, dict):
+        raise ValueError(f"expected a mapping, got {_what(v)}")
+    return dict(v)
+
+
+def _pose(v: Any) -> Pose:
+    if isinstance(v, Pose):
+        return v
+    return msgs.from_dict(Pose, v, "pose")
+
+
+def _status(v: Any) -> py_trees.common.Status:
+    if isinstance(v, py_trees.common.Status):
+        return v
+    names = [s.name for s in py_trees.common.Status if s is not py_trees.common.Status.INVALID]
+    if isinstance(v, str) and v.upper() in names:
+        return py_trees.common.Status[v.upper()]
+    raise ValueError(f"expected a status ({', '.join(names)}), got {_what(v)}")
+
+
+def _message(cls: type) -> Converter:
+    def convert(v: Any) -> Any:
+        if isinstance(v, cls):
+            return v
+        return msgs.from_dict(cls, v, cls.__name__)
+    return convert
+
+
+def _enum(cls: type[enum.Enum]) -> Converter:
+    def convert(v: Any) -> Any:
+        if isinstance(v, cls):
+            return v
+        if isinstance(v, str) and v in cls.__members__:
+            return cls[v]
+        raise ValueError(f"expected a {cls.__name__} code ({', '.join(cls.__members__)}), got {_what(v)}")
+    return convert
+
+
+def _what(v: Any) -> str:
+    from bt_manip.yamlio import short, type_name
+
+    return f"{type_name(v)} {short(v)}" if isinstance(v, (str, int, float)) and not isinstance(v, bool) else type_name(v)
+
+
+_TYPES: dict[str, Converter] = {
+    "any": lambda v: v,
+    "int": _int,
+    "float": _float,
+    "bool": _bool,
+    "str": _str,
+    "list": _list,
+    "dict": _dict,
+    "pose": _pose,
+    "status": _status,
+}
+for _cls in msgs.MESSAGES:
+    _TYPES[_cls.__name__] = _message(_cls)
+for _enum_cls in (msgs.ManipulationResult, msgs.GraspResultCode, msgs.PlaceLocationResultCode):
+    _TYPES[_enum_cls.__name__] = _enum(_enum_cls)
+
+
+def register_port_type(name: str, converter: Converter) -> None:
+    """Add a port type name; ``converter(value)`` converts a literal or raises ``ValueError``.
+
+    Raises:
+        BtManipError: the name is already a port type.
+    """
+    if name in _TYPES or name.startswith("list["):
+        raise BtManipError(f"port type '{name}' is already registered")
+    _TYPES[name] = converter
+
+
+def port_type_names() -> list[str]:
+    """Every registered port type name (``list[T]`` is accepted for each of them as well)."""
+    return sorted(_TYPES)
+
+
+def is_port_type(name: str) -> bool:
+    """Whether ``name`` is a known port type (including ``list[T]``)."""
+    if name.startswith("list[") and name.endswith("]"):
+        return is_port_type(name[5:-1])
+    return name in _TYPES
+
+
+def unknown_type_message(name: str) -> str:
+    """The message for an unknown port type name, with a suggestion."""
+    return f"unknown type '{name}'{suggest(name, _TYPES)}; valid types: {choices_text(_TYPES)} or list[T]"
+
+
+def convert(type_name: str, value: Any, choices: Sequence[str] | None = None) -> Any:
+    """Convert a literal ``value`` to port type ``type_name``.
+
+    Raises:
+        ValueError: the value does not fit, with a message saying what was expected.
+    """
+    if type_name.startswith("list[") and type_name.endswith("]"):
+        inner = type_name[5:-1]
+        items = _list(value)
+        out = []
+        for i, item in enumerate(items):
+            try:
+                out.append(convert(inner, item))
+            except ValueError as exc:
+                raise ValueError(f"element [{i}]: {exc}") from None
+        return out
+    try:
+        conv = _TYPES[type_name]
+    except KeyError:
+        raise ValueError(unknown_type_message(type_name)) from None
+    try:
+        result = conv(value)
+    except msgs.MessageError as exc:
+        raise ValueError(str(exc)) from None
+    except TypeError as exc:
+        raise ValueError(str(exc)) from None
+    if choices is not None and result not in choices:
+        raise ValueError(f"unknown value {result!r}{suggest(str(result), choices)}; valid: {choices_text(choices)}")
+    return result
+
+
+@dataclass
+class PortInfo:
+    """Ports of a node type by name (built once per type)."""
+
+    ports: tuple[Port, ...]
+    by_name: dict[str, Port] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.by_name = {p.name: p for p in self.ports}
