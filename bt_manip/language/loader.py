@@ -293,12 +293,12 @@ class _Loader:
         if not isinstance(tname, str):
             self.err(doc, ypath, tpath, f"a node type is a name, got {short(tname)}")
             return None
-        line, col = doc.mark(ypath)
+        line, col = doc.mark(apath)
         if tname == SUBTREE_CALL:
             return self._call(args, ypath, apath, tpath, scope, line, col)
         nt = self.registry.get(tname)
         if nt is None:
-            self.err(doc, ypath, tpath, f"unknown node type '{tname}'"
+            self.err(doc, apath, tpath, f"unknown node type '{tname}'"
                                         f"{suggest(tname, self.registry.names() + [SUBTREE_CALL])}")
             if isinstance(args, Mapping):  # keep checking the children for more problems
                 kids = args.get("children")
@@ -340,7 +340,7 @@ class _Loader:
                 if pv is not None:
                     ports[p.name] = pv
             elif p.required:
-                self.err(doc, ypath, tpath, f"missing required port '{p.name}' ({p.type}) of {tname}")
+                self.err(doc, apath, tpath, f"missing required port '{p.name}' ({p.type}) of {tname}")
         children: list[NodeSpec] = []
         kids_ok = True
         if nt.kind == "composite":
@@ -350,7 +350,7 @@ class _Loader:
                                                                     f"(a list of nodes), not 'child'")
                 kids_ok = False
             elif kids is None:
-                self.err(doc, ypath, tpath, f"{tname} is a composite and needs 'children': a list of nodes")
+                self.err(doc, apath, tpath, f"{tname} is a composite and needs 'children': a list of nodes")
                 kids_ok = False
             elif not isinstance(kids, list):
                 self.err(doc, apath + ("children",), f"{tpath}.children",
@@ -373,7 +373,7 @@ class _Loader:
                 else:
                     items.append((kids, apath + ("children",), f"{tpath}.children"))
             if len(items) != 1:
-                self.err(doc, ypath, tpath, f"{tname} is a decorator and takes exactly one child ('child: ...'), "
+                self.err(doc, apath, tpath, f"{tname} is a decorator and takes exactly one child ('child: ...'), "
                                             f"got {len(items)}")
                 kids_ok = False
             for k, kp, kt in items:
@@ -384,7 +384,7 @@ class _Loader:
         if nt.check is not None and kids_ok:
             literal = {k: v.value for k, v in ports.items() if isinstance(v, Literal)}
             for msg in nt.check(literal, [c.name for c in children]):
-                self.err(doc, ypath, tpath, msg)
+                self.err(doc, apath, tpath, msg)
         return NodeSpec(tname, name, explicit, ports, children, doc.file, line, col, tpath)
 
     def _unique(self, seen: dict[str, int], name: str, ypath: PathT, tpath: str, scope: _Scope, template: str) -> None:
@@ -451,7 +451,7 @@ class _Loader:
                 self.err(doc, apath + ("name",), f"{tpath}.name",
                          f"a subtree call's name is an identifier (it names a blackboard scope), got "
                          f"{short(args['name'])}")
-        self._unique(scope.instances, name, apath + ("name",) if explicit else ypath, tpath, scope,
+        self._unique(scope.instances, name, apath + ("name",) if explicit else apath, tpath, scope,
                      "two subtree calls named '{n}' (the other at line {l}) in one tree: give one a distinct 'name'")
         ports: dict[str, PortValue] = {}
         given = args.get("ports", {}) or {}
@@ -474,7 +474,7 @@ class _Loader:
                 ports[str(key)] = pv
         for decl in target.inputs.values():
             if decl.required and decl.name not in given:
-                self.err(doc, ypath, tpath, f"missing required port '{decl.name}' ({decl.type}) of subtree '{ref}'")
+                self.err(doc, apath, tpath, f"missing required port '{decl.name}' ({decl.type}) of subtree '{ref}'")
         problem = Problem(doc.file, line, col, tpath, "")
         self.calls.setdefault(scope.d.key, []).append((target.key, problem))
         return NodeSpec(SUBTREE_CALL, name, explicit, ports, [], doc.file, line, col, tpath, subtree=target.key)
