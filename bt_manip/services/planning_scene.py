@@ -69,6 +69,9 @@ log = logging.getLogger(__name__)
 BROAD_PHASE_MARGIN = 0.005
 #: Random configurations sampled to find the parent-grandparent pairs that always touch.
 ALWAYS_TOUCH_SAMPLES = 256
+#: Target slab length (m) when cutting a link's hull into boxes, and the most slabs per link.
+SLAB_LENGTH = 0.06
+MAX_SLABS = 4
 #: Configurations per vectorised chunk of a batched query (bounds the temporary arrays).
 CHUNK = 1024
 
@@ -134,11 +137,54 @@ class _Box:
     half: FloatArray  # (3,)
 
 
-def _box_of_geoms(geoms: list[tuple[FloatArray, FloatArray]]) -> _Box:
-    """One axis-aligned box (in the link frame) enclosing point sets given as (points, _)."""
-    pts = np.concatenate([g[0] for g in geoms])
-    c, h = _box_of_points(pts)
-    return _Box(c, np.eye(3), h)
+def _slab_boxes(points: FloatArray, slab: float = SLAB_LENGTH, max_slabs: int = MAX_SLABS) -> list[_Box]:
+    """Tight boxes (in the points' frame) covering the convex hull of ``points`` (V, 3).
+
+    The hull is cut into slabs across its longest extent; each slab's box is the exact bounding
+    box of hull-and-slab (the hull's vertices inside the slab plus the points where the hull's
+    edges cross the slab's planes). Their union contains the hull, and is much tighter than one
+    box for long links.
+    """
+    c, h = _box_of_points(points)
+    axis = int(np.argmax(h))
+    k = int(min(max_slabs, max(1, math.ceil(2 * h[axis] / slab))))
+    if k == 1:
+        return [_Box(c, np.eye(3), h)]
+    try:
+        from scipy.spatial import ConvexHull
+
+        hull = ConvexHull(points)
+    except Exception:  # degenerate (flat) geometry: one box
+        return [_Box(c, np.eye(3), h)]
+    verts = points[hull.vertices]
+    edges = set()
+    for tri in hull.simplices:
+        for i in range(3):
+            a, b = int(tri[i]), int(tri[(i + 1) % 3])
+            edges.add((min(a, b), max(a, b)))
+    ea = points[[e[0] for e in edges]]
+    eb = points[[e[1] for e in edges]]
+    lo = c[axis] - h[axis]
+    cuts = lo + 2 * h[axis] * np.arange(k + 1) / k
+    cross = []
+    for x in cuts[1:-1]:
+        da, db = ea[:, axis] - x, eb[:, axis] - x
+        m = (da * db) < 0
+        t = (da[m] / (da[m] - db[m]))[:, None]
+        pts = ea[m] + t * (eb[m] - ea[m])
+        pts[:, axis] = x
+        cross.append(pts)
+    boxes = []
+    for i in range(k):
+        a0, a1 = cuts[i], cuts[i + 1]
+        inside = verts[(verts[:, axis] >= a0) & (verts[:, axis] <= a1)]
+        sel = [inside] + [cross[j - 1] for j in (i, i + 1) if 1 <= j <= k - 1]
+        pts = np.concatenate(sel)
+        if len(pts) == 0:
+            continue
+        bc, bh = _box_of_points(pts)
+        boxes.append(_Box(bc, np.eye(3), bh))
+    return boxes
 
 
 # --------------------------------------------------------------------------- URDF kinematics
@@ -152,6 +198,7 @@ class _Link:
     axis: FloatArray  # (3,) in the joint frame
     joint: str
     box: _Box | None = None  # collision geometry bound in the link frame
+    boxes: list[_Box] = field(default_factory=list)  # tighter cover of the geometry (link frame)
 
 
 @dataclass
@@ -312,6 +359,7 @@ def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
             continue
         c, h = _box_of_points(pts)
         lk.box = _Box(c, np.eye(3), h)
+        lk.boxes = _slab_boxes(pts)
     if fallback:  # bound by pybullet's world AABB at the zero configuration, expressed in the link frame
         qz = np.zeros((1, len(movable)))
         base = _body_base_matrix(pb, cid, body, model)
@@ -323,6 +371,7 @@ def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
             local = (corners - pos[0, k]) @ rot[0, k]
             c, h = _box_of_points(local)
             lk.box = _Box(c, np.eye(3), h)
+            lk.boxes = [lk.box]
     return model
 
 
@@ -362,6 +411,10 @@ class _Pairs:
     calls: list[tuple[int, int, float, dict[str, int]]]
     names: list[tuple[str, str]]
     uses_attached: np.ndarray  # (P,) bool
+    box_a: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # box pairs: box indices
+    box_b: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    box_pair: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # -> pair index
+    box_grow: FloatArray = field(default_factory=lambda: np.zeros(0))  # padding + margin per box pair
 
 
 @dataclass
@@ -372,6 +425,12 @@ class _Frame:
     attached: list[str]
     static: list[str]
     cache: dict[CollisionContext, _Pairs] = field(default_factory=dict)
+    n_link_boxes: int = 0
+    box_owner: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # link position in the model
+    box_vol: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # moving volume of each box
+    box_rot: FloatArray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    box_cen: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    box_half: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 class PybulletPlanningScene:
@@ -818,6 +877,7 @@ class PybulletPlanningScene:
         if fr is None:
             keys = self._link_keys if kind == "arm" else self._hand_keys
             fr = _Frame(keys, list(self._attached), [n for n in self._objects if n not in self._attached])
+            self._box_layout(self._robot if kind == "arm" else self._hand, fr)
             self._frames[kind] = fr
         return fr
 
@@ -874,11 +934,28 @@ class PybulletPlanningScene:
                     (la.name, lb.name), False)
         pairs = _Pairs(np.array(a, dtype=int), np.array(b, dtype=int), np.array(thr, dtype=float), calls, names,
                        np.array(uses, dtype=bool))
+        # box pairs: every box of volume a against every box of volume b
+        nm = len(fr.box_vol)
+        boxes_of: dict[int, list[int]] = {}
+        for bi, v in enumerate(fr.box_vol):
+            boxes_of.setdefault(int(v), []).append(bi)
+        for j in range(len(fr.static)):
+            boxes_of[nl + na + j] = [nm + j]
+        bpa, bpb, bpp, bpg = [], [], [], []
+        for p, (va, vb, t) in enumerate(zip(a, b, thr, strict=True)):
+            for x in boxes_of.get(va, []):
+                for y in boxes_of.get(vb, []):
+                    bpa.append(x)
+                    bpb.append(y)
+                    bpp.append(p)
+                    bpg.append(t + BROAD_PHASE_MARGIN)
+        pairs.box_a, pairs.box_b = np.array(bpa, dtype=int), np.array(bpb, dtype=int)
+        pairs.box_pair, pairs.box_grow = np.array(bpp, dtype=int), np.array(bpg, dtype=float)
         fr.cache[ctx] = pairs
         return pairs
 
     def _static_boxes(self, fr: _Frame) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """World boxes (rot (S,3,3), centre (S,3), half (S,3)) of the static objects."""
+        """World boxes (rot (S,3,3), centre (S,3), half (S,3)) of the static objects (one each)."""
         c = self._static_cache
         if c is not None and c[0] == self._version:
             return c[1], c[2], c[3]
@@ -892,49 +969,73 @@ class PybulletPlanningScene:
         self._static_cache = (self._version, rot, cen, half)
         return rot, cen, half
 
+    def _box_layout(self, model: _BodyModel, fr: _Frame) -> None:
+        """Flatten the moving volumes' boxes: owner link position, local rot/centre/half."""
+        owner, rots, cens, halfs, vol = [], [], [], [], []
+        for i, k in enumerate(fr.link_keys):
+            for bx in model.links[k].boxes:
+                owner.append(k)
+                vol.append(i)
+                rots.append(bx.rot)
+                cens.append(bx.center)
+                halfs.append(bx.half)
+        fr.n_link_boxes = len(owner)
+        for i, name in enumerate(fr.attached):
+            bx = self._objects[name].box
+            vol.append(len(fr.link_keys) + i)
+            rots.append(bx.rot)
+            cens.append(bx.center)
+            halfs.append(bx.half)
+        fr.box_owner = np.array(owner, dtype=int)
+        fr.box_vol = np.array(vol, dtype=int)
+        fr.box_rot = np.array(rots).reshape(-1, 3, 3)
+        fr.box_cen = np.array(cens).reshape(-1, 3)
+        fr.box_half = np.array(halfs).reshape(-1, 3)
+
     def _moving_boxes(self, model: _BodyModel, fr: _Frame, rot: FloatArray, pos: FloatArray,
                       att_T: FloatArray | None) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """World boxes of the moving volumes (links, then attached objects) per configuration."""
+        """World boxes (N, B, ...) of the moving volumes' boxes (links, then attached objects)."""
         n = rot.shape[0]
-        keys = fr.link_keys
-        lr = rot[:, keys]  # (N, L, 3, 3)
-        lp = pos[:, keys]
-        brot = np.stack([model.links[k].box.rot for k in keys])  # type: ignore[union-attr]
-        bcen = np.stack([model.links[k].box.center for k in keys])  # type: ignore[union-attr]
-        bhalf = np.stack([model.links[k].box.half for k in keys])  # type: ignore[union-attr]
-        R = lr @ brot
-        C = lp + np.einsum("nlij,lj->nli", lr, bcen)
-        H = np.broadcast_to(bhalf, (n, len(keys), 3))
+        nb = fr.n_link_boxes
+        lr = rot[:, fr.box_owner]  # (N, B, 3, 3)
+        R = lr @ fr.box_rot[:nb]
+        C = pos[:, fr.box_owner] + (lr @ fr.box_cen[:nb, :, None])[..., 0]
+        H = np.broadcast_to(fr.box_half[:nb], (n, nb, 3))
         if fr.attached and att_T is not None:
             Rs, Cs, Hs = [R], [C], [H]
-            for name in fr.attached:
+            for i, name in enumerate(fr.attached):
                 o = self._objects[name]
                 Tw = att_T @ o.rel  # (N, 4, 4)
                 Rs.append((Tw[:, :3, :3] @ o.box.rot)[:, None])
                 Cs.append((Tw[:, :3, :3] @ o.box.center + Tw[:, :3, 3])[:, None])
-                Hs.append(np.broadcast_to(o.box.half, (n, 1, 3)))
+                Hs.append(np.broadcast_to(fr.box_half[nb + i], (n, 1, 3)))
             R, C, H = np.concatenate(Rs, 1), np.concatenate(Cs, 1), np.concatenate(Hs, 1)
         return R, C, H
 
     @staticmethod
     def _overlap(Ra: FloatArray, Ca: FloatArray, Ha: FloatArray, Rb: FloatArray, Cb: FloatArray,
                  Hb: FloatArray) -> np.ndarray:
-        """Separating-axis test on the 6 face axes of box pairs (..., ); True = may overlap."""
-        Rab = np.swapaxes(Ra, -1, -2) @ Rb  # b's axes in a's frame
+        """Separating-axis test on the 6 face axes of box pairs (K, ...); True = may overlap."""
+        Rab = np.swapaxes(Ra, -1, -2) @ Rb  # b's axes in a's frame (K, 3, 3)
         A = np.abs(Rab) + 1e-9
-        d = Cb - Ca
-        t = np.einsum("...ji,...j->...i", Ra, d)  # centre offset in a's frame
-        sep_a = np.abs(t) > Ha + np.einsum("...ik,...k->...i", A, Hb)
-        tb = np.einsum("...ji,...j->...i", Rb, d)
-        sep_b = np.abs(tb) > Hb + np.einsum("...ik,...i->...k", A, Ha)
+        d = (Cb - Ca)[..., None]
+        t = (np.swapaxes(Ra, -1, -2) @ d)[..., 0]
+        sep_a = np.abs(t) > Ha + (A @ Hb[..., None])[..., 0]
+        tb = (np.swapaxes(Rb, -1, -2) @ d)[..., 0]
+        sep_b = np.abs(tb) > Hb + (np.swapaxes(A, -1, -2) @ Ha[..., None])[..., 0]
         return ~(sep_a.any(-1) | sep_b.any(-1))
 
     def _candidates(self, model: _BodyModel, fr: _Frame, pairs: _Pairs, rot: FloatArray, pos: FloatArray,
                     att_T: FloatArray | None) -> np.ndarray:
-        """(N, P) bool: pairs the broad phase cannot separate."""
+        """(N, P) bool: pairs the broad phase cannot separate.
+
+        Stage 1 compares the boxes' world AABBs (centre distance against summed extents) for
+        every box pair; stage 2 runs the separating-axis test on the survivors only.
+        """
         n = rot.shape[0]
+        cand = np.zeros((n, len(pairs.a)), dtype=bool)
         if len(pairs.a) == 0:
-            return np.zeros((n, 0), dtype=bool)
+            return cand
         Rm, Cm, Hm = self._moving_boxes(model, fr, rot, pos, att_T)
         if fr.static:
             Rs, Cs, Hs = self._static_boxes(fr)
@@ -943,9 +1044,18 @@ class PybulletPlanningScene:
             H = np.concatenate([Hm, np.broadcast_to(Hs, (n, *Hs.shape))], 1)
         else:
             R, C, H = Rm, Cm, Hm
-        grow = (pairs.thr + BROAD_PHASE_MARGIN)[None, :, None]
-        return self._overlap(R[:, pairs.a], C[:, pairs.a], H[:, pairs.a] + grow, R[:, pairs.b], C[:, pairs.b],
-                             H[:, pairs.b])
+        E = (np.abs(R) @ H[..., None])[..., 0]  # world AABB half extents (N, B, 3)
+        ba, bb = pairs.box_a, pairs.box_b
+        gap = np.abs(C[:, ba] - C[:, bb]) - E[:, ba] - E[:, bb]  # (N, BP, 3)
+        hit = (gap <= pairs.box_grow[None, :, None]).all(-1)
+        ni, ki = np.nonzero(hit)
+        if len(ni) == 0:
+            return cand
+        ia, ib = ba[ki], bb[ki]
+        grow = pairs.box_grow[ki][:, None]
+        ok = self._overlap(R[ni, ia], C[ni, ia], H[ni, ia] + grow, R[ni, ib], C[ni, ib], H[ni, ib])
+        cand[ni[ok], pairs.box_pair[ki[ok]]] = True
+        return cand
 
     # ------------------------------------------------------------------ narrow phase
     @contextmanager
