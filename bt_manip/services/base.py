@@ -385,3 +385,12 @@ class Services:
     database_planner: GraspPlanner | None = None
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     extras: dict[str, Any] = field(default_factory=dict)
+    #: (stage, seconds) of every planning computation, in order (grasp planning, feasibility,
+    #: each motion plan, each Cartesian path, each timing), for results and benchmarks.
+    timings: list[tuple[str, float]] = field(default_factory=list)
+    #: (node name, trajectory) of every trajectory sent to the arm, in order.
+    executed: list[tuple[str, Trajectory]] = field(default_factory=list)
+
+    def record(self, stage: str, seconds: float) -> None:
+        """Add a planning timing."""
+        self.timings.append((stage, float(seconds)))

@@ -1,0 +1,173 @@
+"""Arm motion nodes: planned moves (OMPL) and straight-line hand moves (interpolated IK).
+
+Both time every path with the Retimer (TOPP-RA) and execute it on the ArmController; they are
+RUNNING while the arm moves and report a result code on failure (see :mod:`.outcome`).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from py_trees.common import Status
+
+from bt_manip.behaviours.outcome import CODE_NAMES, report_failure
+from bt_manip.geometry import Pose
+from bt_manip.language import BtNode, Port, register_node
+from bt_manip.msgs import GripperTranslation
+from bt_manip.services.base import CollisionContext, ExecStatus, Services
+from bt_manip.services.contexts import STAGES, stage_context
+from bt_manip.services.feasibility import translation_frame
+
+_CODE_CHOICES = ("", *CODE_NAMES)
+
+
+def _services(node: BtNode) -> Services:
+    if node.services is None:
+        raise RuntimeError(f"{node.name}: this node needs the robot's services (run the tree with a scene)")
+    return node.services
+
+
+class ArmMotion(BtNode):
+    """Shared part: compute a path in :meth:`plan_path`, time it, execute it, poll the arm."""
+
+    COMMON_PORTS = (
+        Port.input("goal", "any", default=None, description="the Pickup/PlaceGoal whose collision rules apply"),
+        Port.input("stage", "str", default="move", choices=STAGES, description="collision rules of this stage"),
+        Port.input("velocity_scale", "float", default=1.0, description="fraction of the joint velocity limits"),
+        Port.input("acceleration_scale", "float", default=1.0, description="fraction of the acceleration limits"),
+        Port.input("failure_code", "str", default="", choices=_CODE_CHOICES, description="result code on failure"),
+        Port.input("continuation", "bool", default=False, description="whether the next candidate may be tried"),
+    )
+
+    def context(self) -> CollisionContext:
+        return stage_context(_services(self).robot, self.read("goal"), self.read("stage"))
+
+    def plan_path(self, s: Services) -> tuple[np.ndarray | None, str]:
+        """The (M, dof) path to execute, or (None, reason)."""
+        raise NotImplementedError
+
+    def initialise(self) -> None:
+        s = _services(self)
+        self._error = ""
+        path, why = self.plan_path(s)
+        if path is None:
+            self._error = why
+            return
+        t0 = time.perf_counter()
+        traj = s.retimer.retime(path, float(self.read("velocity_scale")), float(self.read("acceleration_scale")))
+        s.record("timing", time.perf_counter() - t0)
+        s.executed.append((self.name, traj))
+        s.arm.execute(traj)
+        self.feedback_message = f"executing {traj.duration:.2f} s"
+
+    def update(self) -> Status:
+        if self._error:
+            return self.fail(self._error)
+        status, why = _services(self).arm.status()
+        if status is ExecStatus.RUNNING:
+            return Status.RUNNING
+        if status is ExecStatus.SUCCEEDED:
+            return self.succeeded()
+        return self.fail(f"execution failed: {why}")
+
+    def succeeded(self) -> Status:
+        return Status.SUCCESS
+
+    def fail(self, message: str) -> Status:
+        return report_failure(self, self.read("failure_code"), bool(self.read("continuation")), message)
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status is Status.INVALID and self.services is not None:
+            status, _ = self.services.arm.status()
+            if status is ExecStatus.RUNNING:
+                self.services.arm.stop()
+
+
+@register_node
+class MoveArmTo(ArmMotion):
+    """Plans (OMPL) to a joint goal or a hand pose, times it (TOPP-RA) and executes it."""
+
+    PORTS = (
+        Port.input("joints", "any", default=None, description="joint goal (dof,), or a list of alternatives"),
+        Port.input("pose", "any", default=None, description="hand_frame goal pose in robot_frame (IK near current)"),
+        Port.input("time_budget", "float", default=1.0, description="planning time budget (s)"),
+        Port.input("seed", "int", default=0, description="planner seed"),
+        *ArmMotion.COMMON_PORTS,
+    )
+
+    def plan_path(self, s: Services) -> tuple[np.ndarray | None, str]:
+        start = np.asarray(s.arm.joint_positions(), dtype=float)
+        joints, pose = self.read("joints"), self.read("pose")
+        if joints is None and pose is None:
+            return None, "neither 'joints' nor 'pose' is given"
+        if joints is None:
+            if isinstance(pose, dict):
+                pose = Pose.from_dict(pose)
+            ik = s.kinematics.ik([pose], q_near=start, rng=s.rng)
+            if not bool(ik.converged[0]):
+                return None, "no IK solution for the goal pose"
+            joints = ik.solutions[0]
+        goals = np.atleast_2d(np.asarray(joints, dtype=float))
+        if goals.shape[1] != s.robot.dof:
+            return None, f"joint goal has {goals.shape[1]} values, the arm has {s.robot.dof} joints"
+        t0 = time.perf_counter()
+        result = s.motion_planner.plan(start, goals, ctx=self.context(), time_budget=float(self.read("time_budget")),
+                                       seed=int(self.read("seed")))
+        s.record("motion_plan", time.perf_counter() - t0)
+        if not result.success:
+            return None, f"{result.code.name}: {result.message}"
+        return result.path, ""
+
+
+@register_node
+class InterpolatedMove(ArmMotion):
+    """Moves the hand along a straight line (interpolated IK), honouring min and desired distances."""
+
+    PORTS = (
+        Port.input("translation", "any", default=None,
+                   description="GripperTranslation (direction with frame, desired_distance, min_distance)"),
+        Port.input("along", "str", default="", choices=("", "approach", "retreat"),
+                   description="instead of a direction: the hand's approach direction, or its reverse"),
+        Port.input("distance", "float", default=-1.0, description="desired distance (m); overrides translation's"),
+        Port.input("min_distance", "float", default=-1.0, description="minimum distance (m); overrides translation's"),
+        Port.output("achieved", "float", description="distance achieved (m)"),
+        *ArmMotion.COMMON_PORTS,
+    )
+
+    def _line(self) -> tuple[Any, str, float, float]:
+        s = _services(self)
+        tr = self.read("translation")
+        if isinstance(tr, dict):
+            tr = GripperTranslation.from_dict(tr)
+        along = self.read("along")
+        desired = float(self.read("distance"))
+        minimum = float(self.read("min_distance"))
+        if along:
+            sign = 1.0 if along == "approach" else -1.0
+            direction, frame = sign * np.asarray(s.robot.hand.hand_approach_direction), "hand"
+        elif tr is not None:
+            direction, frame = np.asarray(tr.direction.vector, dtype=float), translation_frame(s.robot, tr)
+            desired = tr.desired_distance if desired < 0 else desired
+            minimum = tr.min_distance if minimum < 0 else minimum
+        else:
+            raise RuntimeError(f"{self.name}: give 'translation' or 'along'")
+        if desired < 0:
+            raise RuntimeError(f"{self.name}: no distance given")
+        return direction, frame, desired, max(0.0, minimum)
+
+    def plan_path(self, s: Services) -> tuple[np.ndarray | None, str]:
+        direction, frame, desired, minimum = self._line()
+        start = np.asarray(s.arm.joint_positions(), dtype=float)
+        t0 = time.perf_counter()
+        res = s.cartesian.line(start, direction, desired, frame=frame, ctx=self.context(),
+                               fingers=s.hand.finger_positions())
+        s.record("cartesian_path", time.perf_counter() - t0)
+        self.write("achieved", float(res.distance))
+        if res.distance < minimum - 1e-6:
+            return None, (f"moved {res.distance:.3f} m of {desired:.3f} m, short of the minimum "
+                          f"{minimum:.3f} m ({res.reason.name}: {res.message})")
+        if len(res.path) < 2:
+            return np.atleast_2d(start), ""
+        return res.path, ""

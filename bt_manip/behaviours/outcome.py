@@ -1,0 +1,108 @@
+"""Attempt bookkeeping: which candidate was tried and with which result code.
+
+A domain node that fails calls :func:`report_failure` with the code of the original action
+interface (``MOVE_ARM_FAILED``, ``LIFT_FAILED`` ...); the nearest enclosing :class:`Attempt`
+decorator records the candidate with that code and ``continuation_possible``, and publishes the
+continuation flag that ``TryEach``'s ``continue_if`` reads (retry-next-grasp).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import py_trees
+from py_trees.common import Status
+
+from bt_manip.language import BtDecorator, BtNode, Port, register_node
+from bt_manip.msgs import GraspResult, GraspResultCode, PlaceLocationResult, PlaceLocationResultCode
+
+#: Every code name a node may report: the GraspResult and PlaceLocationResult codes.
+CODE_NAMES = tuple(dict.fromkeys([*GraspResultCode.__members__, *PlaceLocationResultCode.__members__]))
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """A failure reported by a node: code name, whether the next candidate may be tried, why."""
+
+    code: str
+    continuation: bool
+    message: str
+    node: str
+
+
+def report_failure(node: py_trees.behaviour.Behaviour, code: str | None, continuation: bool, message: str) -> Status:
+    """Set ``node``'s feedback message, tell the nearest :class:`Attempt` ancestor, return FAILURE.
+
+    A ``code`` of ``None`` or ``""`` reports nothing (the failure is not an attempt result).
+    """
+    node.feedback_message = message
+    if code:
+        parent = node.parent
+        while parent is not None and not isinstance(parent, Attempt):
+            parent = parent.parent
+        if parent is not None:
+            parent.report(Outcome(code, continuation, message, node.name))
+    return Status.FAILURE
+
+
+@register_node
+class Attempt(BtDecorator):
+    """Records one candidate's attempt (its result code) in an attempts list; publishes continuation."""
+
+    PORTS = (
+        Port.input("item", "any", required=True, description="the candidate tried (a Grasp or a place Pose)"),
+        Port.input("kind", "str", default="grasp", choices=("grasp", "place"), literal_only=True,
+                   description="grasp (GraspResult codes) or place (PlaceLocationResult codes)"),
+        Port.input("default_code", "str", default="", choices=("", *CODE_NAMES),
+                   description="code recorded when the child fails without reporting one"),
+        Port.output("attempts", "list", description="list of (item, result) appended to, in order"),
+        Port.output("continuation", "bool", description="whether the next candidate may be tried"),
+    )
+
+    def initialise(self) -> None:
+        self._outcome: Outcome | None = None
+        self._recorded = False
+
+    def report(self, outcome: Outcome) -> None:
+        """Called by a failing descendant (the last report wins)."""
+        self._outcome = outcome
+
+    def _result(self, code: str, continuation: bool) -> Any:
+        if self.read("kind") == "place":
+            return PlaceLocationResult(PlaceLocationResultCode[code], continuation)
+        return GraspResult(GraspResultCode[code], continuation)
+
+    def update(self) -> Status:
+        status = self.decorated.status
+        if status in (Status.SUCCESS, Status.FAILURE) and not self._recorded:
+            self._recorded = True
+            if status is Status.SUCCESS:
+                code, cont = "SUCCESS", True
+            elif self._outcome is not None:
+                code, cont = self._outcome.code, self._outcome.continuation
+                self.feedback_message = f"{code} at {self._outcome.node}: {self._outcome.message}"
+            else:
+                code = self.read("default_code") or ("MOVE_ARM_FAILED")
+                cont = False
+            key = self.bound_key("attempts")
+            attempts = list(self.blackboard.get(key, []) or []) if key else []
+            attempts.append((self.read("item"), self._result(code, cont)))
+            self.write("attempts", attempts)
+            self.write("continuation", cont)
+        return status
+
+
+@register_node
+class Fail(BtNode):
+    """Fails, reporting a result code to the enclosing Attempt."""
+
+    PORTS = (
+        Port.input("code", "str", required=True, choices=CODE_NAMES, description="the result code to report"),
+        Port.input("continuation", "bool", default=False, description="whether the next candidate may be tried"),
+        Port.input("message", "str", default="", description="why"),
+    )
+
+    def update(self) -> Status:
+        return report_failure(self, self.read("code"), bool(self.read("continuation")),
+                              self.read("message") or self.read("code"))

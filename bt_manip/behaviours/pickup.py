@@ -1,0 +1,165 @@
+"""Pickup nodes: grasp planning, feasibility testing, and the PickupResult bookkeeping."""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+import numpy as np
+from py_trees.common import Status
+
+from bt_manip.language import BtNode, Port, register_node
+from bt_manip.msgs import Grasp, GraspResult, GraspResultCode, ManipulationResult, PickupGoal, PickupResult
+from bt_manip.services.base import Services
+from bt_manip.services.feasibility import FeasibilityTester
+
+log = logging.getLogger(__name__)
+
+
+def feasibility_tester(s: Services) -> FeasibilityTester:
+    """The services' feasibility tester (built once per Services bundle)."""
+    tester = s.extras.get("feasibility_tester")
+    if tester is None:
+        tester = FeasibilityTester(s.robot, s.kinematics, s.scene, s.cartesian)
+        s.extras["feasibility_tester"] = tester
+    return tester
+
+
+def unsupported_options(goal: PickupGoal) -> str:
+    """Why a goal cannot be served (options not implemented), or an empty string."""
+    asked = [n for n in ("use_reactive_execution", "use_reactive_lift") if getattr(goal, n)]
+    if asked:
+        return (f"{' and '.join(asked)} requested, but reactive grasping is not implemented; "
+                "set them to false")
+    return ""
+
+
+@register_node
+class PlanGrasps(BtNode):
+    """Grasp candidates: the goal's desired_grasps, else the database planner, else the cluster planner."""
+
+    PORTS = (
+        Port.input("goal", "PickupGoal", required=True, description="the pickup goal"),
+        Port.output("grasps", "list", description="grasp candidates, best first"),
+        Port.output("error", "str", description="set when the goal cannot be served (the result is ERROR)"),
+    )
+
+    def update(self) -> Status:
+        s = self.services
+        goal: PickupGoal = self.read("goal")
+        why = unsupported_options(goal)
+        if why:
+            self.write("error", why)
+            self.feedback_message = why
+            return Status.FAILURE
+        if goal.desired_grasps:
+            grasps = list(goal.desired_grasps)
+            source = "desired_grasps"
+        else:
+            assert s is not None, f"{self.name}: needs the robot's services"
+            t0 = time.perf_counter()
+            target = goal.target
+            grasps, source = [], ""
+            if target.potential_models:
+                if s.database_planner is not None:
+                    grasps, source = s.database_planner.plan(target), "database"
+                    if not grasps and target.cluster.points:
+                        log.info("model %d has no grasps in the database; using the cluster planner",
+                                 target.potential_models[0].model_id)
+                elif not target.cluster.points:
+                    msg = "the target is a recognised model but no database planner is configured"
+                    self.write("error", msg)
+                    self.feedback_message = msg
+                    return Status.FAILURE
+                else:
+                    log.info("no database planner configured; using the cluster planner for '%s'",
+                             target.collision_name)
+            if not grasps and target.cluster.points:
+                if s.cluster_planner is None:
+                    msg = "no cluster grasp planner is configured"
+                    self.write("error", msg)
+                    self.feedback_message = msg
+                    return Status.FAILURE
+                grasps, source = s.cluster_planner.plan(target), "cluster"
+            s.record("grasp_planning", time.perf_counter() - t0)
+        self.write("grasps", grasps)
+        self.feedback_message = f"{len(grasps)} grasps ({source or 'none'})"
+        return Status.SUCCESS
+
+
+@register_node
+class TestGrasps(BtNode):
+    """Feasibility of every candidate in the original's order; writes results and the feasible plans."""
+
+    PORTS = (
+        Port.input("goal", "PickupGoal", required=True, description="the pickup goal"),
+        Port.input("grasps", "list", required=True, description="grasp candidates"),
+        Port.output("plans", "list", description="feasible GraspPlans, in candidate order"),
+        Port.output("tested", "list", description="(grasp, GraspResult) for every candidate"),
+    )
+
+    def update(self) -> Status:
+        s = self.services
+        assert s is not None, f"{self.name}: needs the robot's services"
+        goal: PickupGoal = self.read("goal")
+        grasps: list[Grasp] = list(self.read("grasps") or [])
+        t0 = time.perf_counter()
+        report = feasibility_tester(s).test_grasps(goal, grasps, q_near=np.asarray(s.arm.joint_positions()),
+                                                   rng=s.rng)
+        s.record("feasibility", time.perf_counter() - t0)
+        self.write("plans", report.plans)
+        self.write("tested", list(zip(grasps, report.results, strict=True)))
+        counts: dict[str, int] = {}
+        for r in report.results:
+            counts[r.result_code.name] = counts.get(r.result_code.name, 0) + 1
+        self.feedback_message = f"{len(report.plans)} of {len(grasps)} feasible " + str(counts)
+        return Status.SUCCESS
+
+
+def pickup_result(goal: PickupGoal, tested: list[tuple[Grasp, GraspResult]],
+                  attempts: list[tuple[Any, GraspResult]], error: str | None) -> PickupResult:
+    """The PickupResult from what the tree recorded.
+
+    Attempted grasps are the candidates that failed feasibility (candidate order), then the
+    executed attempts in order: the successful one, if any, is last. A feasibility-only goal
+    reports every candidate with its feasibility code.
+    """
+    if error:
+        return PickupResult(ManipulationResult.ERROR)
+    if goal.only_perform_feasibility_test:
+        feasible = [g for g, r in tested if r.result_code is GraspResultCode.SUCCESS]
+        return PickupResult(ManipulationResult.SUCCESS if feasible else ManipulationResult.UNFEASIBLE,
+                            feasible[0] if feasible else None,
+                            tuple(g for g, _ in tested), tuple(r for _, r in tested))
+    infeasible = [(g, r) for g, r in tested if r.result_code is not GraspResultCode.SUCCESS]
+    executed = [(getattr(item, "grasp", item), r) for item, r in attempts]
+    tried = infeasible + executed
+    grasps, results = tuple(g for g, _ in tried), tuple(r for _, r in tried)
+    if executed and executed[-1][1].result_code is GraspResultCode.SUCCESS:
+        return PickupResult(ManipulationResult.SUCCESS, executed[-1][0], grasps, results)
+    if executed and not executed[-1][1].continuation_possible:
+        code = executed[-1][1].result_code
+        final = ManipulationResult.LIFT_FAILED if code is GraspResultCode.LIFT_FAILED else ManipulationResult.FAILED
+        return PickupResult(final, None, grasps, results)
+    return PickupResult(ManipulationResult.UNFEASIBLE, None, grasps, results)
+
+
+@register_node
+class MakePickupResult(BtNode):
+    """Builds the PickupResult; succeeds when it is SUCCESS."""
+
+    PORTS = (
+        Port.input("goal", "PickupGoal", required=True, description="the pickup goal"),
+        Port.input("tested", "list", default=None, description="(grasp, GraspResult) from TestGrasps"),
+        Port.input("attempts", "list", default=None, description="(plan, GraspResult) from Attempt"),
+        Port.input("error", "str", default="", description="set when the goal could not be served"),
+        Port.output("result", "PickupResult", description="the PickupResult"),
+    )
+
+    def update(self) -> Status:
+        result = pickup_result(self.read("goal"), list(self.read("tested") or []),
+                               list(self.read("attempts") or []), self.read("error") or None)
+        self.write("result", result)
+        self.feedback_message = result.manipulation_result.name
+        return Status.SUCCESS if result.manipulation_result is ManipulationResult.SUCCESS else Status.FAILURE

@@ -1,0 +1,49 @@
+"""Planning-scene nodes: attach the grasped object to the hand, detach it where it was placed."""
+
+from __future__ import annotations
+
+from py_trees.common import Status
+
+from bt_manip.language import BtNode, Port, register_node
+from bt_manip.services.contexts import object_name
+
+_PORTS = (
+    Port.input("object", "str", default="", description="collision name; empty: the goal's object"),
+    Port.input("goal", "any", default=None, description="the Pickup/PlaceGoal naming the object"),
+)
+
+
+def _name(node: BtNode) -> str:
+    name = node.read("object") or (object_name(node.read("goal")) if node.read("goal") is not None else "")
+    if not name:
+        raise RuntimeError(f"{node.name}: no object named (give 'object' or 'goal')")
+    return str(name)
+
+
+@register_node
+class AttachObject(BtNode):
+    """Attaches an object to the hand's attach_link in the planning scene, where it is now."""
+
+    PORTS = _PORTS
+
+    def update(self) -> Status:
+        assert self.services is not None, f"{self.name}: needs the robot's services"
+        name = _name(self)
+        self.services.scene.attach(name, self.services.arm.joint_positions())
+        self.feedback_message = f"attached '{name}'"
+        return Status.SUCCESS
+
+
+@register_node
+class DetachObject(BtNode):
+    """Detaches an attached object; it stays in the planning scene where the hand left it."""
+
+    PORTS = (*_PORTS, Port.output("pose", "pose", description="where the object was left (robot_frame)"))
+
+    def update(self) -> Status:
+        assert self.services is not None, f"{self.name}: needs the robot's services"
+        name = _name(self)
+        pose = self.services.scene.detach(name, self.services.arm.joint_positions())
+        self.write("pose", pose)
+        self.feedback_message = f"detached '{name}'"
+        return Status.SUCCESS

@@ -1,0 +1,74 @@
+"""Collision contexts of each stage of pickup and place (the original's allowed-collision rules).
+
+Pure functions of the robot description and the goal: which object may touch which links,
+and how much each link is padded, at each stage:
+
+========== ============================================================================
+stage      rules
+========== ============================================================================
+move       default padding everywhere; an attached object padded by ``place_padding``
+pregrasp   the floating hand before the approach: the target may *not* touch the hand
+grasp      approach pregrasp -> grasp: the target may touch the touch links, fingertip padding
+           0; the support surface too when ``allow_gripper_support_collision``
+lift       the target (attached) may touch the touch links and the support surface; the
+           support may touch the touch links when allowed
+place      descent preplace -> place: as lift (the held object may touch the support)
+retreat    after release: the object may touch the touch links; fingertip padding 0
+========== ============================================================================
+
+``ignore_collisions`` makes every stage valid; ``additional_link_padding`` overrides per link.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from bt_manip.robot import RobotModel
+from bt_manip.services.base import CollisionContext
+
+STAGES = ("move", "pregrasp", "grasp", "lift", "place", "retreat")
+
+
+def object_name(goal: Any) -> str:
+    """The collision name of a pickup or place goal's object."""
+    name = getattr(goal, "collision_object_name", "") or ""
+    if not name and getattr(goal, "target", None) is not None:
+        name = goal.target.collision_name
+    return str(name)
+
+
+def stage_context(robot: RobotModel, goal: Any, stage: str) -> CollisionContext:
+    """The :class:`CollisionContext` of ``stage`` (one of :data:`STAGES`) for a Pickup/PlaceGoal.
+
+    Raises:
+        ValueError: an unknown stage (the message lists the valid ones).
+    """
+    if stage not in STAGES:
+        raise ValueError(f"unknown stage '{stage}'; valid: {', '.join(STAGES)}")
+    hand = robot.hand
+    target = object_name(goal)
+    support = getattr(goal, "collision_support_surface_name", "") or ""
+    allow_support = bool(getattr(goal, "allow_gripper_support_collision", False))
+    extra = tuple((p.link_name, float(p.padding)) for p in getattr(goal, "additional_link_padding", ()))
+    attached_padding = float(getattr(goal, "place_padding", 0.0))
+    pairs: set[tuple[str, str]] = set()
+    link_padding: dict[str, float] = {}
+    if stage in ("grasp", "lift", "place", "retreat") and target:
+        pairs |= {(target, link) for link in hand.hand_touch_links}
+    if stage in ("lift", "place") and target and support:
+        pairs.add((target, support))
+    if stage in ("grasp", "lift", "place") and allow_support and support:
+        pairs |= {(support, link) for link in hand.hand_touch_links}
+    if stage in ("grasp", "retreat", "place"):
+        link_padding.update({link: 0.0 for link in hand.hand_fingertip_links})
+    if stage == "pregrasp":
+        # The floating hand's cheap pre-check: unpadded, nothing allowed.
+        link_padding.update({link: 0.0 for link in robot.links})
+    link_padding.update(dict(extra))
+    return CollisionContext(
+        allowed=frozenset(pairs),
+        default_padding=None,
+        link_padding=tuple(sorted(link_padding.items())),
+        attached_padding=attached_padding,
+        ignore_all=bool(getattr(goal, "ignore_collisions", False)),
+    )
