@@ -407,6 +407,8 @@ class _Candidates:
     prior: FloatArray     # (M,) preference factor
     balance: FloatArray   # (M,) in [0, 1], 1 at the object's centre
     orth: FloatArray      # (M,) in [0, 1], 1 when the closing axis is a box axis
+    s_max: FloatArray     # (M,) <= 0: the furthest slide along the approach (m)
+    half_a: FloatArray    # (M,) side grasps: the box's half extent along the approach (m); 0 otherwise
 
 
 class ClusterGraspPlanner:
@@ -535,6 +537,8 @@ class ClusterGraspPlanner:
         prior: list[float] = []
         balance: list[float] = []
         orth: list[float] = []
+        s_max: list[float] = []
+        half_a: list[float] = []
         radial = box.center[:2].copy()
         radial = radial / np.linalg.norm(radial) if np.linalg.norm(radial) > 1e-6 else np.array([1.0, 0.0])
         radial3 = np.array([radial[0], radial[1], 0.0])
@@ -567,6 +571,14 @@ class ClusterGraspPlanner:
             prior.append(self.KIND_PRIOR[kind] + bonus)
             balance.append(bal)
             orth.append(orthogonality(c_vec))
+            if kind == SIDE:
+                # the box's hidden near face: the palm stays short of it too
+                ha = half_extent_along(a_vec)
+                half_a.append(ha)
+                s_max.append(min(0.0, -ha + h.palm_dist - self.palm_clearance))
+            else:
+                half_a.append(0.0)
+                s_max.append(0.0)
 
         # overhead: closing across each box axis, offsets along the other
         step = max(h.pad_width, 0.01)
@@ -635,9 +647,9 @@ class ClusterGraspPlanner:
 
         if not frames:
             return _Candidates(np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0, dtype=int), np.zeros(0),
-                               np.zeros(0), np.zeros(0))
+                               np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
         return _Candidates(np.array(frames), np.array(origins), np.array(kinds, dtype=int), np.array(prior),
-                           np.array(balance), np.array(orth))
+                           np.array(balance), np.array(orth), np.array(s_max), np.array(half_a))
 
     def _score(self, q: FloatArray, cand: _Candidates) -> tuple[FloatArray, FloatArray, np.ndarray]:
         """Slide each candidate along its approach, then score it. Returns origins (M, 3), scores, valid."""
@@ -652,12 +664,17 @@ class ClusterGraspPlanner:
         # slide back (s <= 0) until the palm face clears the points under the palm
         palm = (abs_b < h.palm_half[0]) & (abs_c < h.palm_half[1])
         min_a = np.where(palm, a, np.inf).min(axis=0)
-        s = np.minimum(0.0, min_a + h.palm_dist - self.palm_clearance)
-        s = np.where(np.isfinite(s), s, 0.0)
+        s = np.minimum(cand.s_max, min_a + h.palm_dist - self.palm_clearance)
+        s = np.where(np.isfinite(s), s, cand.s_max)
         a = a - s
         origins = cand.origins + s[:, None] * cand.frames[:, :, 2]
-        # the finger slab: pad width, from the far back (the approach path) to the fingertips
-        slab = (abs_b < h.pad_width / 2) & (a <= h.tip)
+        # The finger slab: pad width, from the far back (the approach path) to the fingertips. A side
+        # grasp's slab reaches on to the box's far face: the camera may see only the far side of the
+        # object, and the object is taken to fill its box along the approach.
+        side = cand.kinds == SIDE
+        far = np.where(side, np.maximum(h.tip, -s + cand.half_a + 0.005), h.tip)
+        near_face = np.where(side, -s - cand.half_a, np.inf)
+        slab = (abs_b < h.pad_width / 2) & (a <= far)
         pad = slab & (a >= -h.palm_dist) & (abs_c < half_open)
         n_pad = pad.sum(axis=0)
         any_slab = slab.any(axis=0)
@@ -671,7 +688,7 @@ class ClusterGraspPlanner:
         c_hi, c_lo = np.where(any_slab, c_max, half_open), np.where(any_slab, c_min, -half_open)
         extent = c_hi - c_lo
         mid = (c_hi + c_lo) / 2
-        a_front = np.where(pad, a, np.inf).min(axis=0)
+        a_front = np.maximum(np.minimum(np.where(pad, a, np.inf).min(axis=0), near_face), -h.palm_dist)
         depth_span = h.tip + h.palm_dist
         # saturating: half the best candidate's support counts as full (visible faces add points unevenly)
         contact = np.clip(n_pad / max(1.0, 0.5 * float(n_pad[ok].max())), 0.0, 1.0)

@@ -27,11 +27,14 @@ CAMERA = np.array([-0.2, 0.0, 1.2])   # a head camera behind and above the robot
 
 
 # --------------------------------------------------------------------------- synthetic clusters
-def _visible(normals: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    return np.einsum("ij,ij->i", normals, CAMERA - pts) > 0
+FAR_CAMERA = np.array([1.05, 0.0, 1.25])  # a scene camera facing the robot: the objects' near sides are hidden
 
 
-def box_cluster(rng: np.random.Generator, center_xy, size, yaw, n=2000, noise=0.001, outliers=0):
+def _visible(normals: np.ndarray, pts: np.ndarray, camera: np.ndarray = CAMERA) -> np.ndarray:
+    return np.einsum("ij,ij->i", normals, camera - pts) > 0
+
+
+def box_cluster(rng: np.random.Generator, center_xy, size, yaw, n=2000, noise=0.001, outliers=0, camera=CAMERA):
     """Points on the camera-facing surfaces (top and visible sides) of a box resting on the table."""
     sx, sy, sz = size
     c, s = math.cos(yaw), math.sin(yaw)
@@ -46,7 +49,7 @@ def box_cluster(rng: np.random.Generator, center_xy, size, yaw, n=2000, noise=0.
         faces.append((sx * sz, lambda k, sg=sign: np.c_[rng.uniform(-sx / 2, sx / 2, k), np.full(k, sg * sy / 2),
                                                          rng.uniform(-sz / 2, sz / 2, k)], np.array([0, sign, 0.0])))
     vis = [(area, f, nrm) for area, f, nrm in faces
-           if _visible((rot @ nrm)[None], (centre + rot @ (nrm * np.array([sx, sy, sz]) / 2))[None])[0]]
+           if _visible((rot @ nrm)[None], (centre + rot @ (nrm * np.array([sx, sy, sz]) / 2))[None], camera)[0]]
     areas = np.array([v[0] for v in vis])
     counts = np.floor(n * areas / areas.sum()).astype(int)
     counts[0] += n - counts.sum()
@@ -327,3 +330,20 @@ def test_bad_inputs(planner, caplog):
     assert "5 points" in caplog.text
     with pytest.raises(ServiceError, match="min_approach_distance"):
         ClusterGraspPlanner(planner.robot, desired_approach_distance=0.03, min_approach_distance=0.05)
+
+
+@pytest.mark.parametrize("camera", [CAMERA, FAR_CAMERA])
+def test_side_grasps_keep_the_palm_outside_a_deep_box(planner, robot, camera):
+    # 10 cm deep along the approach from the robot (+x), 5 cm across, 15 cm tall; with the far
+    # camera only the top and the far face are seen
+    rng = np.random.default_rng(16)
+    pts = box_cluster(rng, (0.5, 0.0), (0.10, 0.05, 0.15), 0.0, camera=camera)
+    poses, _, kinds = planner.candidates(pts)
+    side = [p for p, k in zip(poses, kinds, strict=True) if k == SIDE]
+    assert any(approach_world(robot, p)[0] > 0.99 for p in side)
+    for p in side:
+        a = approach_world(robot, p)
+        palm_face = p.p - planner.hand.palm_dist * a
+        if a[0] > 0.99:  # straight from the robot: the palm stays before the near face x = 0.45
+            assert palm_face[0] <= 0.45 - planner.palm_clearance + 0.003
+            assert abs(p.p[1]) < 0.005
