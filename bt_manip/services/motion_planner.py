@@ -1,0 +1,441 @@
+"""Joint-space motion planning with OMPL (2.x nanobind bindings).
+
+:class:`OmplMotionPlanner` implements :class:`~bt_manip.services.base.MotionPlanner`: it plans
+from a start configuration to any of several joint goals in the
+:class:`~bt_manip.services.base.PlanningScene`, RRT-Connect by default, within the joint limits of
+the :class:`~bt_manip.robot.RobotModel`, with every motion checked at a fine resolution, a time
+budget, and path simplification under its own time cap.
+
+Joint vectors are in ``RobotModel.arm_joints`` order (rad), shape (dof,) or (N, dof).
+
+Two process-wide OMPL facilities need care:
+
+* **Logging.** The bindings cannot subclass ``OutputHandler``. OMPL's console output is therefore
+  sent to an ``OutputHandlerFile`` on an unlinked temporary file, which :class:`_OmplLogBridge`
+  reads after each request and re-emits through the ``bt_manip.ompl`` Python logger (OMPL's own
+  level follows that logger's effective level). Nothing reaches stdout or stderr.
+* **Seeding.** OMPL draws every sampler's seed from one global generator. ``RNG.setSeed`` is
+  documented as "once per process", but it does reseed that generator when called again (and logs
+  an error, which the bridge demotes to DEBUG). A seeded :meth:`OmplMotionPlanner.plan` reseeds it
+  and then builds a fresh planner, so its samplers get the same seeds on every call: the same seed
+  gives the same path. This holds as long as no other thread creates OMPL objects concurrently.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import tempfile
+import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import ompl.base as ob
+import ompl.geometric as og
+import ompl.util as ou
+
+from bt_manip.errors import ServiceError, choices_text, suggest
+from bt_manip.geometry import FloatArray
+from bt_manip.services.base import CollisionContext, PlanCode, PlanningScene, PlanResult
+
+if TYPE_CHECKING:
+    from bt_manip.robot import RobotModel
+
+logger = logging.getLogger(__name__)
+ompl_logger = logging.getLogger("bt_manip.ompl")
+
+#: Planners that stop at their first solution (the optimising ones would spend the whole budget).
+_PLANNER_CANDIDATES = ("RRTConnect", "RRT", "PRM", "KPIECE1", "BKPIECE1", "LBKPIECE1", "EST", "BiEST",
+                       "ProjEST", "SBL", "LazyPRM", "STRIDE")
+
+#: Tolerance (rad) within which a start or goal outside the joint limits is clipped into them.
+LIMIT_TOLERANCE = 1e-4
+
+
+def available_planners() -> list[str]:
+    """Names of the planners these OMPL bindings provide (``EST`` and others are not bound in 2.0.1)."""
+    return [name for name in _PLANNER_CANDIDATES if hasattr(og, name)]
+
+
+# --------------------------------------------------------------------------- logging bridge
+class _OmplLogBridge:
+    """Routes OMPL's console messages into Python logging (see the module docstring)."""
+
+    _LEVELS = {"Debug": logging.DEBUG, "Info": logging.INFO, "Warning": logging.WARNING, "Error": logging.ERROR}
+    _DEMOTED = ("Random number generation already started",)
+
+    def __init__(self) -> None:
+        fd, path = tempfile.mkstemp(prefix="bt_manip_ompl_", suffix=".log")
+        os.close(fd)
+        self._handler = ou.OutputHandlerFile(path)  # must stay alive: OMPL keeps a raw pointer
+        ou.useOutputHandler(self._handler)
+        self._file = open(path, encoding="utf-8", errors="replace")  # noqa: SIM115 - lives with the process
+        os.unlink(path)
+        self._level: int | None = None
+
+    def sync_level(self) -> None:
+        """Set OMPL's log level from the ``bt_manip.ompl`` logger's effective level."""
+        level = ompl_logger.getEffectiveLevel()
+        if level == self._level:
+            return
+        self._level = level
+        if level <= logging.DEBUG:
+            ou.setLogLevel(ou.LOG_DEBUG)
+        elif level <= logging.INFO:
+            ou.setLogLevel(ou.LOG_INFO)
+        elif level <= logging.WARNING:
+            ou.setLogLevel(ou.LOG_WARN)
+        else:
+            ou.setLogLevel(ou.LOG_ERROR)
+
+    def drain(self) -> None:
+        """Re-emit every OMPL message written since the last call."""
+        text = self._file.read()
+        if not text:
+            return
+        records: list[list[str]] = []
+        for line in text.splitlines():
+            head, sep, rest = line.partition(":")
+            if sep and head in self._LEVELS:
+                records.append([head, rest.strip()])
+            elif records and line.strip():
+                records[-1][1] += " (" + line.strip() + ")"
+        for head, message in records:
+            level = self._LEVELS[head]
+            if message.startswith(self._DEMOTED):
+                level = logging.DEBUG
+            ompl_logger.log(level, "%s", message)
+
+
+_bridge: _OmplLogBridge | None = None
+
+
+def _log_bridge() -> _OmplLogBridge:
+    """The process's one bridge (OMPL's output handler is process-wide), created on first use."""
+    global _bridge
+    if _bridge is None:
+        _bridge = _OmplLogBridge()
+    return _bridge
+
+
+# --------------------------------------------------------------------------- motion validation
+#: Planners (and the path simplifier) that only ask ``checkMotion(s1, s2)``; the bindings'
+#: Python ``MotionValidator`` cannot answer the ``lastValid`` variant KPIECE and its kin use.
+_TWO_STATE_MOTION_PLANNERS = frozenset({"RRTConnect", "RRT", "PRM"})
+
+#: States of the first, coarse pass of a batched motion check.
+_COARSE = 8
+
+
+class _BatchMotionValidator(ob.MotionValidator):
+    """Checks a straight joint-space motion with one or two batched ``valid(Q)`` calls.
+
+    The motion s1 -> s2 is discretised like OMPL's ``DiscreteMotionValidator`` (steps of at most
+    ``step`` rad; s1 is assumed valid, s2 is checked). A coarse pass over at most
+    :data:`_COARSE` evenly spread states finds most collisions cheaply; the remaining states are
+    checked in one call. Each checked state is counted in ``counter[0]``.
+    """
+
+    def __init__(self, si: ob.SpaceInformation, valid: Any, ctx: CollisionContext | None,
+                 fingers: Sequence[float] | None, step: float, dof: int, counter: list[int]) -> None:
+        super().__init__(si)
+        self._valid = valid
+        self._ctx = ctx
+        self._fingers = fingers
+        self._step = step
+        self._dof = dof
+        self._counter = counter
+
+    def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
+        dof = self._dof
+        a = np.array([s1[i] for i in range(dof)])
+        b = np.array([s2[i] for i in range(dof)])
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / self._step))
+        t = np.arange(1, n + 1, dtype=float) / n
+        if n > _COARSE:
+            coarse = np.unique(np.linspace(n - 1, 0, _COARSE).round().astype(int))
+            first = t[coarse]
+            rest_t = np.delete(t, coarse)
+        else:
+            first, rest_t = t, t[:0]
+        for ts in (first, rest_t):
+            if not len(ts):
+                continue
+            self._counter[0] += len(ts)
+            ok = self._valid(a + ts[:, None] * (b - a), self._ctx, self._fingers)
+            if not np.all(ok):
+                return False
+        return True
+
+
+# --------------------------------------------------------------------------- planner
+class OmplMotionPlanner:
+    """Joint-space planner over the arm's joint limits, states checked by a planning scene.
+
+    Args:
+        robot: Joint names, limits (rad) and dof.
+        scene: Anything with ``valid(q, ctx, fingers) -> bool`` for q (dof,).
+        planner: OMPL geometric planner name; see :func:`available_planners`.
+        resolution: Largest joint-space step (rad, L2 norm over the arm joints) between two
+            configurations checked along a motion. 0.02 rad moves a point 1 m from a joint by 2 cm;
+            the Panda's hand is less than 1.2 m from any joint axis.
+        simplify_time: Time cap (s) of path simplification (shortcutting, vertex reduction).
+        planner_range: RRT-style extension length (rad); ``None`` keeps OMPL's default (a fifth of
+            the space's extent).
+        batched_motions: Check each motion with batched ``scene.valid(Q)`` calls (RRTConnect,
+            RRT, PRM); otherwise OMPL checks the states one by one through ``valid(q)``.
+
+    Raises:
+        ServiceError: an unknown planner name (listing the valid ones) or a non-positive figure.
+    """
+
+    def __init__(self, robot: RobotModel, scene: PlanningScene, planner: str = "RRTConnect",
+                 resolution: float = 0.02, simplify_time: float = 0.1,
+                 planner_range: float | None = None, batched_motions: bool = True,
+                 simplifier: str = "rope", simplify_rounds: int = 3) -> None:
+        names = available_planners()
+        if planner not in names:
+            raise ServiceError(f"unknown motion planner '{planner}'{suggest(planner, names)}; "
+                               f"valid planners: {choices_text(names)}")
+        if not resolution > 0:
+            raise ServiceError(f"resolution must be positive, got {resolution}")
+        if simplify_time < 0:
+            raise ServiceError(f"simplify_time must not be negative, got {simplify_time}")
+        if planner_range is not None and not planner_range > 0:
+            raise ServiceError(f"planner_range must be positive, got {planner_range}")
+        self.robot = robot
+        self.scene = scene
+        self.planner_name = planner
+        self.resolution = float(resolution)
+        self.simplify_time = float(simplify_time)
+        self.planner_range = planner_range
+        self.batched_motions = batched_motions
+        self.simplifier = simplifier
+        self.simplify_rounds = simplify_rounds
+        self._dof = robot.dof
+        self._lower = np.asarray(robot.lower, dtype=float)
+        self._upper = np.asarray(robot.upper, dtype=float)
+        self._bridge = _log_bridge()
+
+    # ------------------------------------------------------------------ helpers
+    def _space(self) -> ob.RealVectorStateSpace:
+        space = ob.RealVectorStateSpace(self._dof)
+        bounds = ob.RealVectorBounds(self._dof)
+        for i in range(self._dof):
+            bounds.setLow(i, float(self._lower[i]))
+            bounds.setHigh(i, float(self._upper[i]))
+            space.setDimensionName(i, self.robot.arm_joints[i])
+        space.setBounds(bounds)
+        return space
+
+    def _state(self, space: ob.RealVectorStateSpace, q: FloatArray) -> Any:
+        s = space.allocState()
+        for i in range(self._dof):
+            s[i] = float(q[i])
+        return s
+
+    def _within_limits(self, q: FloatArray) -> tuple[bool, FloatArray]:
+        ok = bool(np.all(q >= self._lower - LIMIT_TOLERANCE) and np.all(q <= self._upper + LIMIT_TOLERANCE))
+        return ok, np.clip(q, self._lower, self._upper)
+
+    def _explain(self, q: FloatArray, ctx: CollisionContext | None, fingers: Sequence[float] | None) -> str:
+        contacts = getattr(self.scene, "contacts", None)
+        if contacts is None:
+            return ""
+        try:
+            found = contacts(q, ctx, fingers)
+        except Exception:  # an explanation must never hide the result
+            logger.debug("contacts() failed while explaining a collision", exc_info=True)
+            return ""
+        pairs = [f"{c.a}-{c.b}" for c in found[:5]]
+        return f" ({', '.join(pairs)})" if pairs else ""
+
+    def _fail(self, code: PlanCode, message: str, checks: int, planning_time: float = 0.0) -> PlanResult:
+        logger.debug("plan: %s: %s", code.value, message)
+        return PlanResult(code, message, np.zeros((0, self._dof)), -1, planning_time, 0.0, checks)
+
+    def _simplify(self, ss: og.SimpleSetup, path: og.PathGeometric, deadline: float) -> None:
+        """Shorten ``path`` in place until ``deadline`` (a ``perf_counter`` time) or no more gain.
+
+        OMPL's ``simplify`` checks its time limit only between whole phases (its B-spline
+        smoothing alone can take several times the cap with a Python checker), so the phases are
+        run here in small bounded steps: vertex reduction, then rope shortcutting, repeated
+        while they help and time remains.
+        """
+        simplifier = ss.getPathSimplifier()
+        mode = self.simplifier
+        for _ in range(self.simplify_rounds):
+            changed = False
+            if time.perf_counter() >= deadline:
+                return
+            changed |= bool(simplifier.reduceVertices(path, max(5, path.getStateCount())))
+            if time.perf_counter() >= deadline:
+                return
+            if "rope" in mode:
+                changed |= bool(simplifier.ropeShortcutPath(path))
+            if "partial" in mode and time.perf_counter() < deadline:
+                changed |= bool(simplifier.partialShortcutPath(path, max(5, path.getStateCount())))
+            if not changed:
+                return
+
+    # ------------------------------------------------------------------ planning
+    def plan(self, start: FloatArray, goals: FloatArray, ctx: CollisionContext | None = None,
+             time_budget: float = 1.0, seed: int | None = None,
+             fingers: Sequence[float] | None = None) -> PlanResult:
+        """Plan a collision-free joint path from ``start`` to any of ``goals``.
+
+        Args:
+            start: (dof,) start configuration (rad). Within :data:`LIMIT_TOLERANCE` of the limits
+                it is clipped into them.
+            goals: (dof,) one goal or (G, dof) several; the planner reaches whichever it can
+                (an OMPL goal region over every collision-free goal).
+            ctx: Collision context of every check (allowed pairs, padding); ``None`` is the
+                scene's default.
+            time_budget: Planning time limit (s); simplification has its own cap on top.
+            seed: Seeds OMPL's samplers; the same seed gives the same path for the same request.
+            fingers: Finger joint positions used in every check (``None``: the scene's default).
+
+        Returns:
+            A :class:`PlanResult`. A start or every goal in collision is reported as such
+            without planning; goals of the wrong shape or outside the joint limits give
+            ``INVALID_GOAL``. On success ``path`` is (M, dof), M >= 2, from ``start`` to the
+            reached goal ``goals[goal_index]``.
+
+        Raises:
+            ServiceError: ``start`` of the wrong shape or not finite, or a non-positive budget.
+        """
+        if not time_budget > 0:
+            raise ServiceError(f"time_budget must be positive, got {time_budget}")
+        q0 = np.asarray(start, dtype=float)
+        if q0.shape != (self._dof,) or not np.all(np.isfinite(q0)):
+            raise ServiceError(f"start must be a finite vector of shape ({self._dof},), got shape {q0.shape}")
+        g = np.asarray(goals, dtype=float)
+        if g.ndim == 1:
+            g = g[None, :]
+        if g.ndim != 2 or g.shape[1] != self._dof or g.shape[0] == 0:
+            return self._fail(PlanCode.INVALID_GOAL,
+                              f"goals must have shape ({self._dof},) or (G, {self._dof}), got {np.shape(goals)}", 0)
+        if not np.all(np.isfinite(g)):
+            return self._fail(PlanCode.INVALID_GOAL, "goals contain NaN or infinite values", 0)
+
+        ok, q0 = self._within_limits(q0)
+        if not ok:
+            return self._fail(PlanCode.START_STATE_IN_COLLISION,
+                              f"start {np.round(start, 4).tolist()} is outside the joint limits", 0)
+        inside = [self._within_limits(row) for row in g]
+        bad = [i for i, (ok_i, _) in enumerate(inside) if not ok_i]
+        if bad:
+            joints = [self.robot.arm_joints[j] for j in range(self._dof)
+                      if g[bad[0], j] < self._lower[j] - LIMIT_TOLERANCE or g[bad[0], j] > self._upper[j] + LIMIT_TOLERANCE]
+            return self._fail(PlanCode.INVALID_GOAL, f"goal {bad[0]} is outside the joint limits of "
+                                                     f"{', '.join(joints)}", 0)
+        g = np.array([q for _, q in inside])
+
+        checks = 0
+        valid = self.scene.valid
+        if not valid(q0, ctx, fingers):
+            return self._fail(PlanCode.START_STATE_IN_COLLISION,
+                              f"start state in collision{self._explain(q0, ctx, fingers)}", 1)
+        goal_ok = [bool(valid(q, ctx, fingers)) for q in g]
+        checks = 1 + len(g)
+        free = [i for i, ok_i in enumerate(goal_ok) if ok_i]
+        if not free:
+            what = "the goal is" if len(g) == 1 else f"all {len(g)} goals are"
+            return self._fail(PlanCode.GOAL_IN_COLLISION,
+                              f"{what} in collision{self._explain(g[0], ctx, fingers)}", checks)
+
+        bridge = self._bridge
+        bridge.sync_level()
+        if seed is not None:
+            ou.RNG.setSeed(int(seed) % 4294967295 + 1)  # OMPL refuses 0
+        space = self._space()
+        ss = og.SimpleSetup(space)
+        si = ss.getSpaceInformation()
+        dof = self._dof
+        counter = [0]
+
+        def check(state: Any) -> bool:
+            counter[0] += 1
+            return bool(valid(np.array([state[i] for i in range(dof)]), ctx, fingers))
+
+        ss.setStateValidityChecker(check)
+        si.setStateValidityCheckingResolution(min(1.0, self.resolution / space.getMaximumExtent()))
+        if self.batched_motions and self.planner_name in _TWO_STATE_MOTION_PLANNERS:
+            validator = _BatchMotionValidator(si, valid, ctx, fingers, self.resolution, dof, counter)
+            si.setMotionValidator(validator)
+        planner = getattr(og, self.planner_name)(si)
+        if self.planner_range is not None and hasattr(planner, "setRange"):
+            planner.setRange(float(self.planner_range))
+        ss.setPlanner(planner)
+        ss.setStartState(self._state(space, q0))
+        if len(free) == 1:
+            ss.setGoalState(self._state(space, g[free[0]]))
+        else:
+            region = ob.GoalStates(si)
+            for i in free:
+                region.addState(self._state(space, g[i]))
+            ss.setGoal(region)
+
+        t0 = time.perf_counter()
+        try:
+            status = ss.solve(float(time_budget))
+        finally:
+            bridge.drain()
+        planning_time = time.perf_counter() - t0
+        kind = status.getStatus()
+        exact = kind == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
+        if not exact:
+            checks += counter[0]
+            if kind in (ob.PlannerStatus.TIMEOUT, ob.PlannerStatus.APPROXIMATE_SOLUTION) \
+                    or planning_time >= time_budget:
+                return self._fail(PlanCode.TIMED_OUT, f"no path found within {time_budget:.3g} s "
+                                                      f"({self.planner_name})", checks, planning_time)
+            return self._fail(PlanCode.PLANNING_FAILED, f"{self.planner_name}: {status.asString()}",
+                              checks, planning_time)
+
+        t1 = time.perf_counter()
+        sol = ss.getSolutionPath()
+        try:
+            if self.simplify_time > 0:
+                self._simplify(ss, sol, t1 + self.simplify_time)
+        finally:
+            bridge.drain()
+        simplification_time = time.perf_counter() - t1
+        checks += counter[0]
+        path = np.array([[sol.getState(k)[i] for i in range(dof)] for k in range(sol.getStateCount())])
+        if len(path) < 2:
+            path = np.vstack([path, path[-1:]]) if len(path) else np.vstack([q0, g[free[0]]])
+        path[0] = q0
+        reached = free[int(np.argmin([np.linalg.norm(path[-1] - g[i]) for i in free]))]
+        path[-1] = g[reached]
+        message = (f"{self.planner_name}: {len(path)} waypoints, length {path_length(path):.3f} rad, "
+                   f"{planning_time * 1e3:.1f} ms + {simplification_time * 1e3:.1f} ms simplification")
+        logger.debug("plan: %s", message)
+        return PlanResult(PlanCode.SUCCESS, message, path, reached, planning_time, simplification_time, checks)
+
+
+def path_length(path: FloatArray) -> float:
+    """Joint-space length (rad, sum of L2 norms of the segments) of a (M, dof) path."""
+    p = np.asarray(path, dtype=float)
+    if len(p) < 2:
+        return 0.0
+    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+
+
+def interpolate_path(path: FloatArray, step: float) -> FloatArray:
+    """The (M, dof) path resampled so that consecutive configurations are at most ``step`` apart (L2).
+
+    Every original waypoint is kept. Used to re-check a path at a fine resolution.
+    """
+    p = np.asarray(path, dtype=float)
+    if len(p) < 2:
+        return p.copy()
+    out = [p[:1]]
+    for a, b in zip(p[:-1], p[1:], strict=True):
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
+        t = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        out.append(a + t * (b - a))
+    return np.vstack(out)
+

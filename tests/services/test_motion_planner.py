@@ -1,0 +1,293 @@
+"""OMPL motion planner: result codes, path validity at a fine resolution, seeding, goals, logging."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from bt_manip.errors import ServiceError
+from bt_manip.geometry import Pose
+from bt_manip.msgs import CollisionObject
+from bt_manip.robot import load_robot
+from bt_manip.services.base import CollisionContext, MotionPlanner, PlanCode
+from bt_manip.services.motion_planner import OmplMotionPlanner, available_planners, interpolate_path, path_length
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot("panda")
+
+
+class JointBoxScene:
+    """A stub planning scene: invalid inside axis-aligned boxes of joint space (grown by ``margin``)."""
+
+    def __init__(self, boxes: list[tuple[np.ndarray, np.ndarray]], margin: float = 0.0) -> None:
+        self.boxes = [(np.asarray(lo) - margin, np.asarray(hi) + margin) for lo, hi in boxes]
+        self.calls = 0
+        self.states = 0
+        self.contexts: list[object] = []
+        self.fingers: list[object] = []
+
+    def valid(self, q, ctx=None, fingers=None):
+        q = np.asarray(q, dtype=float)
+        self.calls += 1
+        self.contexts.append(ctx)
+        self.fingers.append(fingers)
+        Q = q.reshape(-1, q.shape[-1])
+        self.states += len(Q)
+        ok = np.ones(len(Q), dtype=bool)
+        for lo, hi in self.boxes:
+            ok &= ~np.all((Q >= lo) & (Q <= hi), axis=1)
+        return bool(ok[0]) if q.ndim == 1 else ok
+
+
+class ShellScene:
+    """Invalid on a spherical shell (joint space) around ``centre``: the inside is unreachable."""
+
+    def __init__(self, centre: np.ndarray, inner: float, outer: float) -> None:
+        self.centre, self.inner, self.outer = np.asarray(centre), inner, outer
+
+    def valid(self, q, ctx=None, fingers=None):
+        q = np.asarray(q, dtype=float)
+        d = np.linalg.norm(q.reshape(-1, q.shape[-1]) - self.centre, axis=1)
+        ok = (d < self.inner) | (d > self.outer)
+        return bool(ok[0]) if q.ndim == 1 else ok
+
+
+def _wall(robot, margin: float = 0.0) -> JointBoxScene:
+    """A wall across joint 1 near 0, open only for joint 2 < -1.2 (the arm raised)."""
+    lo = robot.lower.copy() - 1.0
+    hi = robot.upper.copy() + 1.0
+    lo[0], hi[0] = -0.3, 0.3
+    lo[1] = -1.2
+    return JointBoxScene([(lo, hi)], margin)
+
+
+def _start_goal(robot):
+    start = robot.home.copy()
+    start[0] = -1.0
+    goal = robot.home.copy()
+    goal[0] = 1.0
+    return start, goal
+
+
+def test_is_a_motion_planner(robot):
+    assert isinstance(OmplMotionPlanner(robot, _wall(robot)), MotionPlanner)
+
+
+def test_path_valid_at_fine_resolution(robot):
+    """Planned against the wall grown by more than half a motion step, the path is valid against
+    the true wall when re-checked every 2 mrad: the motion checker misses nothing thicker."""
+    start, goal = _start_goal(robot)
+    planner = OmplMotionPlanner(robot, _wall(robot, margin=0.6 * 0.02), resolution=0.02)
+    result = planner.plan(start, goal, seed=3)
+    assert result.code is PlanCode.SUCCESS, result.message
+    assert result.success and result.goal_index == 0
+    path = result.path
+    assert path.ndim == 2 and path.shape[1] == robot.dof and len(path) >= 3  # the wall forces a detour
+    np.testing.assert_allclose(path[0], start)
+    np.testing.assert_allclose(path[-1], goal)
+    assert robot.within_limits(path)
+    fine = interpolate_path(path, 0.002)
+    assert len(fine) > 10 * len(path)
+    assert _wall(robot).valid(fine).all()
+    assert result.validity_checks > 0 and result.planning_time > 0
+    assert result.simplification_time >= 0
+    assert path_length(path) > np.linalg.norm(goal - start)
+
+
+def test_path_valid_in_the_pybullet_scene(robot):
+    """Around a pole in the real planning scene (default 2 cm padding), re-checked unpadded at a fine step."""
+    from bt_manip.services.planning_scene import PybulletPlanningScene
+
+    start, goal = _start_goal(robot)
+    with PybulletPlanningScene(robot) as scene:
+        scene.add_object(CollisionObject("pole", "box", (0.08, 0.08, 0.6), Pose.of([0.35, 0.0, 0.3])))
+        assert scene.valid(start) and scene.valid(goal)
+        assert not scene.valid(interpolate_path(np.array([start, goal]), 0.01)).all()  # the straight line hits it
+        result = OmplMotionPlanner(robot, scene).plan(start, goal, time_budget=2.0, seed=1)
+        assert result.success, result.message
+        fine = interpolate_path(result.path, 0.002)
+        assert scene.valid(fine, CollisionContext(default_padding=0.0)).all()
+
+
+def test_start_in_collision_is_reported_not_planned(robot):
+    start, goal = _start_goal(robot)
+    start[0] = 0.0
+    scene = _wall(robot)
+    result = OmplMotionPlanner(robot, scene).plan(start, goal)
+    assert result.code is PlanCode.START_STATE_IN_COLLISION
+    assert not result.success and result.path.shape == (0, robot.dof) and result.goal_index == -1
+    assert scene.calls == 1 and result.validity_checks == 1
+
+
+def test_goal_in_collision(robot):
+    start, goal = _start_goal(robot)
+    goal[0] = 0.1
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal)
+    assert result.code is PlanCode.GOAL_IN_COLLISION
+    assert "goal is in collision" in result.message
+
+
+def test_all_goals_in_collision(robot):
+    start, goal = _start_goal(robot)
+    goals = np.array([goal, goal, goal])
+    goals[:, 0] = [0.0, 0.1, -0.2]
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals)
+    assert result.code is PlanCode.GOAL_IN_COLLISION
+    assert "all 3 goals" in result.message
+
+
+def test_several_goals_reaches_a_free_one(robot):
+    start, goal = _start_goal(robot)
+    near = start.copy()
+    near[3] += 0.3  # reachable in a straight line, on the start's side of the wall
+    blocked = goal.copy()
+    blocked[0] = 0.0
+    goals = np.array([blocked, goal, near])
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals, seed=0)
+    assert result.success, result.message
+    assert result.goal_index in (1, 2)
+    np.testing.assert_allclose(result.path[-1], goals[result.goal_index])
+    # With only the far goal left, that one is reached.
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals[:2], seed=0)
+    assert result.success and result.goal_index == 1
+
+
+@pytest.mark.parametrize("goals, words", [
+    (np.zeros(6), "shape"),
+    (np.zeros((2, 8)), "shape"),
+    (np.zeros((0, 7)), "shape"),
+    (np.full(7, np.nan), "NaN"),
+])
+def test_invalid_goal_shape(robot, goals, words):
+    start, _ = _start_goal(robot)
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals)
+    assert result.code is PlanCode.INVALID_GOAL
+    assert words in result.message
+
+
+def test_goal_outside_limits_is_invalid(robot):
+    start, goal = _start_goal(robot)
+    goal[3] = robot.upper[3] + 0.05
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal)
+    assert result.code is PlanCode.INVALID_GOAL
+    assert "panda_joint4" in result.message and "joint limits" in result.message
+
+
+def test_goal_on_the_limit_is_fine(robot):
+    start, goal = _start_goal(robot)
+    goal[1] = robot.upper[1] + 1e-6  # MBM goals sit on the limit, within rounding
+    goal[0] = -0.8
+    result = OmplMotionPlanner(robot, JointBoxScene([])).plan(start, goal, seed=0)
+    assert result.success and robot.within_limits(result.path)
+
+
+def test_bad_start_and_budget_raise(robot):
+    planner = OmplMotionPlanner(robot, _wall(robot))
+    _, goal = _start_goal(robot)
+    with pytest.raises(ServiceError, match=r"start must be a finite vector of shape \(7,\)"):
+        planner.plan(np.zeros(3), goal)
+    with pytest.raises(ServiceError, match="time_budget must be positive"):
+        planner.plan(goal, goal, time_budget=0.0)
+
+
+def test_start_outside_limits(robot):
+    start, goal = _start_goal(robot)
+    start[5] = robot.lower[5] - 0.1
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal)
+    assert result.code is PlanCode.START_STATE_IN_COLLISION and "outside the joint limits" in result.message
+
+
+def test_unreachable_goal_times_out(robot):
+    start, goal = _start_goal(robot)
+    scene = ShellScene(goal, inner=0.05, outer=0.4)
+    result = OmplMotionPlanner(robot, scene).plan(start, goal, time_budget=0.2, seed=0)
+    assert result.code is PlanCode.TIMED_OUT
+    assert 0.19 <= result.planning_time < 1.0
+    assert result.validity_checks > 100
+
+
+def test_same_seed_same_path(robot):
+    start, goal = _start_goal(robot)
+    planner = OmplMotionPlanner(robot, _wall(robot))
+    a = planner.plan(start, goal, seed=7)
+    other = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal, seed=8)
+    b = planner.plan(start, goal, seed=7)
+    assert a.success and b.success and other.success
+    assert a.path.shape == b.path.shape
+    np.testing.assert_array_equal(a.path, b.path)
+    assert a.validity_checks == b.validity_checks
+    assert a.path.shape != other.path.shape or not np.allclose(a.path, other.path)
+
+
+def test_context_and_fingers_reach_the_scene(robot):
+    start, goal = _start_goal(robot)
+    scene = _wall(robot)
+    ctx = CollisionContext(default_padding=0.0)
+    result = OmplMotionPlanner(robot, scene).plan(start, goal, ctx, seed=0, fingers=(0.01, 0.01))
+    assert result.success
+    assert all(c is ctx for c in scene.contexts)
+    assert all(f == (0.01, 0.01) for f in scene.fingers)
+
+
+@pytest.mark.parametrize("name", available_planners())
+def test_every_planner_solves_the_wall(robot, name):
+    start, goal = _start_goal(robot)
+    planner = OmplMotionPlanner(robot, _wall(robot, margin=0.012), planner=name)
+    result = planner.plan(start, goal, time_budget=5.0, seed=2)
+    assert result.success, f"{name}: {result.message}"
+    assert _wall(robot).valid(interpolate_path(result.path, 0.002)).all()
+
+
+def test_planner_names(robot):
+    assert {"RRTConnect", "RRT", "PRM", "KPIECE1", "BKPIECE1", "LBKPIECE1"} <= set(available_planners())
+    with pytest.raises(ServiceError) as err:
+        OmplMotionPlanner(robot, _wall(robot), planner="RRTconnect")
+    assert "unknown motion planner 'RRTconnect' (did you mean 'RRTConnect'?)" in str(err.value)
+    assert "'BKPIECE1'" in str(err.value) and "'RRT'" in str(err.value)
+    with pytest.raises(ServiceError, match="resolution must be positive"):
+        OmplMotionPlanner(robot, _wall(robot), resolution=0.0)
+
+
+def test_ompl_output_goes_to_python_logging(robot, capfd, caplog):
+    """OMPL's messages arrive as log records of ``bt_manip.ompl``; none reach stdout or stderr."""
+    start, goal = _start_goal(robot)
+    caplog.set_level(logging.DEBUG, logger="bt_manip.ompl")
+    planner = OmplMotionPlanner(robot, _wall(robot))
+    capfd.readouterr()
+    assert planner.plan(start, goal, seed=1).success
+    assert planner.plan(start, goal, seed=2).success  # reseeding: OMPL complains, demoted to debug
+    assert OmplMotionPlanner(robot, ShellScene(goal, 0.05, 0.4)).plan(start, goal, time_budget=0.05).code \
+        is PlanCode.TIMED_OUT
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+    records = [r for r in caplog.records if r.name == "bt_manip.ompl"]
+    texts = [r.getMessage() for r in records]
+    assert any("RRTConnect" in t for t in texts)
+    assert not [r for r in records if r.levelno >= logging.ERROR]
+    seeding = [r for r in records if "Random number generation already started" in r.getMessage()]
+    assert seeding and all(r.levelno == logging.DEBUG for r in seeding)
+
+
+def test_ompl_quiet_at_warning_level(robot, capfd, caplog):
+    start, goal = _start_goal(robot)
+    caplog.set_level(logging.WARNING, logger="bt_manip.ompl")
+    planner = OmplMotionPlanner(robot, _wall(robot))
+    assert planner.plan(start, goal, seed=1).success
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+    assert not [r for r in caplog.records if r.name == "bt_manip.ompl"]
+
+
+def test_interpolate_and_length():
+    path = np.array([[0.0, 0.0], [0.3, 0.4], [0.3, 0.4]])
+    assert path_length(path) == pytest.approx(0.5)
+    fine = interpolate_path(path, 0.1)
+    assert len(fine) == 1 + 5 + 1
+    np.testing.assert_allclose(fine[0], path[0])
+    np.testing.assert_allclose(fine[-1], path[-1])
+    assert np.all(np.linalg.norm(np.diff(fine, axis=0), axis=1) <= 0.1 + 1e-12)
+    assert path_length(path[:1]) == 0.0
