@@ -106,8 +106,11 @@ def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 def _trim_mask(v: FloatArray, lo_pct: float, hi_pct: float, rel: float, abs_margin: float) -> np.ndarray:
-    """Inliers of a 1-D sample: within the percentile range widened by ``rel`` x range + ``abs_margin``."""
-    lo, hi = _percentiles(v, (lo_pct, hi_pct))
+    """Inliers of a 1-D sample: within the percentile range widened by ``rel`` x range + ``abs_margin``.
+
+    The percentiles come from a stride subsample of at most ~2,000 values (plenty for 2/98 %).
+    """
+    lo, hi = _percentiles(v[:: max(1, len(v) // 2000)], (lo_pct, hi_pct))
     pad = rel * (hi - lo) + abs_margin
     return (v >= lo - pad) & (v <= hi + pad)
 
@@ -253,7 +256,7 @@ class HandGeometry:
         urdf: dict[str, object] = {}
         try:
             urdf = _hand_from_urdf(robot, approach)
-        except (OSError, ET.ParseError, KeyError, ValueError) as exc:
+        except (OSError, ET.ParseError, KeyError, ValueError, AttributeError, IndexError, TypeError) as exc:
             log.warning("hand geometry of %s: cannot read it from the URDF (%s); using estimates from the "
                         "gripper figures", robot.name, exc)
         axis = cfg_axis if cfg_axis is not None else urdf.get("closing")
@@ -493,7 +496,8 @@ class ClusterGraspPlanner:
 
     def candidates(self, points: FloatArray, name: str = "") -> tuple[list[Pose], FloatArray, np.ndarray]:
         """The ranked grasp poses, their scores in (0, 1] and their kinds (see :data:`KIND_NAMES`)."""
-        p = np.asarray(points, dtype=float)
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        p = p[np.isfinite(p).all(axis=1)]
         if len(p) < max(3, self.min_points):
             log.warning("cluster of '%s' has %d points (< %d): no grasps", name, len(p), self.min_points)
             return [], np.zeros(0), np.zeros(0, dtype=int)
@@ -703,14 +707,13 @@ class ClusterGraspPlanner:
 
     @staticmethod
     def _dedupe(idx: np.ndarray, origins: FloatArray, frames: FloatArray) -> np.ndarray:
-        kept: list[int] = []
-        for i in idx:
-            dup = False
-            for j in kept:
-                if (np.linalg.norm(origins[i] - origins[j]) < 0.003
-                        and float(np.sum(frames[i] * frames[j])) > 3.0 - 1e-3):  # trace(R_i^T R_j) ~ 3
-                    dup = True
-                    break
-            if not dup:
-                kept.append(int(i))
-        return np.array(kept, dtype=int)
+        """Drop candidates (in ``idx`` order) within 3 mm and ~1.5 degrees of a better one."""
+        if len(idx) < 2:
+            return idx
+        o, f = origins[idx], frames[idx].reshape(len(idx), 9)
+        close = (np.linalg.norm(o[:, None, :] - o[None, :, :], axis=2) < 0.003) & (f @ f.T > 3.0 - 1e-3)
+        keep = np.ones(len(idx), dtype=bool)
+        for i in range(1, len(idx)):
+            if np.any(close[i, :i] & keep[:i]):
+                keep[i] = False
+        return idx[keep]

@@ -328,6 +328,10 @@ def test_bad_inputs(planner, caplog):
         planner.plan(target(pts, frame="camera"))
     assert planner.plan(target(pts[:5])) == []
     assert "5 points" in caplog.text
+    with_nan = pts.copy()
+    with_nan[::50] = np.nan   # invalid depth pixels are ignored
+    np.testing.assert_allclose(planner.plan_points(with_nan)[0].grasp_pose.p, planner.plan_points(pts)[0].grasp_pose.p,
+                               atol=0.003)
     with pytest.raises(ServiceError, match="min_approach_distance"):
         ClusterGraspPlanner(planner.robot, desired_approach_distance=0.03, min_approach_distance=0.05)
 
@@ -347,3 +351,16 @@ def test_side_grasps_keep_the_palm_outside_a_deep_box(planner, robot, camera):
         if a[0] > 0.99:  # straight from the robot: the palm stays before the near face x = 0.45
             assert palm_face[0] <= 0.45 - planner.palm_clearance + 0.003
             assert abs(p.p[1]) < 0.005
+
+
+def test_no_duplicate_grasps(planner):
+    # a 5.5 cm tall box: both side grasp heights clamp to the lowest height the palm allows
+    rng = np.random.default_rng(17)
+    for pts in (box_cluster(rng, (0.5, 0.1), (0.05, 0.04, 0.055), 0.0), cylinder_cluster(rng, (0.4, 0.0), 0.03, 0.2)):
+        grasps = planner.plan(target(pts))
+        assert grasps
+        for i, g in enumerate(grasps):
+            for h in grasps[:i]:
+                same_place = np.linalg.norm(g.grasp_pose.p - h.grasp_pose.p) < 0.003
+                same_turn = np.sum(g.grasp_pose.rotation * h.grasp_pose.rotation) > 3.0 - 1e-3
+                assert not (same_place and same_turn)
