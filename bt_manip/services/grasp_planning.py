@@ -694,13 +694,16 @@ class ClusterGraspPlanner:
         mid = (c_hi + c_lo) / 2
         a_front = np.maximum(np.minimum(np.where(pad, a, np.inf).min(axis=0), near_face), -h.palm_dist)
         depth_span = h.tip + h.palm_dist
-        # saturating: half the best candidate's support counts as full (visible faces add points unevenly)
-        contact = np.clip(n_pad / max(1.0, 0.5 * float(n_pad[ok].max())), 0.0, 1.0)
+        # saturating at half the median support: visible faces add points unevenly, so counts above
+        # that say little; the term only marks candidates with next to nothing between the fingers
+        contact = np.clip(n_pad / max(1.0, 0.5 * float(np.median(n_pad[ok]))), 0.0, 1.0)
         centring = 1.0 - np.clip(np.abs(mid) / half_open, 0.0, 1.0)
         margin = np.clip((h.opening - extent) / h.opening, 0.0, 1.0)
         depth = np.clip((h.tip - a_front) / depth_span, 0.0, 1.0)
+        # a side grasp held back from the centre (a deep object) is off balance along the approach
+        balance = cand.balance * np.where(side, 1.0 - np.clip(-s / np.maximum(cand.half_a, 1e-6), 0.0, 1.0), 1.0)
         w = self.WEIGHTS
-        score = (w[0] * contact + w[1] * centring + w[2] * margin + w[3] * cand.balance + w[4] * cand.orth
+        score = (w[0] * contact + w[1] * centring + w[2] * margin + w[3] * balance + w[4] * cand.orth
                  + w[5] * depth)
         score = np.clip(cand.prior * score, 1e-3, 1.0)
         return origins, np.where(ok, score, 0.0), ok
