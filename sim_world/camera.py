@@ -90,8 +90,10 @@ class SimCamera:
         v = np.asarray(view, dtype=float).reshape(4, 4, order="F")
         p = np.asarray(proj, dtype=float).reshape(4, 4, order="F")
         inv = np.linalg.inv(p @ v)
-        u = (2.0 * np.arange(s.width) + 1.0) / s.width - 1.0
-        w = 1.0 - (2.0 * np.arange(s.height) + 1.0) / s.height
+        # The TINY renderer samples pixel (row j, column i) at NDC x = 2i/W - 1, y = 1 - 2(j+1)/H (its
+        # raster runs bottom-up from integer positions); measured: exact to 1e-5 m on a box's faces.
+        u = 2.0 * np.arange(s.width) / s.width - 1.0
+        w = 1.0 - 2.0 * (np.arange(s.height) + 1.0) / s.height
         x, y = np.meshgrid(u, w)
         ndc = np.stack([x, y, 2.0 * zbuf - 1.0, np.ones_like(x)], -1).reshape(-1, 4)
         world = ndc @ inv.T

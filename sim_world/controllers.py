@@ -134,16 +134,16 @@ class SimArmController:
         err = np.abs(q - q_des)
         self.max_tracking_error = max(self.max_tracking_error, float(err.max()))
         names = self.world.robot.arm_joints
+        for c in self.world.robot_contacts():  # first: a contact explains a tracking error
+            if c.link not in self._touch and c.normal_force > self.contact_force:
+                self._fail(f"unexpected contact of {c.link} with {c.other} at t={t:.2f} s "
+                           f"({c.normal_force:.1f} N)")
+                return
         if err.max() > self.tracking_tolerance:
             j = int(err.argmax())
             self._fail(f"tracking error {err[j]:.3f} rad at {names[j]} at t={t:.2f} s "
                        f"(tolerance {self.tracking_tolerance} rad)")
             return
-        for c in self.world.robot_contacts():
-            if c.link not in self._touch and c.normal_force > self.contact_force:
-                self._fail(f"unexpected contact of {c.link} with {c.other} at t={t:.2f} s "
-                           f"({c.normal_force:.1f} N)")
-                return
         duration = self._traj.duration
         if t >= duration:
             if err.max() <= self.settle_tolerance and np.abs(self.world.arm_velocities()).max() < 0.05:

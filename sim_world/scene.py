@@ -105,7 +105,7 @@ class CameraSpec:
     width: int = 640
     height: int = 480
     fov: float = 50.0
-    eye: tuple[float, float, float] = (1.05, 0.0, 1.25)
+    eye: tuple[float, float, float] = (0.75, 0.0, 1.3)
     target: tuple[float, float, float] = (0.5, 0.0, 0.0)
     up: tuple[float, float, float] = (0.0, 0.0, 1.0)
     near: float = 0.05

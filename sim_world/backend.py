@@ -1,0 +1,222 @@
+"""The ``sim`` backend: a session of the pybullet world with the simulated robot's services.
+
+Registered as the entry point ``sim = "sim_world.backend:open_session"`` (group
+``bt_manip.backends``); ``bt_manip`` reaches it through :func:`bt_manip.backend.load_backend`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bt_manip.errors import ServiceError, choices_text
+from bt_manip.geometry import Pose
+from bt_manip.robot import RobotModel, load_robot
+from bt_manip.services.base import PerceptionResult, Services
+from sim_world.camera import SimCamera
+from sim_world.controllers import SimArmController, SimClock, SimHandController
+from sim_world.perception import ModelRegistry, SimPerception
+from sim_world.scene import Scene, load_scene
+from sim_world.world import SimWorld
+
+log = logging.getLogger(__name__)
+
+#: ``options`` of :func:`open_session` and their defaults.
+OPTIONS: dict[str, Any] = {
+    "depth_noise": None,          # m; None: the scene camera's own depth_noise
+    "position_noise": 0.0,        # m, recognised objects' x, y
+    "yaw_noise": 0.0,             # rad, recognised objects' yaw
+    "box_padding": 0.005,         # m, fitted boxes of unknown objects
+    "tracking_tolerance": 0.05,   # rad, arm controller
+    "perceive": True,             # perceive once and fill the planning scene on opening
+}
+
+#: The default service implementations: (Services field, module, class, constructor arguments).
+DEFAULT_SERVICES = (
+    ("kinematics", "bt_manip.services.kinematics", "TorchKinematics", ("robot",)),
+    ("scene", "bt_manip.services.planning_scene", "PybulletPlanningScene", ("robot",)),
+    ("motion_planner", "bt_manip.services.motion_planner", "OmplMotionPlanner", ("robot", "scene")),
+    ("cartesian", "bt_manip.services.cartesian", "InterpolatedIK", ("robot", "kinematics", "scene")),
+    ("retimer", "bt_manip.services.retimer", "ToppraRetimer", ("robot",)),
+    ("cluster_planner", "bt_manip.services.grasp_planning", "ClusterGraspPlanner", ("robot",)),
+)
+
+
+class UnavailableService:
+    """Stands in for a service whose module is not installed: any use raises :class:`ServiceError`."""
+
+    def __init__(self, field: str, module: str) -> None:
+        self._field = field
+        self._module = module
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        raise ServiceError(f"the {self._field} service is not available: module '{self._module}' is not installed")
+
+    def __repr__(self) -> str:
+        return f"UnavailableService({self._field!r}, {self._module!r})"
+
+
+def missing_services(services: Services) -> list[str]:
+    """Names of the :class:`Services` fields that are :class:`UnavailableService` stand-ins."""
+    return [name for name, *_ in DEFAULT_SERVICES if isinstance(getattr(services, name), UnavailableService)]
+
+
+class SimSession:
+    """A running simulated world (implements :class:`bt_manip.backend.Session`).
+
+    Attributes:
+        services: The services behaviours call (planning on the robot's belief, control on the world).
+        scene_name: The scene file's stem.
+        scene: The validated scene.
+        robot: The robot model.
+        world: The physics world (ground truth; for tests, results and pictures only).
+        camera: The scene camera.
+        models: Known object models (stand-in object database).
+        last_perception: The last result of :meth:`refresh_planning_scene`.
+    """
+
+    def __init__(self, scene: Scene, robot: RobotModel, world: SimWorld, services: Services, camera: SimCamera,
+                 models: ModelRegistry) -> None:
+        self.scene = scene
+        self.scene_name = scene.name
+        self.robot = robot
+        self.world = world
+        self.services = services
+        self.camera = camera
+        self.models = models
+        self.last_perception: PerceptionResult | None = None
+        self._perceived: set[str] = set()
+
+    def refresh_planning_scene(self) -> PerceptionResult:
+        """Perceive and make the planning scene match what was seen (the robot's belief).
+
+        Every collision object perception reports is added or replaced; objects added by an earlier
+        refresh and no longer seen are removed, unless attached to the hand.
+        """
+        result = self.services.perception.perceive()
+        self.last_perception = result
+        scene = self.services.scene
+        if isinstance(scene, UnavailableService):
+            log.warning("no planning scene service: perception results are not stored")
+            return result
+        seen = {co.name for co in result.collision_objects}
+        attached = set(scene.attached_objects())
+        for name in sorted(self._perceived - seen - attached):
+            if name in scene.object_names():
+                scene.remove_object(name)
+        for co in result.collision_objects:
+            if co.name in attached:
+                continue
+            scene.add_object(co)
+        self._perceived = seen
+        return result
+
+    def object_poses(self) -> dict[str, Pose]:
+        """Ground-truth world poses of the movable objects (for results, never for planning)."""
+        return self.world.object_poses()
+
+    def render(self, width: int = 640, height: int = 480) -> np.ndarray:
+        """(height, width, 3) uint8 RGB image from the scene camera."""
+        return self.camera.with_size(width, height).render_rgb()
+
+    def close(self) -> None:
+        """Release the planning scene's and the world's pybullet clients."""
+        scene = self.services.scene
+        if not isinstance(scene, UnavailableService) and hasattr(scene, "close"):
+            scene.close()
+        self.world.close()
+
+    def __enter__(self) -> SimSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _check_options(options: dict[str, Any] | None) -> dict[str, Any]:
+    opts = dict(OPTIONS)
+    for key, value in (options or {}).items():
+        if key not in OPTIONS:
+            raise ServiceError(f"unknown sim backend option '{key}'; valid options: {choices_text(OPTIONS)}")
+        opts[key] = value
+    return opts
+
+
+def build_default_services(robot: RobotModel) -> dict[str, Any]:
+    """The default planning services, by :class:`Services` field; a module not installed yet gives an
+    :class:`UnavailableService` (logged), any other import or construction error propagates."""
+    built: dict[str, Any] = {"robot": robot}
+    for field, module_name, cls_name, args in DEFAULT_SERVICES:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name != module_name:
+                raise
+            log.warning("service %s unavailable: module %s is not installed", field, module_name)
+            built[field] = UnavailableService(field, module_name)
+            continue
+        if any(isinstance(built.get(a), UnavailableService) for a in args):
+            dep = next(a for a in args if isinstance(built.get(a), UnavailableService))
+            built[field] = UnavailableService(field, f"{module_name} (needs {dep})")
+            continue
+        built[field] = getattr(module, cls_name)(*(built[a] for a in args))
+    del built["robot"]
+    return built
+
+
+def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | None = None, seed: int = 0,
+                 gui: bool = False, options: dict[str, Any] | None = None) -> SimSession:
+    """Open the simulated world of a scene with the simulated robot's services.
+
+    Args:
+        scene: A scene file path, the name of a shipped scene (``sim_world/scenes/``), or a Scene.
+        robot: Override of the scene's robot: a name, a robot file, or a RobotModel.
+        seed: Seeds the services' generator (``Services.rng``) and perception noise.
+        gui: Open a pybullet window (needs a display).
+        options: See :data:`OPTIONS`.
+
+    Raises:
+        SceneError: a bad scene file (every problem, located).
+        ConfigError: a bad robot file.
+        ServiceError: an unknown option.
+        SimError: ``gui`` without a display.
+    """
+    opts = _check_options(options)
+    sc = scene if isinstance(scene, Scene) else load_scene(scene)
+    model = robot if isinstance(robot, RobotModel) else load_robot(robot if robot is not None else sc.robot)
+    world = SimWorld(sc, model, seed=seed, gui=gui)
+    try:
+        spec = sc.camera
+        if opts["depth_noise"] is not None:
+            from dataclasses import replace
+
+            spec = replace(spec, depth_noise=float(opts["depth_noise"]))
+        camera = SimCamera(world, spec)
+        rng = np.random.default_rng(seed)
+        perception_rng = np.random.default_rng([seed, 1])
+        models = ModelRegistry.from_scene(sc)
+        perception = SimPerception(world, camera, perception_rng, position_noise=float(opts["position_noise"]),
+                                   yaw_noise=float(opts["yaw_noise"]), box_padding=float(opts["box_padding"]),
+                                   registry=models)
+        arm = SimArmController(world, tracking_tolerance=float(opts["tracking_tolerance"]))
+        hand = SimHandController(world)
+        clock = SimClock(world)
+        planning = build_default_services(model)
+        services = Services(robot=model, kinematics=planning["kinematics"], scene=planning["scene"],
+                            motion_planner=planning["motion_planner"], cartesian=planning["cartesian"],
+                            retimer=planning["retimer"], arm=arm, hand=hand, perception=perception, clock=clock,
+                            cluster_planner=planning["cluster_planner"], database_planner=None, rng=rng,
+                            extras={"models": models})
+        session = SimSession(sc, model, world, services, camera, models)
+        if opts["perceive"]:
+            session.refresh_planning_scene()
+    except BaseException:
+        world.close()
+        raise
+    return session
