@@ -132,14 +132,34 @@ class ToppraRetimer:
             RetimeError: a scale outside (0, 1] or a malformed path.
             ServiceError: TOPP-RA found no parameterisation (not expected with joint limits only).
         """
+        solved = self._solve(path, velocity_scale, acceleration_scale, gridpoints)
+        if isinstance(solved, np.ndarray):  # a single distinct point
+            z = np.zeros((1, self.robot.dof))
+            return Trajectory(np.zeros(1), solved.copy(), z, z.copy())
+        traj, points, vlim, alim = solved
+        return self._sample(traj, points, vlim, alim)
+
+    def continuous_duration(self, path: FloatArray, velocity_scale: float = 1.0, acceleration_scale: float = 1.0,
+                            gridpoints: int | None = None) -> float:
+        """Duration (s) of the timed path before sampling at the control rate (benchmarks).
+
+        Same arguments as :meth:`retime`; includes any slow-down of the limit check.
+        """
+        solved = self._solve(path, velocity_scale, acceleration_scale, gridpoints)
+        if isinstance(solved, np.ndarray):
+            return 0.0
+        traj, _, vlim, alim = solved
+        return traj.duration * self._stretch(traj, vlim, alim)
+
+    def _solve(self, path: FloatArray, velocity_scale: float, acceleration_scale: float,
+               gridpoints: int | None):  # type: ignore[no-untyped-def]
+        """The TOPP-RA profile (traj, points, vlim, alim), or the single point (1, dof)."""
         for name, v in (("velocity_scale", velocity_scale), ("acceleration_scale", acceleration_scale)):
             if not (isinstance(v, int | float) and math.isfinite(v) and 0.0 < v <= 1.0):
                 raise RetimeError(f"{name} must be in (0, 1], got {v!r}")
         points = self._clean(path)
-        dof = self.robot.dof
         if len(points) == 1:
-            z = np.zeros((1, dof))
-            return Trajectory(np.zeros(1), points.copy(), z, z.copy())
+            return points
 
         import toppra.algorithm as algo
         import toppra.constraint as constraint
@@ -167,8 +187,7 @@ class ToppraRetimer:
                 break
             grid = np.sort(np.concatenate([grid, 0.5 * (grid[bad] + grid[bad + 1])]))
         log.debug("retime: %d waypoints, %d gridpoints, %d refinement round(s)", len(points), len(grid), round_)
-        traj = _ConstAccelTrajectory(spline, grid, np.asarray(sd))
-        return self._sample(traj, traj.duration, points, vlim, alim)
+        return _ConstAccelTrajectory(spline, grid, np.asarray(sd)), points, vlim, alim
 
     def _gridpoints(self, spline, ss: FloatArray) -> FloatArray:  # type: ignore[no-untyped-def]
         """Gridpoints: the knots, intervals of at most ``max_segment``, bisected where curved.
@@ -204,9 +223,10 @@ class ToppraRetimer:
         worst = np.maximum(vel.max(axis=(1, 2)), acc.max(axis=(1, 2)))
         return np.flatnonzero(worst > 1.0 + 0.5 * self.tolerance)
 
-    def _sample(self, traj, duration: float, points: FloatArray, vlim: FloatArray,  # type: ignore[no-untyped-def]
-                alim: FloatArray) -> Trajectory:
+    def _stretch(self, traj, vlim: FloatArray, alim: FloatArray) -> float:  # type: ignore[no-untyped-def]
+        """The slow-down factor (>= 1) that keeps the profile within the limits everywhere."""
         dt = self.robot.control_period
+        duration = traj.duration
         # Limits measured densely in the trajectory's own time (8 per control period); slowing
         # down by f scales velocities by 1/f and accelerations by 1/f^2 exactly.
         dense = np.linspace(0.0, duration, max(2, int(math.ceil(8 * duration / dt)) + 1))
@@ -217,9 +237,16 @@ class ToppraRetimer:
             stretch = max(rv, math.sqrt(ra), 1.0)
             log.debug("retime: limits exceeded between gridpoints (velocity x%.4f, acceleration x%.4f); "
                       "slowing down by %.4f", rv, ra, stretch)
+        return stretch
+
+    def _sample(self, traj, points: FloatArray, vlim: FloatArray,  # type: ignore[no-untyped-def]
+                alim: FloatArray) -> Trajectory:
+        dt = self.robot.control_period
+        duration = traj.duration
+        stretch = self._stretch(traj, vlim, alim)
         total = duration * stretch
         k = int(math.ceil(total / dt - 1e-9)) + 1
-        times = np.arange(k) * dt
+        times = np.arange(k, dtype=np.float64) * dt
         tq = np.minimum(times, total) / stretch
         pos = np.asarray(traj(tq))
         vel = np.asarray(traj(tq, 1)) / stretch
