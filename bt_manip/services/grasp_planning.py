@@ -568,9 +568,13 @@ class ClusterGraspPlanner:
             frames.append(np.stack([b_vec, c_vec, a_vec], axis=1))
             origins.append(origin)
             kinds.append(kind)
-            if kind == SIDE:  # straight from the robot is the most comfortable side approach
-                bonus = 0.02 * float(a_vec @ radial3)
-            else:  # the Panda's wrist at home holds the hand's "other" (x) axis pointing away from the base
+            # Wrist preferences (measured with the Panda's IK from home): overhead,
+            # the hand's "other" (x) axis pointing away from the base is ~1.4 rad nearer home than
+            # the opposite yaw; side grasps closing horizontally reach more often with x pointing
+            # down. Side grasps straight from the robot are preferred to oblique ones.
+            if kind == SIDE:
+                bonus = 0.02 * float(a_vec @ radial3) + (0.02 if float(b_vec[2]) < -1e-6 else 0.0)
+            else:
                 bonus = 0.02 if float(b_vec @ radial3) > 1e-6 else 0.0
             prior.append(self.KIND_PRIOR[kind] + bonus)
             balance.append(bal)
