@@ -68,6 +68,26 @@ def main() -> None:
         near = kin.ik(poses, q_near=np.clip(qs + rng.normal(0, 0.05, qs.shape), robot.lower, robot.upper))
         near_t.append(time.perf_counter() - t0)
 
+    # Interpolated IK: a 10 cm line of the hand (11 waypoints) in a free scene, random directions.
+    from bt_manip.services.cartesian import InterpolatedIK
+
+    class FreeScene:
+        def valid(self, q, ctx=None, fingers=None):  # type: ignore[no-untyped-def]
+            return np.ones(len(np.atleast_2d(q)), dtype=bool) if np.ndim(q) == 2 else True
+
+        def contacts(self, q, ctx=None, fingers=None):  # type: ignore[no-untyped-def]
+            return []
+
+    cart = InterpolatedIK(robot, kin, FreeScene())  # type: ignore[arg-type]
+    line_t, line_ok = [], 0
+    for _ in range(n):
+        q0 = np.clip(robot.home + rng.normal(0.0, 0.2, robot.dof), robot.lower, robot.upper)
+        d = rng.normal(size=3)
+        t0 = time.perf_counter()
+        line = cart.line(q0, d, 0.10)
+        line_t.append(time.perf_counter() - t0)
+        line_ok += line.distance == line.requested
+
     import pybullet as pb
 
     cid = pb.connect(pb.DIRECT)
@@ -108,6 +128,8 @@ def main() -> None:
           f"{batch_ok.mean():10.1%}")
     print(f"{f'TorchKinematics, {n} targets, q_near +-0.05 rad':<48} {np.median(near_t) * 1e3:9.2f} ms "
           f"{near.converged.mean():10.1%}")
+    print(f"{'InterpolatedIK 10 cm line, free scene (median)':<48} {np.median(line_t) * 1e3:9.2f} ms "
+          f"{line_ok / n:10.1%} complete (p95 {np.percentile(line_t, 95) * 1e3:.2f} ms)")
     for iters, med, total, rate in pb_rows:
         print(f"{f'pybullet calculateIK ({iters} it), 1 target (median)':<48} {med * 1e3:9.2f} ms {rate:10.1%}")
         print(f"{f'pybullet calculateIK ({iters} it), {n} targets (sum)':<48} {total * 1e3:9.2f} ms")

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
+import numbers
 
 import numpy as np
 
@@ -155,7 +156,7 @@ class ToppraRetimer:
                gridpoints: int | None):  # type: ignore[no-untyped-def]
         """The TOPP-RA profile (traj, points, vlim, alim), or the single point (1, dof)."""
         for name, v in (("velocity_scale", velocity_scale), ("acceleration_scale", acceleration_scale)):
-            if not (isinstance(v, int | float) and math.isfinite(v) and 0.0 < v <= 1.0):
+            if not (isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and 0.0 < v <= 1.0):
                 raise RetimeError(f"{name} must be in (0, 1], got {v!r}")
         points = self._clean(path)
         if len(points) == 1:
