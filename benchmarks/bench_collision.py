@@ -39,13 +39,14 @@ def build_clutter(scene: PybulletPlanningScene, rng: np.random.Generator) -> Non
 
 
 def rate(fn, n: int, repeat: int = 3) -> float:
-    """Best-of-``repeat`` configurations per second."""
+    """Best-of-``repeat`` configurations per CPU second of this process (per core: the figure
+    is not diluted by other processes sharing the machine)."""
     best = float("inf")
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t)
-    return n / best
+        best = min(best, time.process_time() - t)
+    return n / max(best, 1e-9)
 
 
 def main() -> None:
@@ -56,7 +57,9 @@ def main() -> None:
     args = ap.parse_args()
     robot = load_robot("panda")
     rng = np.random.default_rng(args.seed)
+    t0 = time.perf_counter()
     with PybulletPlanningScene(robot) as scene:
+        print(f"scene set-up: {time.perf_counter() - t0:.2f} s (self-pair grids included)")
         build_clutter(scene, rng)
         Q = rng.uniform(robot.lower, robot.upper, (args.n, robot.dof))
         ctx = CollisionContext()

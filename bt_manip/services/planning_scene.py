@@ -72,6 +72,12 @@ ALWAYS_TOUCH_SAMPLES = 256
 #: Target slab length (m) when cutting a link's hull into boxes, and the most slabs per link.
 SLAB_LENGTH = 0.06
 MAX_SLABS = 4
+#: Cells per joint of the distance grids of self pairs that depend on two joints only, and the
+#: distance (m) beyond which a grid cell is simply "far".
+GRID_CELLS = 64
+GRID_DMAX = 0.2
+#: Refinement levels: cells that may touch are split 2 x 2 (up to 64 * 2**(levels-1) cells a side).
+GRID_LEVELS = 3
 #: Configurations per vectorised chunk of a batched query (bounds the temporary arrays).
 CHUNK = 1024
 
@@ -215,6 +221,24 @@ class _BodyModel:
     movable: list[str]  # joint names with a degree of freedom, pybullet order
     inertial: FloatArray  # (4, 4) base URDF frame -> base inertial frame (pybullet's base pose)
 
+    def _compile(self) -> None:
+        """Precompute the per-link constants of :meth:`fk`."""
+        slot = {j: i for i, j in enumerate(self.movable)}
+        pos_of = {lk.index: k for k, lk in enumerate(self.links)}
+        L = len(self.links)
+        self._parent = np.array([pos_of.get(lk.parent, -1) for lk in self.links])
+        self._const = np.stack([lk.origin for lk in self.links])  # (L, 4, 4) local transforms at q = 0
+        rev = [k for k in range(1, L) if self.links[k].jtype in ("revolute", "continuous")]
+        pri = [k for k in range(1, L) if self.links[k].jtype == "prismatic"]
+        self._rev = np.array(rev, dtype=int)
+        self._rev_slot = np.array([slot[self.links[k].joint] for k in rev], dtype=int)
+        K = np.stack([_skew(self.links[k].axis) for k in rev]) if rev else np.zeros((0, 3, 3))
+        self._K, self._K2 = K, K @ K
+        self._pri = np.array(pri, dtype=int)
+        self._pri_slot = np.array([slot[self.links[k].joint] for k in pri], dtype=int)
+        self._pri_dir = np.stack([self.links[k].origin[:3, :3] @ self.links[k].axis for k in pri]) if pri \
+            else np.zeros((0, 3))
+
     def fk(self, base: FloatArray, qj: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Link frames in the world.
 
@@ -223,38 +247,35 @@ class _BodyModel:
             qj: (N, len(movable)) joint values.
 
         Returns:
-            Rotations (N, L, 3, 3) and positions (N, L, 3) of every link's URDF frame.
+            Rotations (N, L, 3, 3) and positions (N, L, 3) of every link's URDF frame (views of
+            one (N, L, 4, 4) array).
         """
+        if not hasattr(self, "_const"):
+            self._compile()
         n = qj.shape[0]
         L = len(self.links)
-        rot = np.empty((n, L, 3, 3))
-        pos = np.empty((n, L, 3))
-        base = np.broadcast_to(base, (n, 4, 4))
-        rot[:, 0] = base[:, :3, :3]
-        pos[:, 0] = base[:, :3, 3]
-        slot = {j: i for i, j in enumerate(self.movable)}
-        pos_of = {lk.index: k for k, lk in enumerate(self.links)}
-        for k in range(1, L):
-            lk = self.links[k]
-            pk = pos_of[lk.parent]
-            rp, pp = rot[:, pk], pos[:, pk]
-            ro = rp @ lk.origin[:3, :3]
-            po = pp + rp @ lk.origin[:3, 3]
-            if lk.jtype in ("revolute", "continuous"):
-                th = qj[:, slot[lk.joint]]
-                K = _skew(lk.axis)
-                rj = (np.eye(3) + np.sin(th)[:, None, None] * K
-                      + (1.0 - np.cos(th))[:, None, None] * (K @ K))
-                rot[:, k] = ro @ rj
-                pos[:, k] = po
-            elif lk.jtype == "prismatic":
-                d = qj[:, slot[lk.joint]]
-                rot[:, k] = ro
-                pos[:, k] = po + (ro @ lk.axis) * d[:, None]
-            else:
-                rot[:, k] = ro
-                pos[:, k] = po
-        return rot, pos
+        local = np.broadcast_to(self._const, (n, L, 4, 4)).copy()
+        if len(self._rev):
+            th = qj[:, self._rev_slot]  # (N, R)
+            rj = (np.eye(3) + np.sin(th)[..., None, None] * self._K
+                  + (1.0 - np.cos(th))[..., None, None] * self._K2)
+            local[:, self._rev, :3, :3] = self._const[self._rev, :3, :3] @ rj
+        if len(self._pri):
+            d = qj[:, self._pri_slot]  # (N, P)
+            sub = local[:, self._pri]  # (N, P, 4, 4) copy
+            sub[..., :3, 3] += self._pri_dir * d[..., None]
+            local[:, self._pri] = sub
+        T = np.empty((n, L, 4, 4))
+        T[:, 0] = base
+        par = self._parent
+        if n == 1:  # one configuration: 2-D products are much cheaper than batched ones
+            T1, l1 = T[0], local[0]
+            for k in range(1, L):
+                T1[k] = T1[par[k]] @ l1[k]
+        else:
+            for k in range(1, L):
+                np.matmul(T[:, par[k]], local[:, k], out=T[:, k])
+        return T[..., :3, :3], T[..., :3, 3]
 
 
 def _parse_urdf(path: Path) -> tuple[ET.Element, str, dict[str, ET.Element], dict[str, ET.Element]]:
@@ -396,6 +417,34 @@ class _Object:
         return self.msg.name
 
 
+#: Grids computed once per URDF (pure geometry, no simulator state): key -> (G, G) bool "maybe".
+_GRID_CACHE: dict[tuple[Any, ...], np.ndarray] = {}
+
+
+@dataclass
+class _Grid:
+    """A self pair whose relative pose depends on arm joints j1, j2 only.
+
+    ``maybe[i, k]`` is False when the pair is provably apart in the whole cell i (joint j1), k
+    (joint j2): its distance at the cell centre exceeds the largest motion of the distal link's
+    points within the cell (a Lipschitz bound from the links' dimensions) plus the margin.
+    """
+
+    j1: int
+    j2: int
+    lo: FloatArray  # (2,) rad
+    width: FloatArray  # (2,) cell width, rad
+    maybe: np.ndarray  # (G, G) bool
+
+    def lookup(self, q: FloatArray) -> np.ndarray:
+        """(N,) bool: may the pair touch at configurations q (N, dof)? Outside the grid: True."""
+        x = (q[:, [self.j1, self.j2]] - self.lo) / self.width
+        G = self.maybe.shape[0]
+        inside = ((x >= -1e-9) & (x <= G + 1e-9)).all(axis=1)
+        i = np.clip(x.astype(int), 0, G - 1)
+        return np.where(inside, self.maybe[i[:, 0], i[:, 1]], True)
+
+
 @dataclass
 class _Pairs:
     """The pairs a context checks, in a vectorised layout.
@@ -411,10 +460,11 @@ class _Pairs:
     calls: list[tuple[int, int, float, dict[str, int]]]
     names: list[tuple[str, str]]
     uses_attached: np.ndarray  # (P,) bool
-    box_a: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # box pairs: box indices
-    box_b: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
-    box_pair: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # -> pair index
-    box_grow: FloatArray = field(default_factory=lambda: np.zeros(0))  # padding + margin per box pair
+    # box pairs (moving box a, moving box b | static box b, pair index, padding + margin):
+    mm: tuple[np.ndarray, ...] = ()  # moving vs moving
+    ms: tuple[np.ndarray, ...] = ()  # moving vs static
+    grids: list[tuple[int, _Grid]] = field(default_factory=list)  # (pair index, grid) instead of boxes
+    grid_stack: tuple[np.ndarray, ...] = ()  # pair indices, joints (K,2), lo (K,2), width (K,2), maybe (K,G,G)
 
 
 @dataclass
@@ -431,6 +481,9 @@ class _Frame:
     box_rot: FloatArray = field(default_factory=lambda: np.zeros((0, 3, 3)))
     box_cen: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     box_half: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    vol_owner: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # links' overall boxes
+    vol_cen: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    vol_half: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 class PybulletPlanningScene:
@@ -545,6 +598,7 @@ class PybulletPlanningScene:
                             if frozenset((ka, kb)) not in excluded]
         log.debug("planning scene: %d self-collision pairs; excluded %s", len(self._self_pairs),
                   self.excluded_self_pairs)
+        self._grids = self._self_grids(body, urdf, idx_to_key)
 
         # the floating hand: the attach_link sub-tree as a body of its own
         self._hand_body, self._hand = self._load_hand(urdf)
@@ -563,9 +617,73 @@ class PybulletPlanningScene:
         self._attached: list[str] = []
         self._version = 0
         self._frames: dict[str, _Frame] = {}
-        self._static_cache: tuple[int, FloatArray, FloatArray, FloatArray] | None = None
+        self._static_cache: tuple[int, tuple[FloatArray, FloatArray, FloatArray, FloatArray]] | None = None
         self._last_q = robot.home.copy()
         self._last_fingers = self._fingers
+
+    def _self_grids(self, body: int, urdf: Path, idx_to_key: dict[int, int]) -> dict[tuple[int, int], _Grid]:
+        """Distance grids of the self pairs whose relative pose depends on exactly two arm joints."""
+        pb, cid, model = self._pb, self.cid, self._robot
+        arm = list(self.robot.arm_joints)
+        out: dict[tuple[int, int], _Grid] = {}
+        rot, pos = self._robot_fk(self.robot.home[None, :], self._fingers)
+        try:
+            mtime = urdf.stat().st_mtime
+        except OSError:
+            mtime = 0.0
+        G = GRID_CELLS
+        for ka, kb in self._self_pairs:
+            # kb must descend from ka through exactly two arm joints
+            lo_k, hi_k = sorted((ka, kb))
+            chain: list[int] = []
+            k = hi_k
+            while k != lo_k and model.links[k].parent != -2:
+                if model.links[k].jtype != "fixed":
+                    chain.append(k)
+                k = idx_to_key[model.links[k].parent]
+            if k != lo_k or len(chain) != 2 or any(model.links[c].joint not in arm for c in chain):
+                continue
+            k2, k1 = chain  # distal, proximal joint (their child links)
+            j1, j2 = arm.index(model.links[k1].joint), arm.index(model.links[k2].joint)
+            lo = np.array([self.robot.lower[j1], self.robot.lower[j2]])
+            hi = np.array([self.robot.upper[j1], self.robot.upper[j2]])
+            bx = model.links[hi_k].box
+            assert bx is not None
+            corners = _corners(bx.center, bx.half) @ rot[0, hi_k].T + pos[0, hi_k]
+            o1, o2 = pos[0, k1], pos[0, k2]
+            r2 = float(np.max(np.linalg.norm(corners - o2, axis=1)))
+            r1 = float(np.linalg.norm(o2 - o1)) + r2
+            key = (str(urdf), mtime, model.links[lo_k].name, model.links[hi_k].name, j1, j2, tuple(lo), tuple(hi),
+                   GRID_CELLS, GRID_LEVELS)
+            maybe = _GRID_CACHE.get(key)
+            if maybe is None:
+                ids = [self._joint_ids[j1], self._joint_ids[j2]]
+                ia, ib = model.links[lo_k].index, model.links[hi_k].index
+                self._set_robot(self.robot.home, self._fingers)
+                G = GRID_CELLS
+                todo = np.ones((G, G), dtype=bool)
+                for level in range(GRID_LEVELS):
+                    if level:  # refine: each cell that may touch is split in 2 x 2
+                        G *= 2
+                        todo = np.repeat(np.repeat(maybe, 2, axis=0), 2, axis=1)
+                    w = (hi - lo) / G
+                    slack = r1 * w[0] / 2 + r2 * w[1] / 2
+                    maybe = np.zeros((G, G), dtype=bool)
+                    for i, j in zip(*np.nonzero(todo), strict=True):
+                        c1, c2 = lo[0] + w[0] * (i + 0.5), lo[1] + w[1] * (j + 0.5)
+                        pb.resetJointStatesMultiDof(body, ids, [[c1], [c2]], physicsClientId=cid)
+                        pts = pb.getClosestPoints(body, body, GRID_DMAX, ia, ib, physicsClientId=cid)
+                        d = min(pt[8] for pt in pts) if pts else GRID_DMAX
+                        maybe[i, j] = d - slack <= BROAD_PHASE_MARGIN
+                    if not maybe.any():
+                        break
+                _GRID_CACHE[key] = maybe
+            G = maybe.shape[0]
+            w = (hi - lo) / G
+            out[(ka, kb)] = _Grid(j1, j2, lo, w, maybe)
+            log.debug("self pair %s-%s: %d x %d grid over joints %d, %d, %.1f%% of cells need the narrow phase",
+                      model.links[lo_k].name, model.links[hi_k].name, G, G, j1, j2, 100 * maybe.mean())
+        return out
 
     def _always_touching(self, pairs: list[frozenset[int]], body: int) -> set[frozenset[int]]:
         """Pairs in contact in every one of ALWAYS_TOUCH_SAMPLES seeded random configurations."""
@@ -669,6 +787,7 @@ class PybulletPlanningScene:
 
     # ------------------------------------------------------------------ helpers
     def _check_fingers(self, fingers: Sequence[float] | None) -> FloatArray:
+        _ = self.cid  # a closed scene answers nothing
         if fingers is None:
             return self._fingers
         f = np.asarray(fingers, dtype=float).reshape(-1)
@@ -678,6 +797,7 @@ class PybulletPlanningScene:
         return f
 
     def _check_q(self, q: FloatArray) -> FloatArray:
+        _ = self.cid  # a closed scene answers nothing
         a = np.asarray(q, dtype=float)
         if a.ndim not in (1, 2) or a.shape[-1] != self._dof:
             raise ServiceError(f"expected q of shape ({self._dof},) or (N, {self._dof}), got {a.shape}")
@@ -926,39 +1046,65 @@ class PybulletPlanningScene:
                 if lk.name in exempt:
                     continue
                 add(nl + i, li, pad, (o.body, body, pad, {"linkIndexB": lk.index}), (aname, lk.name), True)
+        gridded: list[tuple[int, _Grid]] = []
         if kind == "arm":
             pos = {k: i for i, k in enumerate(fr.link_keys)}
             for ka, kb in self._self_pairs:
                 la, lb = model.links[ka], model.links[kb]
+                if (ka, kb) in self._grids and not ctx.allows(la.name, lb.name):
+                    gridded.append((len(a), self._grids[(ka, kb)]))
                 add(pos[ka], pos[kb], 0.0, (body, body, 0.0, {"linkIndexA": la.index, "linkIndexB": lb.index}),
                     (la.name, lb.name), False)
         pairs = _Pairs(np.array(a, dtype=int), np.array(b, dtype=int), np.array(thr, dtype=float), calls, names,
                        np.array(uses, dtype=bool))
-        # box pairs: every box of volume a against every box of volume b
-        nm = len(fr.box_vol)
+        # grids replace the boxes of some self pairs
+        skip = {p for p, _ in gridded}
+        pairs.grids = gridded
+        if gridded:  # one stack at the finest resolution (coarser grids repeated)
+            gmax = max(g.maybe.shape[0] for _, g in gridded)
+            ups = [gmax // g.maybe.shape[0] for _, g in gridded]
+            pairs.grid_stack = (np.array([p for p, _ in gridded]), np.array([[g.j1, g.j2] for _, g in gridded]),
+                                np.stack([g.lo for _, g in gridded]),
+                                np.stack([g.width / u for (_, g), u in zip(gridded, ups, strict=True)]),
+                                np.stack([np.repeat(np.repeat(g.maybe, u, 0), u, 1)
+                                          for (_, g), u in zip(gridded, ups, strict=True)]))
+        # volume pairs (level 1) with, per pair, its box pairs (level 2), padded to a fixed width
         boxes_of: dict[int, list[int]] = {}
         for bi, v in enumerate(fr.box_vol):
             boxes_of.setdefault(int(v), []).append(bi)
-        for j in range(len(fr.static)):
-            boxes_of[nl + na + j] = [nm + j]
-        bpa, bpb, bpp, bpg = [], [], [], []
-        for p, (va, vb, t) in enumerate(zip(a, b, thr, strict=True)):
-            for x in boxes_of.get(va, []):
-                for y in boxes_of.get(vb, []):
-                    bpa.append(x)
-                    bpb.append(y)
-                    bpp.append(p)
-                    bpg.append(t + BROAD_PHASE_MARGIN)
-        pairs.box_a, pairs.box_b = np.array(bpa, dtype=int), np.array(bpb, dtype=int)
-        pairs.box_pair, pairs.box_grow = np.array(bpp, dtype=int), np.array(bpg, dtype=float)
+        nv = nl + na
+        for kind_static in (False, True):
+            rows = [p for p in range(len(a)) if p not in skip and (b[p] >= nv) == kind_static]
+            width = max([len(boxes_of.get(a[p], [])) * (1 if kind_static else len(boxes_of.get(b[p], [])))
+                         for p in rows] or [1])
+            bxa = np.zeros((len(rows), width), dtype=int)
+            bxb = np.zeros((len(rows), width), dtype=int)
+            bxv = np.zeros((len(rows), width), dtype=bool)
+            for r, p in enumerate(rows):
+                if kind_static:
+                    combos = [(x, b[p] - nv) for x in boxes_of.get(a[p], [])]
+                else:
+                    combos = [(x, y) for x in boxes_of.get(a[p], []) for y in boxes_of.get(b[p], [])]
+                for c, (x, y) in enumerate(combos):
+                    bxa[r, c], bxb[r, c], bxv[r, c] = x, y, True
+            rows_ = np.array(rows, dtype=int)
+            va = np.array([a[p] for p in rows], dtype=int)
+            vb = np.array([b[p] - (nv if kind_static else 0) for p in rows], dtype=int)
+            grow = np.array([thr[p] + BROAD_PHASE_MARGIN for p in rows], dtype=float)
+            table = (va, vb, rows_, grow, bxa, bxb, bxv)
+            if kind_static:
+                pairs.ms = table
+            else:
+                pairs.mm = table
         fr.cache[ctx] = pairs
         return pairs
 
-    def _static_boxes(self, fr: _Frame) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """World boxes (rot (S,3,3), centre (S,3), half (S,3)) of the static objects (one each)."""
+    def _static_boxes(self, fr: _Frame) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """World boxes of the static objects (one each): rot (S,3,3), centre (S,3), half (S,3),
+        world-AABB half extents (S,3)."""
         c = self._static_cache
         if c is not None and c[0] == self._version:
-            return c[1], c[2], c[3]
+            return c[1]
         S = len(fr.static)
         rot, cen, half = np.zeros((S, 3, 3)), np.zeros((S, 3)), np.zeros((S, 3))
         for j, n in enumerate(fr.static):
@@ -966,8 +1112,9 @@ class PybulletPlanningScene:
             rot[j] = o.pose[:3, :3] @ o.box.rot
             cen[j] = o.pose[:3, :3] @ o.box.center + o.pose[:3, 3]
             half[j] = o.box.half
-        self._static_cache = (self._version, rot, cen, half)
-        return rot, cen, half
+        ext = (np.abs(rot) @ half[..., None])[..., 0]
+        self._static_cache = (self._version, (rot, cen, half, ext))
+        return rot, cen, half, ext
 
     def _box_layout(self, model: _BodyModel, fr: _Frame) -> None:
         """Flatten the moving volumes' boxes: owner link position, local rot/centre/half."""
@@ -986,6 +1133,9 @@ class PybulletPlanningScene:
             rots.append(bx.rot)
             cens.append(bx.center)
             halfs.append(bx.half)
+        fr.vol_owner = np.array(fr.link_keys, dtype=int)
+        fr.vol_cen = np.array([model.links[k].box.center for k in fr.link_keys]).reshape(-1, 3)  # type: ignore[union-attr]
+        fr.vol_half = np.array([model.links[k].box.half for k in fr.link_keys]).reshape(-1, 3)  # type: ignore[union-attr]
         fr.box_owner = np.array(owner, dtype=int)
         fr.box_vol = np.array(vol, dtype=int)
         fr.box_rot = np.array(rots).reshape(-1, 3, 3)
@@ -997,8 +1147,8 @@ class PybulletPlanningScene:
         """World boxes (N, B, ...) of the moving volumes' boxes (links, then attached objects)."""
         n = rot.shape[0]
         nb = fr.n_link_boxes
-        lr = rot[:, fr.box_owner]  # (N, B, 3, 3)
-        R = lr @ fr.box_rot[:nb]
+        lr = rot[:, fr.box_owner]  # (N, B, 3, 3); link boxes are axis-aligned in their link frame
+        R = lr
         C = pos[:, fr.box_owner] + (lr @ fr.box_cen[:nb, :, None])[..., 0]
         H = np.broadcast_to(fr.box_half[:nb], (n, nb, 3))
         if fr.attached and att_T is not None:
@@ -1026,7 +1176,7 @@ class PybulletPlanningScene:
         return ~(sep_a.any(-1) | sep_b.any(-1))
 
     def _candidates(self, model: _BodyModel, fr: _Frame, pairs: _Pairs, rot: FloatArray, pos: FloatArray,
-                    att_T: FloatArray | None) -> np.ndarray:
+                    att_T: FloatArray | None, q: FloatArray | None = None) -> np.ndarray:
         """(N, P) bool: pairs the broad phase cannot separate.
 
         Stage 1 compares the boxes' world AABBs (centre distance against summed extents) for
@@ -1036,25 +1186,56 @@ class PybulletPlanningScene:
         cand = np.zeros((n, len(pairs.a)), dtype=bool)
         if len(pairs.a) == 0:
             return cand
-        Rm, Cm, Hm = self._moving_boxes(model, fr, rot, pos, att_T)
-        if fr.static:
-            Rs, Cs, Hs = self._static_boxes(fr)
-            R = np.concatenate([Rm, np.broadcast_to(Rs, (n, *Rs.shape))], 1)
-            C = np.concatenate([Cm, np.broadcast_to(Cs, (n, *Cs.shape))], 1)
-            H = np.concatenate([Hm, np.broadcast_to(Hs, (n, *Hs.shape))], 1)
-        else:
-            R, C, H = Rm, Cm, Hm
-        E = (np.abs(R) @ H[..., None])[..., 0]  # world AABB half extents (N, B, 3)
-        ba, bb = pairs.box_a, pairs.box_b
-        gap = np.abs(C[:, ba] - C[:, bb]) - E[:, ba] - E[:, bb]  # (N, BP, 3)
-        hit = (gap <= pairs.box_grow[None, :, None]).all(-1)
-        ni, ki = np.nonzero(hit)
-        if len(ni) == 0:
-            return cand
-        ia, ib = ba[ki], bb[ki]
-        grow = pairs.box_grow[ki][:, None]
-        ok = self._overlap(R[ni, ia], C[ni, ia], H[ni, ia] + grow, R[ni, ib], C[ni, ib], H[ni, ib])
-        cand[ni[ok], pairs.box_pair[ki[ok]]] = True
+        if pairs.grids:
+            gp, gj, glo, gw, gm = pairs.grid_stack
+            if q is None:
+                cand[:, gp] = True
+            else:
+                x = (q[:, gj] - glo) / gw  # (N, K, 2) in cells
+                G = gm.shape[1]
+                inside = ((x >= -1e-9) & (x <= G + 1e-9)).all(-1)
+                i = np.minimum(np.maximum(x.astype(int), 0), G - 1)
+                cand[:, gp] = gm[np.arange(len(gp)), i[..., 0], i[..., 1]] | ~inside
+        R, C, H = self._moving_boxes(model, fr, rot, pos, att_T)
+        E = (np.abs(R) @ H[..., None])[..., 0]  # boxes' world AABB half extents (N, B, 3)
+        # level 1: the volumes' world AABBs (links: their overall box; attached objects: their box)
+        lr = rot[:, fr.vol_owner]
+        Cv = pos[:, fr.vol_owner] + (lr @ fr.vol_cen[:, :, None])[..., 0]
+        Ev = (np.abs(lr) @ fr.vol_half[:, :, None])[..., 0]
+        nb = fr.n_link_boxes
+        if fr.attached:
+            Cv = np.concatenate([Cv, C[:, nb:]], 1)
+            Ev = np.concatenate([Ev, E[:, nb:]], 1)
+        va, vb, pp, g, bxa, bxb, bxv = pairs.mm
+        if len(va):
+            gap = np.abs(Cv[:, va] - Cv[:, vb]) - Ev[:, va] - Ev[:, vb]
+            ni, ki = np.nonzero((gap <= g[:, None]).all(-1))
+            if len(ni):
+                ia, ib = bxa[ki], bxb[ki]  # (M, K)
+                nn = ni[:, None]
+                gk = g[ki][:, None, None]
+                gap2 = np.abs(C[nn, ia] - C[nn, ib]) - E[nn, ia] - E[nn, ib]
+                mi, ci = np.nonzero((gap2 <= gk).all(-1) & bxv[ki])
+                if len(mi):
+                    n2, a2, b2 = ni[mi], ia[mi, ci], ib[mi, ci]
+                    ok = self._overlap(R[n2, a2], C[n2, a2], H[n2, a2] + g[ki[mi]][:, None],
+                                       R[n2, b2], C[n2, b2], H[n2, b2])
+                    cand[n2[ok], pp[ki[mi[ok]]]] = True
+        va, vb, pp, g, bxa, bxb, bxv = pairs.ms
+        if len(va):
+            Rs, Cs, Hs, Es = self._static_boxes(fr)
+            gap = np.abs(Cv[:, va] - Cs[vb]) - Ev[:, va] - Es[vb]
+            ni, ki = np.nonzero((gap <= g[:, None]).all(-1))
+            if len(ni):
+                ia, ib = bxa[ki], bxb[ki]
+                nn = ni[:, None]
+                gk = g[ki][:, None, None]
+                gap2 = np.abs(C[nn, ia] - Cs[ib]) - E[nn, ia] - Es[ib]
+                mi, ci = np.nonzero((gap2 <= gk).all(-1) & bxv[ki])
+                if len(mi):
+                    n2, a2, b2 = ni[mi], ia[mi, ci], ib[mi, ci]
+                    ok = self._overlap(R[n2, a2], C[n2, a2], H[n2, a2] + g[ki[mi]][:, None], Rs[b2], Cs[b2], Hs[b2])
+                    cand[n2[ok], pp[ki[mi[ok]]]] = True
         return cand
 
     # ------------------------------------------------------------------ narrow phase
@@ -1119,7 +1300,7 @@ class PybulletPlanningScene:
             if fr.attached:
                 att_T = np.zeros((len(Qc), 4, 4))
                 att_T[:, :3, :3], att_T[:, :3, 3], att_T[:, 3, 3] = rot[:, kat], pos[:, kat], 1.0
-            cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T)
+            cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T, Qc)
             need = np.flatnonzero(cand.any(axis=1))
             for i in need:
                 self._set_robot(Qc[i], f)
@@ -1182,7 +1363,7 @@ class PybulletPlanningScene:
         if fr.attached:
             att_T = np.eye(4)[None].copy()
             att_T[0, :3, :3], att_T[0, :3, 3] = rot[0, kat], pos[0, kat]
-        cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T)[0]
+        cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T, qa[None])[0]
         out: list[Contact] = []
         if not cand.any():
             return out
