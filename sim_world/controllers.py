@@ -214,8 +214,11 @@ class SimHandController:
         return tuple(float(v) for v in self.world.finger_positions())
 
     def is_occupied(self) -> bool:
-        """After a GRASP: whether the fingers stopped apart by more than ``occupied_threshold``."""
-        if self._posture is not HandPosture.GRASP:
+        """After a GRASP has finished: whether the fingers are apart by more than ``occupied_threshold``.
+
+        False while the fingers are still closing and after PRE_GRASP or RELEASE.
+        """
+        if self._posture is not HandPosture.GRASP or self._status is ExecStatus.RUNNING:
             return False
         opening = float(np.sum(self.world.finger_positions()))
         return opening > self.g.occupied_threshold

@@ -9,8 +9,10 @@ What perception reports (the robot's belief, built only from the camera, except 
   id from :class:`ModelRegistry` and their pose (ground truth plus optional noise), the stand-in
   for a model-fitting recogniser;
 - collision objects (poses in the world frame): an unknown object's box fitted to its cluster
-  (z up, yaw from the principal axes of the horizontal spread, from the table top to the cluster's
-  top, padded), a known object's own shape at its recognised pose, the table (``is_support``),
+  (z up, yaw of the minimum-area rectangle around the horizontal spread, from the table top to the
+  cluster's top, padded: like a tabletop segmenter, perception assumes that what it sees over the
+  table stands on it, up to :data:`RESTING_GAP` above; higher clusters get a box from their own
+  lowest point), a known object's own shape at its recognised pose, the table (``is_support``),
   and the scene's static obstacles exactly as the scene file gives them: perception "knows" the
   static environment (a map), it does not see it.
 
@@ -37,6 +39,9 @@ from sim_world.world import SimWorld
 log = logging.getLogger(__name__)
 
 SUPPORT_NAME = "table"
+#: Clusters over the table whose lowest point is at most this high (m) above its top are taken to
+#: stand on it (the tabletop segmentation's assumption): their boxes reach down to the top.
+RESTING_GAP = 0.25
 
 
 # --------------------------------------------------------------------------- known models
@@ -137,8 +142,8 @@ def fit_box(points: FloatArray, floor_z: float | None, padding: float = 0.005) -
     The yaw is that of the minimum-area rectangle around the points' horizontal spread (one side
     along an edge of their convex hull), which is the principal-axes yaw for elongated clusters and
     stays tight for square ones, where principal axes are ill-defined. The box reaches from
-    ``floor_z`` (the support's top; the cluster's lowest point when ``None``) to the cluster's top,
-    padded by ``padding`` on every side but the bottom.
+    ``floor_z`` (the support's top) to the cluster's top, padded by ``padding`` on every side but a
+    given floor; with ``floor_z`` ``None`` it reaches down to the cluster's lowest point, padded.
 
     Returns:
         (pose of the box centre, full extents (x, y, z)); x is the longer horizontal side.
@@ -171,7 +176,7 @@ def fit_box(points: FloatArray, floor_z: float | None, padding: float = 0.005) -
     local = xy @ axes.T
     lo, hi = local.min(axis=0) - padding, local.max(axis=0) + padding
     center_xy = ((lo + hi) / 2) @ axes
-    bottom = float(pts[:, 2].min()) if floor_z is None else floor_z
+    bottom = float(pts[:, 2].min()) - padding if floor_z is None else floor_z
     top = float(pts[:, 2].max()) + padding
     dims = (float(hi[0] - lo[0]), float(hi[1] - lo[1]), float(max(top - bottom, 1e-3)))
     pose = Pose.of([center_xy[0], center_xy[1], (top + bottom) / 2], quat_from_axis_angle([0, 0, 1], yaw))
@@ -237,7 +242,7 @@ class SimPerception:
                 log.warning("perception: '%s' not seen (%d pixels)", name, len(pts))
                 continue
             pts_robot = T_robot_world.apply(pts)
-            cluster = PointCluster(robot_frame, tuple(tuple(float(v) for v in p) for p in pts_robot))
+            cluster = PointCluster(robot_frame, tuple((float(x), float(y), float(z)) for x, y, z in pts_robot))
             models: tuple[ObjectModelPose, ...] = ()
             if spec.known:
                 pose = self._recognised_pose(name)
@@ -247,7 +252,9 @@ class SimPerception:
             else:
                 cx, cy = pts[:, 0].mean(), pts[:, 1].mean()
                 over_table = abs(cx - table.center[0]) <= table.size[0] / 2 and abs(cy - table.center[1]) <= table.size[1] / 2
-                floor = table.top_z if over_table and pts[:, 2].min() > table.top_z - 0.01 else None
+                # standing on the table (lowest point seen within RESTING_GAP of the top): down to the top
+                low = float(pts[:, 2].min())
+                floor = table.top_z if over_table and table.top_z - 0.01 < low < table.top_z + RESTING_GAP else None
                 box_pose, dims = fit_box(pts, floor, self.box_padding)
                 collision.append(CollisionObject(name, "box", dims, box_pose))
             objects.append(GraspableObject(reference_frame_id=robot_frame, potential_models=models, cluster=cluster,

@@ -306,7 +306,7 @@ class SimWorld:
         """Finger joint velocities (m/s)."""
         return np.array([s[1] for s in self.client.getJointStates(self.robot_id, self.finger_indices)])
 
-    def set_arm_targets(self, q: Sequence[float], qd: Sequence[float] | None = None,
+    def set_arm_targets(self, q: Sequence[float] | FloatArray, qd: Sequence[float] | FloatArray | None = None,
                         position_gain: float = 0.3, velocity_gain: float = 1.0) -> None:
         """Position control of the arm towards ``q`` (dof,) with feed-forward velocity ``qd``, at the effort limits."""
         n = len(self.arm_indices)
@@ -324,7 +324,7 @@ class SimWorld:
                                               force=force, maxVelocity=max_velocity, positionGain=0.2,
                                               velocityGain=1.0)
 
-    def set_arm_positions(self, q: Sequence[float]) -> None:
+    def set_arm_positions(self, q: Sequence[float] | FloatArray) -> None:
         """Teleport the arm to ``q`` (velocities zeroed) and hold it there; for tests and resets."""
         for j, v in zip(self.arm_indices, q, strict=True):
             self.client.resetJointState(self.robot_id, j, float(v), 0.0)
