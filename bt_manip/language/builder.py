@@ -131,22 +131,25 @@ class _Builder:
         self.bb = blackboard
         self.nodes: list[NodeInfo] = []
 
-    def node(self, n: NodeSpec, keymap: dict[str, str], prefix: str, path: str, depth: int, parent: int) -> Behaviour:
+    def node(self, n: NodeSpec, keymap: dict[str, Ref], prefix: str, path: str, depth: int, parent: int) -> Behaviour:
         index = len(self.nodes)
         my_path = f"{path}/{n.name}" if path else n.name
         info = NodeInfo(index, None, n.name, n.type, "behaviour", depth, parent, my_path, n.file, n.line)  # type: ignore[arg-type]
         self.nodes.append(info)
 
-        def resolve(key: str) -> str:
-            return keymap.get(key) or prefix + key
+        def resolve(ref: Ref) -> Ref:
+            base = keymap.get(ref.key)
+            if base is None:
+                return Ref(prefix + ref.key, ref.fields)
+            return Ref(base.key, base.fields + ref.fields)
 
         if n.subtree is not None:
             d = self.spec.defs[n.subtree]
             scope = prefix + n.name + "/"
-            child_map: dict[str, str] = {}
+            child_map: dict[str, Ref] = {}
             for pname, pv in n.ports.items():
                 if isinstance(pv, Ref):
-                    child_map[pname] = resolve(pv.key)
+                    child_map[pname] = resolve(pv)
                 else:
                     self.bb.set(scope + pname, pv.value)
             for decl in d.inputs.values():
@@ -159,7 +162,16 @@ class _Builder:
             nt = self.spec.registry[n.type]
             ports = {}
             for pname, pv in n.ports.items():
-                ports[pname] = Binding(key=resolve(pv.key)) if isinstance(pv, Ref) else Binding(value=pv.value)
+                if isinstance(pv, Ref):
+                    r = resolve(pv)
+                    port = nt.by_name[pname]
+                    if r.fields and not port.is_input:
+                        raise TreeError([Problem(n.file, n.line, n.column, f"{n.path}.{pname}",
+                                                 f"output '{pname}' of {n.type} writes to a subtree input bound to "
+                                                 f"a field reference (${'.'.join((r.key, *r.fields))})")])
+                    ports[pname] = Binding(key=r.key, fields=r.fields)
+                else:
+                    ports[pname] = Binding(value=pv.value)
             children = [self.node(c, keymap, prefix, my_path, depth + 1, index) for c in n.children]
             b = nt.factory(n.name, Bindings(ports, self.bb), self.services, children)
         info.behaviour = b
@@ -213,7 +225,8 @@ def make_node(type_name: str, *, services: Services | None = None, blackboard: B
         if p is None:
             raise BtManipError(f"unknown port '{pname}' of {type_name}{suggest(pname, nt.by_name)}")
         if isinstance(v, str) and v.startswith("$") and not v.startswith("$$"):
-            bindings[pname] = Binding(key=v[1:])
+            key, *fields = v[1:].split(".")
+            bindings[pname] = Binding(key=key, fields=tuple(fields))
         else:
             try:
                 bindings[pname] = Binding(value=convert(p.type, v, p.choices))

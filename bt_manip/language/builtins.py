@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import py_trees
 from py_trees.common import Status
 
-from bt_manip.language.node import Bindings, BtDecorator, BtNode
+from bt_manip.language.node import Bindings, BtDecorator, BtNode, follow
 from bt_manip.language.ports import Port
 from bt_manip.language.registry import REGISTRY, NodeType, register_node
 
@@ -126,7 +126,9 @@ class PortGuard(py_trees.decorators.EternalGuard):
                 return False
             if binding.key is None:
                 return bool(binding.value)
-            return bool(bb.data.get(binding.key, False))
+            if binding.key not in bb.data:
+                return False
+            return bool(follow(bb.data[binding.key], binding.fields))
 
         super().__init__(name, child, condition)
 

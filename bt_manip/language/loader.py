@@ -7,13 +7,18 @@ is collected and raised at once as a :class:`~bt_manip.errors.TreeError`, each l
 
 from __future__ import annotations
 
+import dataclasses
 import os
+import types
+import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from bt_manip import msgs
 from bt_manip.errors import InputError, Problem, TreeError, choices_text, suggest
+from bt_manip.geometry import Pose
 from bt_manip.language.ports import convert, is_port_type, unknown_type_message
 from bt_manip.language.registry import Registry, default_registry
 from bt_manip.language.spec import Literal, NodeSpec, PortValue, Ref, SubtreeDef, TreeSpec, VarDecl
@@ -48,8 +53,8 @@ class _Scope:
     d: SubtreeDef
     doc: YamlDoc
     table: dict[str, str]
-    reads: list[tuple[str, PathT, str]] = field(default_factory=list)
-    writes: set[str] = field(default_factory=set)
+    reads: list[tuple[Ref, PathT, str]] = field(default_factory=list)
+    writes: dict[str, str] = field(default_factory=dict)
     names: dict[str, int] = field(default_factory=dict)
     instances: dict[str, int] = field(default_factory=dict)
 
@@ -262,11 +267,17 @@ class _Loader:
         scope = _Scope(d, doc, table)
         self.calls.setdefault(d.key, [])
         d.root = self._node(root, ypath, path_text(ypath), scope)
-        defined = set(d.inputs) | set(d.outputs) | scope.writes
-        for key, rp, tp in scope.reads:
-            if key not in defined:
-                self.err(doc, rp, tp, f"undefined blackboard key '{key}'{suggest(key, defined)}: declare it "
+        types = {**scope.writes, **{k: v.type for k, v in d.outputs.items()},
+                 **{k: v.type for k, v in d.inputs.items()}}
+        for ref, rp, tp in scope.reads:
+            key = ref.key
+            if key not in types:
+                self.err(doc, rp, tp, f"undefined blackboard key '{key}'{suggest(key, types)}: declare it "
                                       f"under inputs or write it with an output port")
+            elif ref.fields:
+                msg = field_problem(types[key], ref.fields)
+                if msg:
+                    self.err(doc, rp, tp, f"{ref}: {msg}")
         for name in d.outputs:
             if name not in scope.writes:
                 p = (ypath[:-1] + ("outputs", name))
@@ -398,20 +409,25 @@ class _Loader:
                ypath: PathT, tpath: str, what: str, scope: _Scope) -> PortValue | None:
         doc = scope.doc
         if isinstance(value, str) and value.startswith("$") and not value.startswith("$$"):
-            key = value[1:]
-            if not key.isidentifier():
-                self.err(doc, ypath, tpath, f"bad blackboard reference {value!r}: expected $name "
+            key, *fields = value[1:].split(".")
+            if not all(part.isidentifier() for part in (key, *fields)):
+                self.err(doc, ypath, tpath, f"bad blackboard reference {value!r}: expected $name or $name.field "
                                             f"(letters, digits and '_'); write $$ for a literal '$'")
                 return None
+            ref = Ref(key, tuple(fields))
             if literal_only:
                 self.err(doc, ypath, tpath, f"{what} takes a literal (it is needed to build the tree), "
                                             f"not a blackboard reference")
                 return None
             if is_input:
-                scope.reads.append((key, ypath, tpath))
+                scope.reads.append((ref, ypath, tpath))
+            elif fields:
+                self.err(doc, ypath, tpath, f"{what} is an output and cannot write to a field ({value}); "
+                                            f"write to ${key}")
+                return None
             else:
-                scope.writes.add(key)
-            return Ref(key)
+                scope.writes.setdefault(key, tp)
+            return ref
         if not is_input:
             self.err(doc, ypath, tpath, f"{what} is an output and must be a blackboard reference like "
                                         f"${ypath[-1]}, got {short(value)}")
@@ -501,6 +517,37 @@ class _Loader:
         for key in list(self.calls):
             if key not in state:
                 visit(key, [key])
+
+
+def field_problem(type_name: str, fields: tuple[str, ...]) -> str | None:
+    """Why ``fields`` cannot be read from a value of port type ``type_name`` (None when they can, or
+    when that cannot be known: types other than messages)."""
+    tp: Any = getattr(msgs, type_name, None) if type_name in _MESSAGE_NAMES else None
+    if type_name == "pose":
+        tp = Pose
+    for f in fields:
+        if tp is None:
+            return None
+        if tp is Pose:
+            names = ["position", "orientation"]
+            if f not in names:
+                return f"no field '{f}' in Pose{suggest(f, names)}; fields: {choices_text(names)}"
+            tp = None
+            continue
+        if not dataclasses.is_dataclass(tp):
+            return None
+        names = [x.name for x in dataclasses.fields(tp)]
+        if f not in names:
+            return f"no field '{f}' in {tp.__name__}{suggest(f, names)}; fields: {choices_text(names)}"
+        hint = typing.get_type_hints(tp)[f]
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if typing.get_origin(hint) in (typing.Union, types.UnionType) and args:
+            hint = args[0]
+        tp = hint if (dataclasses.is_dataclass(hint) or hint is Pose) else None
+    return None
+
+
+_MESSAGE_NAMES = {c.__name__ for c in msgs.MESSAGES}
 
 
 def _join(tpath: str, key: str) -> str:

@@ -68,10 +68,32 @@ class Blackboard:
 
 @dataclass(frozen=True)
 class Binding:
-    """What one port is bound to: a blackboard ``key``, or (when ``key`` is None) a literal ``value``."""
+    """What one port is bound to: a blackboard ``key`` (and for inputs optionally ``fields`` read from
+    its value), or (when ``key`` is None) a literal ``value``."""
 
     key: str | None = None
     value: Any = None
+    fields: tuple[str, ...] = ()
+
+
+def follow(value: Any, fields: tuple[str, ...]) -> Any:
+    """``value.f1.f2`` (dict items for mappings); raises ``LookupError`` naming the missing field."""
+    for f in fields:
+        if isinstance(value, Mapping):
+            if f not in value:
+                raise LookupError(f"no item '{f}' in {type(value).__name__}")
+            value = value[f]
+        else:
+            try:
+                value = getattr(value, f)
+            except AttributeError:
+                raise LookupError(f"no field '{f}' in {type(value).__name__}") from None
+    return value
+
+
+def _ref(text: str) -> Binding:
+    key, *fields = text.split(".")
+    return Binding(key=key, fields=tuple(fields))
 
 
 class Bindings:
@@ -95,7 +117,7 @@ class Bindings:
         ports = {}
         for name, v in values.items():
             if isinstance(v, str) and v.startswith("$") and not v.startswith("$$"):
-                ports[name] = Binding(key=v[1:])
+                ports[name] = _ref(v[1:])
             else:
                 ports[name] = Binding(value=v)
         return cls(ports, blackboard)
@@ -148,6 +170,12 @@ class PortsMixin:
                 return b.value
             v = self._bb.data.get(b.key, MISSING)
             if v is not MISSING:
+                if b.fields:
+                    try:
+                        return follow(v, b.fields)
+                    except LookupError as exc:
+                        raise PortError(f"{self.name}: input '{port}' reads "
+                                        f"${'.'.join((b.key, *b.fields))}: {exc}") from None
                 return v
         p = self._PORT_MAP.get(port)
         if p is None or not p.is_input:
@@ -172,7 +200,7 @@ class PortsMixin:
             PortError: the node type has no output port ``port``.
         """
         b = self._bindings.get(port)
-        if b is not None and b.key is not None:
+        if b is not None and b.key is not None and not b.fields:
             self._bb.set(b.key, value)
             return
         p = self._PORT_MAP.get(port)

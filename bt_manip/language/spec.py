@@ -11,9 +11,14 @@ from bt_manip.language.registry import Registry
 
 @dataclass(frozen=True)
 class Ref:
-    """A blackboard reference ``$key`` (``key`` is local to the definition it appears in)."""
+    """A blackboard reference ``$key`` or ``$key.field.sub`` (``key`` is local to the definition it
+    appears in; ``fields`` are read from the value, attribute by attribute, or item by item for dicts)."""
 
     key: str
+    fields: tuple[str, ...] = ()
+
+    def __str__(self) -> str:
+        return "$" + ".".join((self.key, *self.fields))
 
 
 @dataclass(frozen=True)

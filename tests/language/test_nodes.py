@@ -247,3 +247,41 @@ def test_build_inputs_are_checked() -> None:
     with pytest.raises(Exception, match="input 'n' \\(int\\): expected an integer"):
         build(spec, None, {"n": "x"})
     assert build(spec, None, {"n": 3}).blackboard["n"] == 3
+
+
+def test_field_references_read_message_fields_and_remap_into_subtrees() -> None:
+    from bt_manip import msgs
+
+    tree = make("""
+inputs:
+  goal: {type: PickupGoal, required: true}
+subtrees:
+  check_arm:
+    inputs: {target: {type: GraspableObject, required: true}}
+    root: {CheckBlackboard: {name: inner, key: $target.collision_name, value: mug}}
+root:
+  Sequence:
+    children:
+      - CheckBlackboard: {name: outer, key: $goal.arm_name, value: left}
+      - Subtree: {ref: check_arm, ports: {target: $goal.target}}
+""", goal={"arm_name": "left", "target": {"collision_name": "mug"}})
+    assert ticks(tree, 1, "outer", "inner") == [(S, S, S)]
+    assert isinstance(tree.blackboard["goal"], msgs.PickupGoal)
+
+
+def test_field_reference_problems() -> None:
+    with pytest.raises(Exception) as info:
+        loads_tree("inputs: {g: {type: PickupGoal}}\n"
+                   "root:\n  Sequence:\n    children:\n"
+                   "      - CheckBlackboard: {key: $g.target.colision_name, value: 1}\n"
+                   "      - SetBlackboard: {key: $g.arm_name, value: 1}\n", "f.yaml")
+    assert [str(p) for p in info.value.problems] == [  # type: ignore[attr-defined]
+        "f.yaml:5:27: root.children[0].key: $g.target.colision_name: no field 'colision_name' in GraspableObject "
+        "(did you mean 'collision_name'?); fields: 'cluster', 'collision_name', 'potential_models', "
+        "'reference_frame_id'",
+        "f.yaml:6:25: root.children[1].key: port 'key' of SetBlackboard is an output and cannot write to a field "
+        "($g.arm_name); write to $g"]
+    # an untyped value: fields are checked when read
+    tree = make("inputs: {d: {type: any, default: {a: 1}}}\nroot: {CheckBlackboard: {key: $d.b, value: 1}}\n")
+    with pytest.raises(Exception, match="reads \\$d.b: no item 'b' in dict"):
+        tree.root.tick_once()
