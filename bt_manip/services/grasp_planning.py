@@ -5,8 +5,8 @@
 
 1. A z-up bounding box of the cloud (:func:`fit_bounding_box`): outliers trimmed along each axis,
    yaw by PCA of the horizontal coordinates (refined by a minimum-area search, which settles the
-   yaw of nearly square footprints), z from the lowest to the highest point. The table top is
-   taken to be at the lowest point.
+   yaw of nearly square footprints), bounds from the 0.5 / 99.5 percentiles along each axis and z
+   (sensor noise does not inflate the box). The table top is taken to be at the lowest point.
 2. Candidates: overhead grasps (approach straight down) closing across each horizontal box axis,
    at several offsets along the other axis of long objects; side grasps (approach horizontal, from
    the robot's side, within ``side_cone`` of the direction from the robot base to the object)
@@ -14,13 +14,17 @@
    grasps centred on the highest region of the cloud. Each closing direction with both signs (the
    hand's yaw and yaw + pi).
 3. Every candidate slides along its approach as deep as the palm allows (the palm face stays
-   ``palm_clearance`` short of the cloud), but no deeper than the box centre (side grasps) or the
-   lowest height that keeps the fingertips above the table (overhead grasps). It is then scored
+   ``palm_clearance`` short of the cloud and, for side grasps, of the box's near face, which the
+   camera may not see), but no deeper than the box centre (side grasps) or the lowest height that
+   keeps the fingertips above the table (overhead grasps). It is then scored
    against the cloud in one vectorised pass: points between the finger pads, centring between the
    fingers, margin left in the opening, balance about the object's centre, alignment of the
    closing axis with a box axis, depth of the object between the fingers. Candidates whose
    finger slab holds points outside the opening (the object does not fit, or the open fingers
-   would sweep through it on the approach) are dropped.
+   would sweep through it on the approach) are dropped; so are candidates with next to nothing
+   between the fingers. A side grasp's finger slab reaches on to the box's far face (the object
+   is taken to fill its box along the approach). ``success_probability`` is the weighted score
+   times a small preference per kind and wrist orientation, in (0, 1].
 
 The hand's geometry comes from the robot description: the opening, pad width and finger depth
 from ``config/<robot>.yaml``'s ``gripper``; the approach axis from ``hand.hand_approach_direction``;
@@ -425,8 +429,8 @@ class ClusterGraspPlanner:
         fit_margin: The object's extent along the closing axis must be below the opening minus
             this (m).
         palm_clearance: Gap kept between the palm's face and the cloud (m).
-        table_clearance: The fingertips stay at least this far above the table top, and the
-            grasp frame at least ``max(table_clearance, 0.01)`` (m).
+        table_clearance: The fingertips stay at least this far above the table top (the lowest
+            point), and the grasp frame at least 1 cm above it (m).
         side_min_height: Objects at least this tall get side grasps (m).
         side_cone: Side grasps approach within this angle (rad) of the direction from the robot
             base to the object.
