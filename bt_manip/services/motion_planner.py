@@ -121,53 +121,116 @@ def _log_bridge() -> _OmplLogBridge:
 
 
 # --------------------------------------------------------------------------- motion validation
-#: Planners (and the path simplifier) that only ask ``checkMotion(s1, s2)``; the bindings'
-#: Python ``MotionValidator`` cannot answer the ``lastValid`` variant KPIECE and its kin use.
-_TWO_STATE_MOTION_PLANNERS = frozenset({"RRTConnect", "RRT", "PRM"})
+#: Planners that only ask ``checkMotion(s1, s2)`` and check a state only right before a motion
+#: from or to it. The bindings' Python ``MotionValidator`` cannot answer the ``lastValid``
+#: variant that KPIECE and its kin (and PRM's roadmap expansion) use.
+_TWO_STATE_MOTION_PLANNERS = frozenset({"RRTConnect", "RRT"})
 
 #: States of the first, coarse pass of a batched motion check.
 _COARSE = 8
 
 
-class _BatchMotionValidator(ob.MotionValidator):
-    """Checks a straight joint-space motion with one or two batched ``valid(Q)`` calls.
+def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: CollisionContext | None,
+                 fingers: Sequence[float] | None, counter: list[int] | None = None,
+                 check_first: bool = False) -> bool:
+    """Whether the straight joint-space motion ``a -> b`` (dof,) is collision-free.
 
-    The motion s1 -> s2 is discretised like OMPL's ``DiscreteMotionValidator`` (steps of at most
-    ``step`` rad; s1 is assumed valid, s2 is checked). A coarse pass over at most
-    :data:`_COARSE` evenly spread states finds most collisions cheaply; the remaining states are
-    checked in one call. Each checked state is counted in ``counter[0]``.
+    Discretised like OMPL's ``DiscreteMotionValidator``: steps of at most ``step`` rad (L2); ``b``
+    is checked, ``a`` only with ``check_first`` (otherwise it is assumed valid). A coarse pass
+    over at most :data:`_COARSE` evenly spread states finds most collisions with one batched
+    ``valid(Q)`` call; the remaining states take one more. Checked states are added to
+    ``counter[0]``.
+    """
+    n = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
+    t = np.arange(0 if check_first else 1, n + 1, dtype=float) / n
+    if n > _COARSE:
+        coarse = np.unique(np.linspace(n - 1, 0, _COARSE).round().astype(int))
+        passes = (t[coarse], np.delete(t, coarse))
+    else:
+        passes = (t,)
+    for ts in passes:
+        if counter is not None:
+            counter[0] += len(ts)
+        if not np.all(valid(a + ts[:, None] * (b - a), ctx, fingers)):
+            return False
+    return True
+
+
+class _BatchMotionValidator(ob.MotionValidator):
+    """OMPL motion validator answering ``checkMotion(s1, s2)`` with :func:`motion_valid`.
+
+    Both ends are checked: with it the planner's state validity checker is lazy (always true),
+    which saves RRT-Connect one scene call per goal-tree extension (it checks the new state
+    alone, then the motion from it).
     """
 
     def __init__(self, si: ob.SpaceInformation, valid: Any, ctx: CollisionContext | None,
                  fingers: Sequence[float] | None, step: float, dof: int, counter: list[int]) -> None:
         super().__init__(si)
+        self._args = (step, ctx, fingers, counter)
         self._valid = valid
-        self._ctx = ctx
-        self._fingers = fingers
-        self._step = step
         self._dof = dof
-        self._counter = counter
 
     def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
         dof = self._dof
         a = np.array([s1[i] for i in range(dof)])
         b = np.array([s2[i] for i in range(dof)])
-        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / self._step))
-        t = np.arange(1, n + 1, dtype=float) / n
-        if n > _COARSE:
-            coarse = np.unique(np.linspace(n - 1, 0, _COARSE).round().astype(int))
-            first = t[coarse]
-            rest_t = np.delete(t, coarse)
-        else:
-            first, rest_t = t, t[:0]
-        for ts in (first, rest_t):
-            if not len(ts):
-                continue
-            self._counter[0] += len(ts)
-            ok = self._valid(a + ts[:, None] * (b - a), self._ctx, self._fingers)
-            if not np.all(ok):
-                return False
-        return True
+        return motion_valid(self._valid, a, b, *self._args, check_first=True)
+
+
+def _always_valid(state: Any) -> bool:
+    return True
+
+
+def shortcut_path(path: FloatArray, is_free: Any, rng: np.random.Generator, deadline: float,
+                  max_attempts: int) -> FloatArray:
+    """Shorten a (M, dof) path by straight shortcuts; returns the new (M', dof) path.
+
+    First the whole path (start to goal), then greedy vertex reduction (from each kept vertex,
+    the farthest later vertex it sees directly), then random shortcuts between two points drawn
+    uniformly along the path's length (not only vertices), each accepted if ``is_free(a, b)``
+    says the straight motion is collision-free. Stops after ``max_attempts`` random attempts, at
+    ``deadline`` (a ``time.perf_counter`` value) or when the path is a straight line. The same
+    ``rng`` state gives the same result unless the deadline cuts the work short.
+    """
+    p = np.asarray(path, dtype=float)
+    if len(p) <= 2:
+        return p
+    if is_free(p[0], p[-1]):
+        return p[[0, -1]]
+    # greedy vertex reduction
+    kept = [0]
+    i = 0
+    while i < len(p) - 1:
+        if time.perf_counter() >= deadline:
+            kept.extend(range(i + 1, len(p)))
+            break
+        j = len(p) - 1
+        while j > i + 1 and not is_free(p[i], p[j]):
+            j -= 1
+        kept.append(j)
+        i = j
+    p = p[kept]
+    for _ in range(max_attempts):
+        if len(p) <= 2 or time.perf_counter() >= deadline:
+            break
+        seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        u, v = np.sort(rng.uniform(0.0, cum[-1], 2))
+        ia = min(int(np.searchsorted(cum, u, side="right")) - 1, len(seg) - 1)
+        ib = min(int(np.searchsorted(cum, v, side="right")) - 1, len(seg) - 1)
+        if ia == ib:
+            continue
+        pa = p[ia] + (u - cum[ia]) / max(seg[ia], 1e-12) * (p[ia + 1] - p[ia])
+        pb = p[ib] + (v - cum[ib]) / max(seg[ib], 1e-12) * (p[ib + 1] - p[ib])
+        if np.linalg.norm(pb - pa) >= v - u - 1e-9:
+            continue
+        if is_free(pa, pb):
+            p = np.vstack([p[: ia + 1], pa, pb, p[ib + 1:]])
+            # drop points that landed (almost) on a vertex
+            keep = np.concatenate([[True], np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-9])
+            p = p[keep]
+    return p
 
 
 # --------------------------------------------------------------------------- planner
@@ -181,11 +244,13 @@ class OmplMotionPlanner:
         resolution: Largest joint-space step (rad, L2 norm over the arm joints) between two
             configurations checked along a motion. 0.02 rad moves a point 1 m from a joint by 2 cm;
             the Panda's hand is less than 1.2 m from any joint axis.
-        simplify_time: Time cap (s) of path simplification (shortcutting, vertex reduction).
+        simplify_time: Time cap (s) of path simplification (see :func:`shortcut_path`); 0 keeps
+            the planner's raw path.
         planner_range: RRT-style extension length (rad); ``None`` keeps OMPL's default (a fifth of
             the space's extent).
         batched_motions: Check each motion with batched ``scene.valid(Q)`` calls (RRTConnect,
             RRT, PRM); otherwise OMPL checks the states one by one through ``valid(q)``.
+        shortcut_attempts: Random shortcut attempts of the simplification.
 
     Raises:
         ServiceError: an unknown planner name (listing the valid ones) or a non-positive figure.
@@ -194,7 +259,7 @@ class OmplMotionPlanner:
     def __init__(self, robot: RobotModel, scene: PlanningScene, planner: str = "RRTConnect",
                  resolution: float = 0.02, simplify_time: float = 0.1,
                  planner_range: float | None = None, batched_motions: bool = True,
-                 simplifier: str = "rope", simplify_rounds: int = 3) -> None:
+                 shortcut_attempts: int = 50) -> None:
         names = available_planners()
         if planner not in names:
             raise ServiceError(f"unknown motion planner '{planner}'{suggest(planner, names)}; "
@@ -212,8 +277,7 @@ class OmplMotionPlanner:
         self.simplify_time = float(simplify_time)
         self.planner_range = planner_range
         self.batched_motions = batched_motions
-        self.simplifier = simplifier
-        self.simplify_rounds = simplify_rounds
+        self.shortcut_attempts = int(shortcut_attempts)
         self._dof = robot.dof
         self._lower = np.asarray(robot.lower, dtype=float)
         self._upper = np.asarray(robot.upper, dtype=float)
@@ -255,30 +319,6 @@ class OmplMotionPlanner:
     def _fail(self, code: PlanCode, message: str, checks: int, planning_time: float = 0.0) -> PlanResult:
         logger.debug("plan: %s: %s", code.value, message)
         return PlanResult(code, message, np.zeros((0, self._dof)), -1, planning_time, 0.0, checks)
-
-    def _simplify(self, ss: og.SimpleSetup, path: og.PathGeometric, deadline: float) -> None:
-        """Shorten ``path`` in place until ``deadline`` (a ``perf_counter`` time) or no more gain.
-
-        OMPL's ``simplify`` checks its time limit only between whole phases (its B-spline
-        smoothing alone can take several times the cap with a Python checker), so the phases are
-        run here in small bounded steps: vertex reduction, then rope shortcutting, repeated
-        while they help and time remains.
-        """
-        simplifier = ss.getPathSimplifier()
-        mode = self.simplifier
-        for _ in range(self.simplify_rounds):
-            changed = False
-            if time.perf_counter() >= deadline:
-                return
-            changed |= bool(simplifier.reduceVertices(path, max(5, path.getStateCount())))
-            if time.perf_counter() >= deadline:
-                return
-            if "rope" in mode:
-                changed |= bool(simplifier.ropeShortcutPath(path))
-            if "partial" in mode and time.perf_counter() < deadline:
-                changed |= bool(simplifier.partialShortcutPath(path, max(5, path.getStateCount())))
-            if not changed:
-                return
 
     # ------------------------------------------------------------------ planning
     def plan(self, start: FloatArray, goals: FloatArray, ctx: CollisionContext | None = None,
@@ -333,14 +373,13 @@ class OmplMotionPlanner:
                                                      f"{', '.join(joints)}", 0)
         g = np.array([q for _, q in inside])
 
-        checks = 0
         valid = self.scene.valid
-        if not valid(q0, ctx, fingers):
-            return self._fail(PlanCode.START_STATE_IN_COLLISION,
-                              f"start state in collision{self._explain(q0, ctx, fingers)}", 1)
-        goal_ok = [bool(valid(q, ctx, fingers)) for q in g]
+        ends_ok = np.asarray(valid(np.vstack([q0, g]), ctx, fingers), dtype=bool).reshape(-1)
         checks = 1 + len(g)
-        free = [i for i, ok_i in enumerate(goal_ok) if ok_i]
+        if not ends_ok[0]:
+            return self._fail(PlanCode.START_STATE_IN_COLLISION,
+                              f"start state in collision{self._explain(q0, ctx, fingers)}", checks)
+        free = [i for i, ok_i in enumerate(ends_ok[1:]) if ok_i]
         if not free:
             what = "the goal is" if len(g) == 1 else f"all {len(g)} goals are"
             return self._fail(PlanCode.GOAL_IN_COLLISION,
@@ -360,11 +399,13 @@ class OmplMotionPlanner:
             counter[0] += 1
             return bool(valid(np.array([state[i] for i in range(dof)]), ctx, fingers))
 
-        ss.setStateValidityChecker(check)
         si.setStateValidityCheckingResolution(min(1.0, self.resolution / space.getMaximumExtent()))
         if self.batched_motions and self.planner_name in _TWO_STATE_MOTION_PLANNERS:
-            validator = _BatchMotionValidator(si, valid, ctx, fingers, self.resolution, dof, counter)
-            si.setMotionValidator(validator)
+            # Start and goals are checked above; every other state is checked with its motion.
+            ss.setStateValidityChecker(_always_valid)
+            si.setMotionValidator(_BatchMotionValidator(si, valid, ctx, fingers, self.resolution, dof, counter))
+        else:
+            ss.setStateValidityChecker(check)
         planner = getattr(og, self.planner_name)(si)
         if self.planner_range is not None and hasattr(planner, "setRange"):
             planner.setRange(float(self.planner_range))
@@ -397,14 +438,16 @@ class OmplMotionPlanner:
 
         t1 = time.perf_counter()
         sol = ss.getSolutionPath()
-        try:
-            if self.simplify_time > 0:
-                self._simplify(ss, sol, t1 + self.simplify_time)
-        finally:
-            bridge.drain()
+        path = np.array([[sol.getState(k)[i] for i in range(dof)] for k in range(sol.getStateCount())])
+        if self.simplify_time > 0 and len(path) > 2:
+            rng = np.random.default_rng(0 if seed is None else seed)
+
+            def is_free(a: FloatArray, b: FloatArray) -> bool:
+                return motion_valid(valid, a, b, self.resolution, ctx, fingers, counter)
+
+            path = shortcut_path(path, is_free, rng, t1 + self.simplify_time, self.shortcut_attempts)
         simplification_time = time.perf_counter() - t1
         checks += counter[0]
-        path = np.array([[sol.getState(k)[i] for i in range(dof)] for k in range(sol.getStateCount())])
         if len(path) < 2:
             path = np.vstack([path, path[-1:]]) if len(path) else np.vstack([q0, g[free[0]]])
         path[0] = q0

@@ -120,7 +120,7 @@ def test_start_in_collision_is_reported_not_planned(robot):
     result = OmplMotionPlanner(robot, scene).plan(start, goal)
     assert result.code is PlanCode.START_STATE_IN_COLLISION
     assert not result.success and result.path.shape == (0, robot.dof) and result.goal_index == -1
-    assert scene.calls == 1 and result.validity_checks == 1
+    assert scene.calls == 1 and result.validity_checks == 2  # start and goal, one batched call
 
 
 def test_goal_in_collision(robot):

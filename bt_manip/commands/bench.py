@@ -1,0 +1,224 @@
+"""``bt-manip bench <name>``: benchmarks of the backend services; they print figures.
+
+The group is a registry: a module adds a benchmark with :func:`add_bench` (before or after the
+command line is built); ``planner`` (the MotionBenchMaker problems through the OMPL planner) is
+registered here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bt_manip.errors import BtManipError
+
+Configure = Callable[[argparse.ArgumentParser], None]
+Run = Callable[[argparse.Namespace], int]
+
+
+@dataclass(frozen=True)
+class _Bench:
+    name: str
+    help: str
+    configure: Configure
+    run: Run
+
+
+_benches: dict[str, _Bench] = {}
+_groups: list[Any] = []  # the live ``bench`` sub-parser groups (one per built command line)
+
+
+def add_bench(name: str, help: str, configure: Configure, run: Run) -> None:
+    """Register ``bt-manip bench NAME``.
+
+    Args:
+        name: Sub-command name.
+        help: One line for ``--help``.
+        configure: Adds the sub-command's arguments to its parser.
+        run: ``args -> exit status``.
+    """
+    bench = _Bench(name, help, configure, run)
+    _benches[name] = bench
+    for group in _groups:
+        if name not in group.choices:
+            _add(group, bench)
+
+
+def _add(group: Any, bench: _Bench) -> None:
+    parser = group.add_parser(bench.name, help=bench.help, description=bench.help)
+    bench.configure(parser)
+    parser.set_defaults(func=bench.run)
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``bench`` group to the ``bt-manip`` command line."""
+    parser = subparsers.add_parser("bench", help="run a benchmark and print its figures",
+                                   description="Benchmarks of the backend services.")
+    group = parser.add_subparsers(dest="bench", metavar="BENCH")
+    _groups[:] = [group]
+    for bench in _benches.values():
+        _add(group, bench)
+
+    def no_bench(args: argparse.Namespace) -> int:
+        parser.print_help()
+        return 2
+
+    parser.set_defaults(func=no_bench)
+
+
+# --------------------------------------------------------------------------- bench planner
+def _configure_planner(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--problems", required=True, metavar="PATH",
+                   help="the MotionBenchMaker problems.tar.bz2 archive or the directory it unpacks to")
+    p.add_argument("--scenario", metavar="NAME", help="only this scenario (e.g. box, cage)")
+    p.add_argument("--limit", type=int, metavar="N", help="at most N problems per scenario")
+    p.add_argument("--timeout", type=float, default=1.0, metavar="S", help="planning time budget per problem (s)")
+    p.add_argument("--json", metavar="OUT", help="also write the figures to this JSON file")
+    p.add_argument("--seed", type=int, default=0, help="base seed (problem i is planned with seed + i)")
+    p.add_argument("--planner", default="RRTConnect", help="OMPL planner name")
+    p.add_argument("--robot", default="panda", help="robot name or configuration file")
+    p.add_argument("--simplify-time", type=float, default=None, metavar="S",
+                   help="path simplification time cap (s); default: the planner's")
+    p.add_argument("--resolution", type=float, default=None, metavar="RAD",
+                   help="motion checking step (rad, joint-space L2); default: the planner's")
+    p.add_argument("--range", type=float, default=None, metavar="RAD", dest="planner_range",
+                   help="RRT extension length (rad); default: the planner's")
+    p.add_argument("--fingers", choices=("clip", "request"), default="clip",
+                   help="finger positions: the request's clipped to the URDF's limits (default), or the "
+                        "request's as they are (MBM's Panda opens wider than the stock hand)")
+
+
+def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Figures of a group of problem outcomes. Times are over the valid problems (an unsolved one
+    counts with the time it used); path lengths over the solved ones."""
+    valid = [r for r in rows if r["valid"]]
+    solved = [r for r in valid if r["solved"]]
+    times = np.array([r["time_ms"] for r in valid])
+    lengths = np.array([r["path_length"] for r in solved])
+    return {
+        "problems": len(rows),
+        "valid": len(valid),
+        "solved": len(solved),
+        "median_ms": float(np.median(times)) if len(times) else None,
+        "p95_ms": float(np.percentile(times, 95)) if len(times) else None,
+        "max_ms": float(np.max(times)) if len(times) else None,
+        "path_length_median": float(np.median(lengths)) if len(lengths) else None,
+        "validity_checks_median": float(np.median([r["checks"] for r in valid])) if valid else None,
+    }
+
+
+def _fmt(x: float | None, spec: str) -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def run_planner_bench(args: argparse.Namespace) -> int:
+    """Plan every MBM problem; print per-scenario and overall figures (stdout), progress (stderr)."""
+    from bt_manip.bench.mbm import load_problems
+    from bt_manip.robot import load_robot
+    from bt_manip.services.base import CollisionContext, PlanCode
+    from bt_manip.services.motion_planner import OmplMotionPlanner, path_length
+    from bt_manip.services.planning_scene import PybulletPlanningScene
+
+    if not args.timeout > 0:
+        raise BtManipError(f"--timeout must be positive, got {args.timeout}")
+    if args.limit is not None and args.limit < 1:
+        raise BtManipError(f"--limit must be at least 1, got {args.limit}")
+    robot = load_robot(args.robot)
+    t_load = time.perf_counter()
+    problems = load_problems(args.problems, robot, scenario=args.scenario, limit=args.limit)
+    print(f"loaded {len(problems)} problems in {time.perf_counter() - t_load:.1f} s", file=sys.stderr)
+    options: dict[str, Any] = {}
+    if args.simplify_time is not None:
+        options["simplify_time"] = args.simplify_time
+    if args.resolution is not None:
+        options["resolution"] = args.resolution
+    if args.planner_range is not None:
+        options["planner_range"] = args.planner_range
+    ctx = CollisionContext(default_padding=0.0)  # the MBM robot is unpadded
+    rows: list[dict[str, Any]] = []
+    tty = sys.stderr.isatty()
+    with PybulletPlanningScene(robot) as scene:
+        planner = OmplMotionPlanner(robot, scene, planner=args.planner, **options)
+        current: list[str] = []
+        t_all = time.perf_counter()
+        for i, prob in enumerate(problems):
+            for name in current:
+                scene.remove_object(name)
+            for obj in prob.objects:
+                scene.add_object(obj)
+            current = [obj.name for obj in prob.objects]
+            fingers = prob.fingers if args.fingers == "clip" else prob.request_fingers
+            result = planner.plan(prob.start, prob.goal, ctx, time_budget=args.timeout, seed=args.seed + i,
+                                  fingers=fingers)
+            valid = result.code not in (PlanCode.START_STATE_IN_COLLISION, PlanCode.GOAL_IN_COLLISION,
+                                        PlanCode.INVALID_GOAL)
+            rows.append({
+                "scenario": prob.scenario, "problem": prob.name, "code": result.code.value,
+                "message": result.message, "valid": valid, "solved": result.success,
+                "time_ms": 1e3 * (result.planning_time + result.simplification_time),
+                "path_length": path_length(result.path) if result.success else None,
+                "checks": result.validity_checks,
+            })
+            last = i + 1 == len(problems) or problems[i + 1].scenario != prob.scenario
+            if tty:
+                print(f"\r[{i + 1:4d}/{len(problems)}] {prob.name} {result.code.value:<24}", end="",
+                      file=sys.stderr, flush=True)
+                if last:
+                    print(file=sys.stderr)
+            elif last:
+                done = [r for r in rows if r["scenario"] == prob.scenario]
+                print(f"[{i + 1:4d}/{len(problems)}] {prob.scenario}: {sum(r['solved'] for r in done)} of "
+                      f"{len(done)} solved", file=sys.stderr, flush=True)
+        wall = time.perf_counter() - t_all
+
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    report: dict[str, Any] = {
+        "overall": _stats(rows),
+        "scenarios": {s: _stats([r for r in rows if r["scenario"] == s]) for s in scenarios},
+        "invalid": [{"problem": r["problem"], "code": r["code"], "message": r["message"]}
+                    for r in rows if not r["valid"]],
+        "unsolved": [{"problem": r["problem"], "code": r["code"], "message": r["message"]}
+                     for r in rows if r["valid"] and not r["solved"]],
+        "settings": {"planner": planner.planner_name, "timeout_s": args.timeout, "seed": args.seed,
+                     "resolution_rad": planner.resolution, "simplify_time_s": planner.simplify_time,
+                     "range_rad": planner.planner_range, "padding_m": 0.0, "fingers": args.fingers},
+    }
+    head = (f"{'scenario':<18} {'problems':>8} {'valid':>6} {'solved':>6} {'median ms':>10} {'p95 ms':>8} "
+            f"{'max ms':>8} {'length':>7} {'checks':>7}")
+    print(f"MotionBenchMaker: {planner.planner_name}, budget {args.timeout:g} s, resolution "
+          f"{planner.resolution:g} rad, simplification <= {planner.simplify_time:g} s, padding 0, "
+          f"fingers {'clipped to the URDF' if args.fingers == 'clip' else 'as requested'}")
+    print(head)
+    print("-" * len(head))
+    for name, st in [*report["scenarios"].items(), ("overall", report["overall"])]:
+        if name == "overall":
+            print("-" * len(head))
+        print(f"{name:<18} {st['problems']:>8} {st['valid']:>6} {st['solved']:>6} {_fmt(st['median_ms'], '.1f'):>10} "
+              f"{_fmt(st['p95_ms'], '.1f'):>8} {_fmt(st['max_ms'], '.1f'):>8} "
+              f"{_fmt(st['path_length_median'], '.2f'):>7} {_fmt(st['validity_checks_median'], '.0f'):>7}")
+    print(f"(times: planning + simplification over the valid problems; length: joint-space L2 of the "
+          f"simplified path; wall time {wall:.1f} s)")
+    for title, key in (("invalid problems", "invalid"), ("valid but unsolved", "unsolved")):
+        if report[key]:
+            print(f"{title}:")
+            for r in report[key]:
+                print(f"  {r['problem']}: {r['code']}: {r['message']}")
+    if args.json:
+        out = Path(args.json)
+        try:
+            out.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise BtManipError(f"cannot write {out}: {exc}") from None
+    return 0
+
+
+add_bench("planner", "plan the MotionBenchMaker problems with the OMPL planner", _configure_planner,
+          run_planner_bench)
