@@ -106,7 +106,7 @@ def cmd_show(args: argparse.Namespace) -> int:
                                    f"graphviz (e.g. 'apt-get install graphviz' or 'brew install graphviz'), or use "
                                    f"--format dot and render the file elsewhere")
             out = args.out or f"{spec.name}.{fmt}"
-            (graph.write_png if fmt == "png" else graph.write_svg)(out)
+            getattr(graph, f"write_{fmt}")(out)
             print(f"wrote {out}")
             return 0
     if args.out:
@@ -209,8 +209,8 @@ class StepSession:
                     self.say("usage: break NODE [before|change]")
                 else:
                     found = self.ex.add_breakpoint(rest[0], rest[1] if len(rest) > 1 else "before")
-                    for n in found:
-                        self.say(f"breakpoint ({self.ex.breakpoints[n.index]}) at '{n.path}' ({n.type})")
+                    for info in found:
+                        self.say(f"breakpoint ({self.ex.breakpoints[info.index]}) at '{info.path}' ({info.type})")
             elif cmd == "clear":
                 if len(rest) != 1:
                     self.say("usage: clear NODE")

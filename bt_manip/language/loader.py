@@ -285,6 +285,7 @@ class _Loader:
 
     def _node(self, value: Any, ypath: PathT, tpath: str, scope: _Scope) -> NodeSpec | None:
         doc = scope.doc
+        args: Any
         if isinstance(value, str):
             tname, args, apath = value, {}, ypath
         elif isinstance(value, Mapping) and len(value) == 1:
@@ -538,7 +539,7 @@ def field_problem(type_name: str, fields: tuple[str, ...]) -> str | None:
             return None
         names = [x.name for x in dataclasses.fields(tp)]
         if f not in names:
-            return f"no field '{f}' in {tp.__name__}{suggest(f, names)}; fields: {choices_text(names)}"
+            return f"no field '{f}' in {getattr(tp, '__name__', tp)}{suggest(f, names)}; fields: {choices_text(names)}"
         hint = typing.get_type_hints(tp)[f]
         args = [a for a in typing.get_args(hint) if a is not type(None)]
         if typing.get_origin(hint) in (typing.Union, types.UnionType) and args:

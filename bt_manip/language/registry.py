@@ -186,11 +186,13 @@ class Registry:
         if self._discovered:
             return
         self._discovered = True
+        behaviours: Any = None
         try:
-            import bt_manip.behaviours as behaviours
-        except ImportError as exc:  # pragma: no cover - the package exists in the source tree
-            self.load_errors.append(f"bt_manip.behaviours: {exc}")
-            behaviours = None
+            behaviours = importlib.import_module("bt_manip.behaviours")
+        except Exception as exc:  # noqa: BLE001 - reported, the other node sources still load
+            msg = f"bt_manip.behaviours: {type(exc).__name__}: {exc}"
+            log.error("cannot load node package %s", msg)
+            self.load_errors.append(msg)
         if behaviours is not None and hasattr(behaviours, "__path__"):
             for info in sorted(pkgutil.walk_packages(behaviours.__path__, "bt_manip.behaviours."),
                                key=lambda m: m.name):
