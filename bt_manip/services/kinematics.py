@@ -35,6 +35,8 @@ log = logging.getLogger(__name__)
 #: Convergence thresholds of an IK answer (checked by FK).
 POSITION_TOLERANCE = 1e-3  # m
 ORIENTATION_TOLERANCE = 1e-2  # rad
+#: IK iterations over which a problem must make progress (5% less error) to keep iterating.
+STALL_WINDOW = 8
 
 
 def _align_z(axis: FloatArray) -> FloatArray:
@@ -235,11 +237,14 @@ class TorchKinematics:
         """LM iterations for P problems (target (P, 4, 4), seeds q0 (P, dof)); returns q (P, dof).
 
         ``group`` (P,) ints: problems of one group stop as soon as one of them converges.
+        A problem whose error has not dropped by 5% over the last ``STALL_WINDOW`` iterations is
+        stuck (an unreachable target, a joint limit, a local minimum) and stops too.
         """
         q = q0.copy()
         active = np.arange(len(q))
+        snapshot = np.full(len(q), np.inf)
         tol_p, tol_r = 0.1 * POSITION_TOLERANCE, 0.1 * ORIENTATION_TOLERANCE
-        for _ in range(max_iterations):
+        for it in range(max_iterations):
             if not len(active):
                 break
             qa = q[active]
@@ -259,6 +264,13 @@ class TorchKinematics:
                     break
             e = np.concatenate([ep, er], axis=1)  # (B, 6)
             energy = 0.5 * np.einsum("bi,bi->b", e, e)
+            if it and it % STALL_WINDOW == 0:
+                moving = energy < 0.95 * snapshot[active]
+                if not moving.all():
+                    active, qa, jac, e, energy = active[moving], qa[moving], jac[moving], e[moving], energy[moving]
+                    if not len(active):
+                        break
+                snapshot[active] = energy
             # (J^T J + l I)^-1 J^T e  ==  J^T (J J^T + l I)^-1 e: a 6x6 solve per problem
             jt = jac.transpose(0, 2, 1)
             h = jac @ jt + (0.1 * energy + 1e-3)[:, None, None] * np.eye(6)
