@@ -81,7 +81,7 @@ def cmd_nodes(args: argparse.Namespace) -> int:
         for t in reg.manifest():
             print(f"{t['type']} [{t['kind']}]: {t['description']}")
             for p in t["ports"]:
-                choices = f" one of {', '.join(p['choices'])}" if p.get("choices") else ""
+                choices = f" one of {', '.join(c or repr(c) for c in p['choices'])}" if p.get("choices") else ""
                 print(f"    {p['name']}: {p['type']} ({_default_text(p)}){choices} - {p['description']}")
     for err in reg.load_errors:
         print(f"warning: {err}", file=sys.stderr)
