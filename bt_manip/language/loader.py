@@ -53,7 +53,7 @@ class _Scope:
     d: SubtreeDef
     doc: YamlDoc
     table: dict[str, str]
-    reads: list[tuple[Ref, PathT, str]] = field(default_factory=list)
+    reads: list[tuple[Ref, PathT, str, str]] = field(default_factory=list)
     writes: dict[str, str] = field(default_factory=dict)
     names: dict[str, int] = field(default_factory=dict)
     instances: dict[str, int] = field(default_factory=dict)
@@ -269,7 +269,7 @@ class _Loader:
         d.root = self._node(root, ypath, path_text(ypath), scope)
         types = {**scope.writes, **{k: v.type for k, v in d.outputs.items()},
                  **{k: v.type for k, v in d.inputs.items()}}
-        for ref, rp, tp in scope.reads:
+        for ref, rp, tp, want in scope.reads:
             key = ref.key
             if key not in types:
                 self.err(doc, rp, tp, f"undefined blackboard key '{key}'{suggest(key, types)}: declare it "
@@ -278,6 +278,8 @@ class _Loader:
                 msg = field_problem(types[key], ref.fields)
                 if msg:
                     self.err(doc, rp, tp, f"{ref}: {msg}")
+            elif not compatible(types[key], want):
+                self.err(doc, rp, tp, f"{ref} holds {types[key]} but the port takes {want}")
         for name in d.outputs:
             if name not in scope.writes:
                 p = (ypath[:-1] + ("outputs", name))
@@ -421,7 +423,7 @@ class _Loader:
                                             f"not a blackboard reference")
                 return None
             if is_input:
-                scope.reads.append((ref, ypath, tpath))
+                scope.reads.append((ref, ypath, tpath, tp))
             elif fields:
                 self.err(doc, ypath, tpath, f"{what} is an output and cannot write to a field ({value}); "
                                             f"write to ${key}")
@@ -518,6 +520,23 @@ class _Loader:
         for key in list(self.calls):
             if key not in state:
                 visit(key, [key])
+
+
+_NUMBERS = {"int", "float"}
+
+
+def compatible(have: str, want: str) -> bool:
+    """Whether a key holding port type ``have`` may feed an input of type ``want``. Only types that
+    surely differ are incompatible: ``any`` fits everything, ``int`` feeds ``float``, ``list`` and
+    ``list[T]`` fit each other."""
+    if have == want or "any" in (have, want):
+        return True
+    if have == "int" and want == "float":
+        return True
+    h_list, w_list = have == "list" or have.startswith("list["), want == "list" or want.startswith("list[")
+    if h_list and w_list:
+        return have == "list" or want == "list" or compatible(have[5:-1], want[5:-1])
+    return False
 
 
 def field_problem(type_name: str, fields: tuple[str, ...]) -> str | None:

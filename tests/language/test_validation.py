@@ -45,6 +45,8 @@ CASES = {
                                "port 'num_failures' of Retry takes a literal"),
     "recursive_subtree": ("recursive_subtree.yaml", 6, 13, "subtrees.loop.root.children[0]",
                           "recursive subtree call: loop -> loop"),
+    "reference_type_mismatch": ("reference_type_mismatch.yaml", 4, 10, "root.ticks",
+                                "$goal holds PickupGoal but the port takes int"),
     "missing_subtree_port": ("missing_subtree_port.yaml", 8, 35, "root.ports.grsp",
                              "unknown port 'grsp' of subtree 'attempt' (did you mean 'grasp'?)"),
 }
