@@ -7,7 +7,9 @@ target is reachable). Both solvers are judged by the same test: FK of the return
 within 1 mm and 0.01 rad of the target, and within the joint limits. Figures: time for 1 target
 (median over N single-target calls) and for N targets in one batched call (median over R
 repeats), and the convergence rates. pybullet is run from the home configuration each time, with
-its default iterations and with 200 iterations; it solves one target per call.
+its default iterations and with 200 iterations; it solves one target per call and does not keep
+to the joint limits unless given null-space limits (which make it less accurate here), so its
+rate ignoring the limits is printed too.
 """
 
 from __future__ import annotations
@@ -22,12 +24,12 @@ from bt_manip.robot import load_robot
 from bt_manip.services.kinematics import ORIENTATION_TOLERANCE, POSITION_TOLERANCE, TorchKinematics, rotation_angle
 
 
-def judge(kin: TorchKinematics, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """(N,) bool: FK of q (N, dof) within 1 mm / 0.01 rad of goal (N, 4, 4) and within the limits."""
+def judge(kin: TorchKinematics, q: np.ndarray, goal: np.ndarray, limits: bool = True) -> np.ndarray:
+    """(N,) bool: FK of q (N, dof) within 1 mm / 0.01 rad of goal (N, 4, 4) and (``limits``) within the limits."""
     t = kin.fk(q)
     pe = np.linalg.norm(t[:, :3, 3] - goal[:, :3, 3], axis=1)
     re = rotation_angle(goal[:, :3, :3], t[:, :3, :3])
-    inside = np.all((q >= kin.lower - 1e-9) & (q <= kin.upper + 1e-9), axis=1)
+    inside = np.all((q >= kin.lower - 1e-9) & (q <= kin.upper + 1e-9), axis=1) | (not limits)
     return (pe <= POSITION_TOLERANCE) & (re <= ORIENTATION_TOLERANCE) & inside
 
 
@@ -115,7 +117,8 @@ def main() -> None:
             times.append(time.perf_counter() - t0)
             sols.append(np.array(sol)[arm_idx])
         ok = judge(kin, np.array(sols), goal)
-        pb_rows.append((iters, float(np.median(times)), float(np.sum(times)), float(ok.mean())))
+        loose = judge(kin, np.array(sols), goal, limits=False)
+        pb_rows.append((iters, float(np.median(times)), float(np.sum(times)), float(ok.mean()), float(loose.mean())))
     pb.disconnect(cid)
 
     print(f"IK benchmark: Panda, {n} reachable random targets (seed {args.seed}); converged = FK within "
@@ -130,8 +133,9 @@ def main() -> None:
           f"{near.converged.mean():10.1%}")
     print(f"{'InterpolatedIK 10 cm line, free scene (median)':<48} {np.median(line_t) * 1e3:9.2f} ms "
           f"{line_ok / n:10.1%} complete (p95 {np.percentile(line_t, 95) * 1e3:.2f} ms)")
-    for iters, med, total, rate in pb_rows:
-        print(f"{f'pybullet calculateIK ({iters} it), 1 target (median)':<48} {med * 1e3:9.2f} ms {rate:10.1%}")
+    for iters, med, total, rate, loose_rate in pb_rows:
+        print(f"{f'pybullet calculateIK ({iters} it), 1 target (median)':<48} {med * 1e3:9.2f} ms {rate:10.1%}"
+              f"   ({loose_rate:.1%} if the joint limits are ignored)")
         print(f"{f'pybullet calculateIK ({iters} it), {n} targets (sum)':<48} {total * 1e3:9.2f} ms")
 
 

@@ -5,15 +5,16 @@ pytorch-kinematics (:func:`pytorch_kinematics.build_serial_chain_from_urdf`, flo
 joint origins and axes are then compiled into a compact batched float64 kernel (one static
 transform and one axis per arm joint) that evaluates FK, the geometric Jacobian and the IK
 iterations. pk's own batched FK/Jacobian costs ~20 ms per call for 800 configurations on this
-machine (torch overhead per frame); the compiled kernel costs well under 1 ms, which is what makes
+machine (torch overhead per frame); the compiled kernel costs ~0.5 ms, which is what makes
 batched IK of ~100 targets with 8 seeds take tens of milliseconds. The chain object stays
 available as :attr:`TorchKinematics.chain` for torch users (autograd, GPU).
 
-IK is Levenberg-Marquardt (damping ``E + w``, Sugihara 2011) on the geometric Jacobian, with
-joint-limit projection after every step, vectorised over every (target, seed) problem; problems
-leave the batch as soon as they converge. Frames: every pose is ``hand_frame`` (or the given
-link) in ``robot_frame``; positions in metres, angles in radians; joint vectors in
-``RobotModel.arm_joints`` order.
+IK is Levenberg-Marquardt (damping ``0.1 E + 1e-3``, after Sugihara 2011) on the geometric
+Jacobian, with joint-limit projection after every step, vectorised over every (target, seed)
+problem; problems leave the batch as soon as they converge (or stall: unreachable targets). Seeds
+come in two rounds (a cheap first one, then the rest for the targets it left unsolved).
+Frames: every pose is ``hand_frame`` (or the given link) in ``robot_frame``; positions in metres,
+angles in radians; joint vectors in ``RobotModel.arm_joints`` order.
 """
 
 from __future__ import annotations
