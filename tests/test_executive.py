@@ -225,3 +225,18 @@ def test_cli_nodes_show_replay(tmp_path: Path, capsys: pytest.CaptureFixture[str
         ex.run()
     assert cli_run(["replay", str(log), "--tick", "4"]) == 0
     assert capsys.readouterr().out.startswith("tick 4: SUCCESS\n{-} task (Sequence) [\u2713]")
+
+
+def test_make_executive_goal_file(tmp_path: Path) -> None:
+    from bt_manip.commands._common import make_executive
+
+    tree = tmp_path / "t.yaml"
+    tree.write_text("inputs: {pickup: {type: PickupGoal, required: true}}\n"
+                    "root: {CheckBlackboard: {key: $pickup.arm_name, value: left}}\n")
+    goal = tmp_path / "g.yaml"
+    goal.write_text("arm_name: left\n")
+    ex = make_executive(str(tree), goal=str(goal))
+    assert ex.run() == S
+    goal.write_text("arm_nam: left\n")
+    with pytest.raises(Exception, match="unknown field 'arm_nam' of PickupGoal"):
+        make_executive(str(tree), goal=str(goal))

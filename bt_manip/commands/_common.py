@@ -6,7 +6,7 @@ from typing import Any
 
 from bt_manip.errors import BtManipError
 from bt_manip.executive import Executive
-from bt_manip.language import load_tree
+from bt_manip.language import TreeSpec, load_tree
 from bt_manip.yamlio import load_yaml
 
 
@@ -17,7 +17,8 @@ def make_executive(tree_path: str, scene: str | None = None, goal: str | None = 
     Args:
         tree_path: The tree file.
         scene: A scene file for the simulated world (not supported here yet).
-        goal: A YAML file whose mapping is the tree's ``goal`` input (converted by its declared type).
+        goal: A YAML file whose mapping fills the tree's goal input (see :func:`goal_input`), converted
+            by its declared type.
         seed: Seed of the world's random generator (used with scenes).
         log_path: Where to write the tick log.
         keep_log: Keep log records in memory (for the stepping session's ``log`` command).
@@ -33,10 +34,24 @@ def make_executive(tree_path: str, scene: str | None = None, goal: str | None = 
                            f"nodes without --scene")
     inputs: dict[str, Any] = {}
     if goal is not None:
-        if "goal" not in spec.inputs:
-            raise BtManipError(f"{tree_path}: tree '{spec.name}' has no 'goal' input, so --goal cannot be used")
-        inputs["goal"] = load_yaml(goal).data
+        inputs[goal_input(spec, tree_path)] = load_yaml(goal).data
     return Executive(spec, services=None, inputs=inputs, log_path=log_path, keep_log=keep_log)
+
+
+def goal_input(spec: TreeSpec, tree_path: str) -> str:
+    """The input a goal file fills: ``goal``, else the only input whose type is a ``*Goal`` message.
+
+    Raises:
+        BtManipError: no such input, or several candidates.
+    """
+    if "goal" in spec.inputs:
+        return "goal"
+    goals = [k for k, d in spec.inputs.items() if d.type.endswith("Goal")]
+    if len(goals) == 1:
+        return goals[0]
+    listed = ", ".join(f"{k} ({d.type})" for k, d in spec.inputs.items()) or "none"
+    raise BtManipError(f"{tree_path}: cannot tell which input of tree '{spec.name}' the goal file fills "
+                       f"(an input named 'goal', or a single *Goal input); inputs: {listed}")
 
 
 def register(sub: Any) -> None:
