@@ -166,16 +166,26 @@ class Executive:
     # ------------------------------------------------------------------ ticking
     def tick(self) -> Status:
         """Tick once (or finish the tick a breakpoint paused). Returns the root's status; check
-        :attr:`paused` to know whether the tick stopped at a breakpoint."""
+        :attr:`paused` to know whether the tick stopped at a breakpoint.
+
+        Raises:
+            Exception: whatever a node raised (a :class:`~bt_manip.language.PortError` for a port
+                misused at run time); that tick is abandoned.
+        """
         if self._gen is None:
             self.tick_count += 1
             self._tick_time = self.time
             self._gen = self.root.tick()
         self.paused = None
-        for item in self._gen:
-            if item.__class__ is Pause:
-                self.paused = item
-                return self.root.status
+        try:
+            for item in self._gen:
+                if item.__class__ is Pause:
+                    self.paused = item
+                    return self.root.status
+        except BaseException:
+            # a node raised: the tick is abandoned (the next tick starts afresh)
+            self._gen = None
+            raise
         self._gen = None
         if self._logging:
             self._record()

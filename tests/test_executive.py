@@ -240,3 +240,14 @@ def test_make_executive_goal_file(tmp_path: Path) -> None:
     goal.write_text("arm_nam: left\n")
     with pytest.raises(Exception, match="unknown field 'arm_nam' of PickupGoal"):
         make_executive(str(tree), goal=str(goal))
+
+
+def test_node_error_during_step_is_reported_and_session_goes_on(tmp_path: Path) -> None:
+    tree = tmp_path / "t.yaml"
+    tree.write_text("inputs: {d: {type: any, default: {a: 1}}}\n"
+                    "root: {CheckBlackboard: {key: $d.b, value: 1}}\n")
+    ex = Executive(tree)
+    out = io.StringIO()
+    StepSession(ex, io.StringIO("tick\nbb\nquit\n"), out).run()
+    assert "error during tick 1: CheckBlackboard: input 'key' reads $d.b: no item 'b' in dict" in out.getvalue()
+    assert "d = {'a': 1}" in out.getvalue()

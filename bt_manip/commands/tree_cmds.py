@@ -232,6 +232,8 @@ class StepSession:
             self.say(f"bad count in '{text}': expected a positive integer")
         except ExecutiveError as exc:
             self.say(str(exc))
+        except BtManipError as exc:  # a node failed at run time: report it, the session goes on
+            self.say(f"error during tick {self.ex.tick_count}: {exc}")
         return True
 
     def blackboard(self, key: str | None) -> None:
