@@ -22,11 +22,14 @@ log = logging.getLogger(__name__)
 
 
 class SimArmController:
-    """Follows timed joint trajectories with position control in the physics world.
+    """Follows timed joint trajectories in the physics world (computed-torque position control).
 
-    While idle (and after a trajectory) it holds the last commanded configuration, so the arm
-    does not sag. Each control period it commands the trajectory's sample at the end of that
-    period (position and feed-forward velocity) at the joints' effort limits.
+    Every physics substep it samples the trajectory (position, velocity, acceleration) at the
+    current time and applies the torques of the robot's inverse dynamics for the acceleration
+    ``qdd_des + kp (q_des - q) + kd (qd_des - qd)``, clipped to the joints' effort limits: the
+    feed-forward makes tracking of TOPP-RA trajectories at the full joint limits accurate, the PD
+    term corrects disturbances (contacts, a held object). While idle (and after a trajectory) it
+    holds the last commanded configuration the same way, so the arm does not sag.
 
     Status: ``IDLE`` before the first trajectory; ``RUNNING``; ``SUCCEEDED`` once the trajectory
     ended and the arm settled within ``settle_tolerance`` of its last point; ``FAILED`` with a
@@ -41,11 +44,16 @@ class SimArmController:
         settle_timeout: Time (s) allowed to settle after the trajectory's end.
         start_tolerance: Max distance (rad, per joint) of the trajectory's start from the current q.
         contact_force: Contacts with less normal force (N) are ignored.
+        kp: Position gain (1/s^2).
+        kd: Velocity gain (1/s).
     """
 
     def __init__(self, world: SimWorld, tracking_tolerance: float = 0.05, settle_tolerance: float = 0.01,
-                 settle_timeout: float = 1.0, start_tolerance: float = 0.1, contact_force: float = 0.5) -> None:
+                 settle_timeout: float = 1.0, start_tolerance: float = 0.1, contact_force: float = 0.5,
+                 kp: float = 900.0, kd: float = 60.0) -> None:
         self.world = world
+        self.kp = kp
+        self.kd = kd
         self.tracking_tolerance = tracking_tolerance
         self.settle_tolerance = settle_tolerance
         self.settle_timeout = settle_timeout
@@ -58,6 +66,7 @@ class SimArmController:
         self._status = ExecStatus.IDLE
         self._reason = ""
         self.max_tracking_error = 0.0
+        world.enable_torque_control()
         world.add_listener(self)
 
     # ------------------------------------------------------------------ protocol
@@ -105,31 +114,49 @@ class SimArmController:
         self._traj = None
 
     # ------------------------------------------------------------------ control loop
-    def _sample(self, t: float) -> tuple[FloatArray, FloatArray]:
+    def _sample(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Desired (q, qd, qdd) at trajectory time ``t`` (linear interpolation of the samples)."""
         assert self._traj is not None
         times = np.asarray(self._traj.times, dtype=float)
         pos = np.asarray(self._traj.positions, dtype=float)
-        vel = np.asarray(self._traj.velocities, dtype=float) if len(self._traj.velocities) else np.zeros_like(pos)
-        if t >= times[-1]:
-            return pos[-1], np.zeros(pos.shape[1])
-        q = np.array([np.interp(t, times, pos[:, j]) for j in range(pos.shape[1])])
-        qd = np.array([np.interp(t, times, vel[:, j]) for j in range(pos.shape[1])])
-        return q, qd
+        n = pos.shape[1]
+        if t >= times[-1] or len(times) == 1:
+            return pos[-1], np.zeros(n), np.zeros(n)
+        vel = np.asarray(self._traj.velocities, dtype=float)
+        acc = np.asarray(self._traj.accelerations, dtype=float)
+        i = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2))
+        dt = times[i + 1] - times[i]
+        w = 0.0 if dt <= 0 else (t - times[i]) / dt
+
+        def lerp(a: FloatArray) -> FloatArray:
+            if a.shape != pos.shape:
+                return np.zeros(n)
+            return (1 - w) * a[i] + w * a[i + 1]
+
+        return lerp(pos), lerp(vel), lerp(acc)
+
+    def reset_hold(self, q: FloatArray) -> None:
+        """Hold ``q`` from now (the world was teleported there)."""
+        self._hold = np.asarray(q, dtype=float).copy()
 
     def before_step(self) -> None:
+        pass
+
+    def substep(self, index: int) -> None:
+        w = self.world
         if self._traj is not None and self._status is ExecStatus.RUNNING:
-            t = self.world.time + self.world.robot.control_period - self._t0
-            q, qd = self._sample(t)
-            self.world.set_arm_targets(q, qd)
-            self._hold = q
+            q_des, qd_des, qdd_des = self._sample(w.time + index * w.physics_dt - self._t0)
         else:
-            self.world.set_arm_targets(self._hold)
+            q_des, qd_des, qdd_des = self._hold, 0.0, 0.0
+        q, qd = w.arm_positions(), w.arm_velocities()
+        acc = qdd_des + self.kp * (q_des - q) + self.kd * (qd_des - qd)
+        w.apply_arm_torques(w.inverse_dynamics(acc))
 
     def after_step(self) -> None:
         if self._traj is None or self._status is not ExecStatus.RUNNING:
             return
         t = self.world.time - self._t0
-        q_des, _ = self._sample(t)
+        q_des, _, _ = self._sample(t)
         q = self.world.arm_positions()
         err = np.abs(q - q_des)
         self.max_tracking_error = max(self.max_tracking_error, float(err.max()))
@@ -148,6 +175,7 @@ class SimArmController:
         if t >= duration:
             if err.max() <= self.settle_tolerance and np.abs(self.world.arm_velocities()).max() < 0.05:
                 self._status, self._reason = ExecStatus.SUCCEEDED, ""
+                self._hold = q_des.copy()
                 self._traj = None
             elif t > duration + self.settle_timeout:
                 j = int(err.argmax())
@@ -225,6 +253,9 @@ class SimHandController:
 
     def before_step(self) -> None:
         self.world.set_finger_targets(self._target, self._force, self.g.velocity)
+
+    def substep(self, index: int) -> None:
+        pass
 
     def after_step(self) -> None:
         if self._status is not ExecStatus.RUNNING:

@@ -28,7 +28,9 @@ log = logging.getLogger(__name__)
 
 #: Target physics rate (Hz); 120 Hz control gives 2 substeps.
 PHYSICS_HZ = 240.0
-#: Friction of the fingers and the objects (Coulomb), and their torsional and rolling friction (m).
+#: Friction of the fingers and the objects (Coulomb), and the objects' torsional and rolling friction
+#: (m; Bullet combines these as s_a * mu_b + s_b * mu_a). The fingers keep their URDF's torsional
+#: friction (0.1 for the Panda), which stops a held object from spinning about the grasp axis.
 LATERAL_FRICTION = 1.0
 SPINNING_FRICTION = 0.003
 ROLLING_FRICTION = 0.0001
@@ -46,6 +48,10 @@ class StepListener(Protocol):
 
     def before_step(self) -> None:
         """Set motor commands for the coming control period."""
+        ...
+
+    def substep(self, index: int) -> None:
+        """Command for physics substep ``index`` of the period (torques last one substep)."""
         ...
 
     def after_step(self) -> None:
@@ -148,7 +154,7 @@ class SimWorld:
         c, r = self.client, self.robot
         with quiet():
             body = c.loadURDF(str(r.urdf_path), list(r.base_pose.position), list(r.base_pose.orientation),
-                              useFixedBase=True, flags=c.URDF_USE_INERTIA_FROM_FILE)
+                              useFixedBase=True)
         self.robot_id = body
         self._names[body] = r.name
         self.joint_index: dict[str, int] = {}
@@ -163,14 +169,17 @@ class SimWorld:
         self.arm_indices = [self.joint_index[n] for n in r.arm_joints]
         self.finger_indices = [self.joint_index[n] for n in r.hand.hand_joints]
         for n in r.hand.hand_touch_links:
-            c.changeDynamics(body, self.link_index[n], lateralFriction=LATERAL_FRICTION,
-                             spinningFriction=SPINNING_FRICTION, rollingFriction=ROLLING_FRICTION,
-                             frictionAnchor=True)
+            c.changeDynamics(body, self.link_index[n], lateralFriction=LATERAL_FRICTION, frictionAnchor=True)
+        # every movable joint, in pybullet's order (inverse dynamics takes them all)
+        self.movable_indices = [j for j in range(c.getNumJoints(body))
+                                if c.getJointInfo(body, j)[2] in (c.JOINT_REVOLUTE, c.JOINT_PRISMATIC)]
+        self._arm_cols = [self.movable_indices.index(j) for j in self.arm_indices]
+        self.torque_mode = False
         for j, q in zip(self.arm_indices, r.home, strict=True):
             c.resetJointState(body, j, float(q))
         for j in self.finger_indices:
             c.resetJointState(body, j, r.gripper.open_position)
-        # Disable the default velocity motors of every other movable joint; command arm and fingers.
+        # Position motors hold the arm until an arm controller takes over with torque control.
         self.set_arm_targets(r.home)
         self.set_finger_targets(r.gripper.open_position, OPEN_EFFORT, r.gripper.velocity)
 
@@ -317,6 +326,32 @@ class SimWorld:
             forces=[float(f) for f in self.robot.effort],
             positionGains=[position_gain] * n, velocityGains=[velocity_gain] * n)
 
+    def enable_torque_control(self) -> None:
+        """Switch the arm joints to torque control (their velocity motors off); see :meth:`apply_arm_torques`."""
+        if not self.torque_mode:
+            n = len(self.arm_indices)
+            self.client.setJointMotorControlArray(self.robot_id, self.arm_indices, self.p.VELOCITY_CONTROL,
+                                                  targetVelocities=[0.0] * n, forces=[0.0] * n)
+            self.torque_mode = True
+
+    def inverse_dynamics(self, qdd: FloatArray) -> FloatArray:
+        """Arm joint torques (dof,) (N m) giving arm accelerations ``qdd`` (dof,) in the current state
+        (gravity, Coriolis and inertia of the whole robot; fingers at zero acceleration)."""
+        states = self.client.getJointStates(self.robot_id, self.movable_indices)
+        q = [s[0] for s in states]
+        qd = [s[1] for s in states]
+        acc = [0.0] * len(q)
+        for col, a in zip(self._arm_cols, qdd, strict=True):
+            acc[col] = float(a)
+        tau = self.client.calculateInverseDynamics(self.robot_id, q, qd, acc)
+        return np.array([tau[c] for c in self._arm_cols])
+
+    def apply_arm_torques(self, tau: FloatArray) -> None:
+        """Arm joint torques (dof,) (N m) for the next physics substep, clipped to the effort limits."""
+        t = np.clip(np.asarray(tau, dtype=float), -self.robot.effort, self.robot.effort)
+        self.client.setJointMotorControlArray(self.robot_id, self.arm_indices, self.p.TORQUE_CONTROL,
+                                              forces=t.tolist())
+
     def set_finger_targets(self, position: float, force: float, max_velocity: float) -> None:
         """Drive every finger joint to ``position`` (m) with at most ``force`` (N) at ``max_velocity`` (m/s)."""
         for j in self.finger_indices:
@@ -328,7 +363,12 @@ class SimWorld:
         """Teleport the arm to ``q`` (velocities zeroed) and hold it there; for tests and resets."""
         for j, v in zip(self.arm_indices, q, strict=True):
             self.client.resetJointState(self.robot_id, j, float(v), 0.0)
-        self.set_arm_targets(q)
+        if not self.torque_mode:
+            self.set_arm_targets(q)
+        for lst in self._listeners:
+            reset = getattr(lst, "reset_hold", None)
+            if reset is not None:
+                reset(np.asarray(q, dtype=float))
 
     def set_finger_positions(self, position: float) -> None:
         """Teleport the fingers to ``position`` (m)."""
@@ -354,7 +394,9 @@ class SimWorld:
         """Advance one control period: controllers command, physics runs its substeps, controllers read."""
         for lst in self._listeners:
             lst.before_step()
-        for _ in range(self.substeps):
+        for k in range(self.substeps):
+            for lst in self._listeners:
+                lst.substep(k)
             self.client.stepSimulation()
         self.time += self.robot.control_period
         for lst in self._listeners:

@@ -61,7 +61,7 @@ def test_arm_follows_a_timed_trajectory_with_small_error(tabletop_world: SimWorl
     t0 = clock.time
     steps = run(clock, arm)
     assert arm.status() == (ExecStatus.SUCCEEDED, "")
-    assert arm.max_tracking_error < 0.02
+    assert arm.max_tracking_error < 0.005
     assert np.abs(arm.joint_positions() - q1).max() < 0.01
     assert clock.time - t0 == pytest.approx(steps * panda.control_period)
     assert steps * panda.control_period < traj.duration + 0.2
@@ -69,6 +69,21 @@ def test_arm_follows_a_timed_trajectory_with_small_error(tabletop_world: SimWorl
     for _ in range(120):
         clock.step()
     assert np.abs(arm.joint_positions() - q1).max() < 2e-3
+
+
+def test_arm_tracks_a_trajectory_near_the_joint_limits(tabletop_world: SimWorld, panda: RobotModel) -> None:
+    arm, clock = SimArmController(tabletop_world), SimClock(tabletop_world)
+    q0 = arm.joint_positions()
+    d = np.array([1.0, -0.3, 0.8, 0.6, 1.0, 0.6, 1.0])
+    duration = 0.75  # cosine blend: peak speed pi d / 2T, peak acceleration pi^2 d / 2T^2
+    traj = cosine_blend(q0, q0 + d, duration, panda.control_period)
+    v_ratio = np.abs(traj.velocities).max(axis=0) / panda.velocity
+    a_ratio = np.abs(traj.accelerations).max(axis=0) / panda.acceleration
+    assert 0.85 < max(v_ratio.max(), a_ratio.max()) <= 1.0
+    arm.execute(traj)
+    run(clock, arm)
+    assert arm.status() == (ExecStatus.SUCCEEDED, "")
+    assert arm.max_tracking_error < 0.01
 
 
 def test_arm_fails_on_tracking_error(tabletop_world: SimWorld, panda: RobotModel) -> None:
