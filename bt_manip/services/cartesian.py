@@ -20,13 +20,29 @@ from collections.abc import Sequence
 import numpy as np
 
 from bt_manip.errors import ServiceError
-from bt_manip.geometry import FloatArray, Pose
+from bt_manip.geometry import FloatArray, Pose, matrix_to_quat
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import CartesianResult, CollisionContext, Kinematics, PlanningScene, StopReason
 
 log = logging.getLogger(__name__)
 
 FRAMES = ("robot", "hand")
+
+
+def _poses(t: FloatArray) -> list[Pose]:
+    """Poses of homogeneous matrices (N, 4, 4), quaternions computed for all at once (w >= 0)."""
+    r = t[:, :3, :3]
+    w = 0.5 * np.sqrt(np.maximum(1.0 + r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2], 0.0))
+    quats = np.empty((len(t), 4))
+    good = w > 0.1  # the trace formula is accurate away from 180 degree rotations
+    wg = w[good]
+    quats[good] = np.stack([(r[good, 2, 1] - r[good, 1, 2]) / (4 * wg), (r[good, 0, 2] - r[good, 2, 0]) / (4 * wg),
+                            (r[good, 1, 0] - r[good, 0, 1]) / (4 * wg), wg], axis=1)
+    for i in np.flatnonzero(~good):
+        quats[i] = matrix_to_quat(r[i])
+    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
+    return [Pose((float(p[0]), float(p[1]), float(p[2])), (float(q[0]), float(q[1]), float(q[2]), float(q[3])))
+            for p, q in zip(t[:, :3, 3], quats, strict=True)]
 
 
 class InterpolatedIK:
@@ -140,7 +156,7 @@ class InterpolatedIK:
             achieved = distance * (m - 1) / n_steps if m and n_steps else 0.0
             if reason is StopReason.COMPLETE:
                 achieved = distance
-            poses = [Pose.from_matrix(t) for t in np.asarray(self.kinematics.fk(path))] if m else []
+            poses = _poses(np.asarray(self.kinematics.fk(path))) if m else []
             if reverse:
                 path, poses = path[::-1].copy(), poses[::-1]
             if reason is not StopReason.COMPLETE:
@@ -157,7 +173,8 @@ class InterpolatedIK:
         n = int(math.ceil(distance / self.step - 1e-9)) if distance > 0 else 0
         targets = np.repeat(t0[None], n + 1, axis=0)
         targets[:, :3, 3] = t0[:3, 3] + np.outer(np.linspace(0.0, distance, n + 1), d)
-        poses = [Pose.from_matrix(t) for t in targets]
+        quat = tuple(float(x) for x in matrix_to_quat(t0[:3, :3]))
+        poses = [Pose((float(x), float(y), float(z)), quat) for x, y, z in targets[:, :3, 3]]  # type: ignore[arg-type]
         qs = [q0]
         reason, message = StopReason.COMPLETE, ""
         k = 1

@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from bt_manip.errors import ServiceError, choices_text
-from bt_manip.geometry import FloatArray, Pose
+from bt_manip.geometry import FloatArray, Pose, quat_to_matrix
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import IKResult
 
@@ -231,7 +231,13 @@ class TorchKinematics:
             return t
         if isinstance(targets, Pose):
             targets = [targets]
-        return np.stack([p.matrix() for p in targets]) if len(targets) else np.zeros((0, 4, 4))
+        if not len(targets):
+            return np.zeros((0, 4, 4))
+        out = np.zeros((len(targets), 4, 4))
+        out[:, :3, :3] = quat_to_matrix(np.array([p.orientation for p in targets], dtype=float))
+        out[:, :3, 3] = np.array([p.position for p in targets], dtype=float)
+        out[:, 3, 3] = 1.0
+        return out
 
     def _solve(self, target: FloatArray, q0: FloatArray, group: np.ndarray | None,
                max_iterations: int) -> FloatArray:
