@@ -78,6 +78,10 @@ GRID_CELLS = 64
 GRID_DMAX = 0.2
 #: Refinement levels: cells that may touch are split 2 x 2 (up to 64 * 2**(levels-1) cells a side).
 GRID_LEVELS = 3
+#: A grid cell is "in contact" when its centre penetrates deeper than the cell's slack plus this (m).
+GRID_SURE_MARGIN = 0.002
+#: Inner-sphere contact proofs must beat the threshold by this much (m): Bullet's own tolerance.
+SURE_MARGIN = 1e-3
 #: Configurations per vectorised chunk of a batched query (bounds the temporary arrays).
 CHUNK = 1024
 
@@ -205,6 +209,7 @@ class _Link:
     joint: str
     box: _Box | None = None  # collision geometry bound in the link frame
     boxes: list[_Box] = field(default_factory=list)  # tighter cover of the geometry (link frame)
+    spheres: list[tuple[FloatArray, float]] = field(default_factory=list)  # inside the geometry (link frame)
 
 
 @dataclass
@@ -341,6 +346,54 @@ def _collision_points(link: ET.Element, urdf_dir: Path) -> FloatArray | None:
     return np.concatenate(out)
 
 
+def _inner_spheres(link: ET.Element, urdf_dir: Path, boxes: list[_Box]) -> list[tuple[FloatArray, float]]:
+    """Spheres (centre in the link frame, radius) lying inside the link's collision geometry.
+
+    Only for a link with one collision element: a primitive, or a single-group ``.obj`` mesh
+    (which pybullet turns into its convex hull). One sphere per slab box: centred at the box
+    centre, as large as the hull's faces allow; spheres under 5 mm are dropped. Used to prove a
+    collision without asking pybullet.
+    """
+    cols = link.findall("collision")
+    if len(cols) != 1:
+        return []
+    o = _origin(cols[0].find("origin"))
+    g = cols[0].find("geometry")
+    if g is None or len(g) == 0:
+        return []
+    shape = g[0]
+    out: list[tuple[FloatArray, float]] = []
+    if shape.tag == "mesh":
+        f = _mesh_file(shape.get("filename", ""), urdf_dir)
+        if f is None or f.suffix.lower() != ".obj":
+            return []
+        with open(f, encoding="utf-8", errors="replace") as fh:
+            if sum(1 for line in fh if line.startswith(("o ", "g "))) > 1:
+                return []  # several groups: pybullet may build a compound, not one hull
+        scale = np.array([float(v) for v in shape.get("scale", "1 1 1").split()])
+        pts = (_obj_vertices(f) * scale) @ o[:3, :3].T + o[:3, 3]
+        try:
+            from scipy.spatial import ConvexHull
+
+            eq = ConvexHull(pts).equations  # n . x + d <= 0 inside, |n| = 1
+        except Exception:
+            return []
+        for bx in boxes:
+            r = float(np.min(-(eq[:, :3] @ bx.center + eq[:, 3])))
+            if r > 0.005:
+                out.append((bx.center.copy(), r))
+    elif shape.tag in ("box", "cylinder", "sphere"):
+        if shape.tag == "box":
+            r = min(float(v) for v in shape.get("size", "0 0 0").split()) / 2
+        elif shape.tag == "cylinder":
+            r = min(float(shape.get("radius", "0")), float(shape.get("length", "0")) / 2)
+        else:
+            r = float(shape.get("radius", "0"))
+        if r > 0.005:
+            out.append((o[:3, 3].copy(), r))
+    return out
+
+
 def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
     """The kinematic model and link boxes of a body loaded from ``urdf`` (with useFixedBase)."""
     _, base_name, links_xml, joints_xml = _parse_urdf(urdf)
@@ -381,6 +434,7 @@ def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
         c, h = _box_of_points(pts)
         lk.box = _Box(c, np.eye(3), h)
         lk.boxes = _slab_boxes(pts)
+        lk.spheres = _inner_spheres(links_xml[lk.name], urdf_dir, lk.boxes)
     if fallback:  # bound by pybullet's world AABB at the zero configuration, expressed in the link frame
         qz = np.zeros((1, len(movable)))
         base = _body_base_matrix(pb, cid, body, model)
@@ -425,16 +479,17 @@ _GRID_CACHE: dict[tuple[Any, ...], np.ndarray] = {}
 class _Grid:
     """A self pair whose relative pose depends on arm joints j1, j2 only.
 
-    ``maybe[i, k]`` is False when the pair is provably apart in the whole cell i (joint j1), k
+    ``maybe[i, k]`` is 0 when the pair is provably apart in the whole cell i (joint j1), k
     (joint j2): its distance at the cell centre exceeds the largest motion of the distal link's
-    points within the cell (a Lipschitz bound from the links' dimensions) plus the margin.
+    points within the cell (a Lipschitz bound from the links' dimensions) plus the margin; 2 when
+    it is provably in contact in the whole cell (penetration deeper than that motion); else 1.
     """
 
     j1: int
     j2: int
     lo: FloatArray  # (2,) rad
     width: FloatArray  # (2,) cell width, rad
-    maybe: np.ndarray  # (G, G) bool
+    maybe: np.ndarray  # (G, G) int8: 0 apart in the whole cell, 1 maybe, 2 in contact in the whole cell
 
     def lookup(self, q: FloatArray) -> np.ndarray:
         """(N,) bool: may the pair touch at configurations q (N, dof)? Outside the grid: True."""
@@ -442,7 +497,7 @@ class _Grid:
         G = self.maybe.shape[0]
         inside = ((x >= -1e-9) & (x <= G + 1e-9)).all(axis=1)
         i = np.clip(x.astype(int), 0, G - 1)
-        return np.where(inside, self.maybe[i[:, 0], i[:, 1]], True)
+        return np.where(inside, self.maybe[i[:, 0], i[:, 1]] > 0, True)
 
 
 @dataclass
@@ -465,6 +520,8 @@ class _Pairs:
     ms: tuple[np.ndarray, ...] = ()  # moving vs static
     grids: list[tuple[int, _Grid]] = field(default_factory=list)  # (pair index, grid) instead of boxes
     grid_stack: tuple[np.ndarray, ...] = ()  # pair indices, joints (K,2), lo (K,2), width (K,2), maybe (K,G,G)
+    # proofs of contact by inner spheres: (sphere, static object, threshold) and (sphere, sphere, threshold)
+    sure: tuple[np.ndarray, ...] = ()  # per pair: kind (0-2 object shape, 3 self, -1 none), spheres, thresholds
 
 
 @dataclass
@@ -482,6 +539,10 @@ class _Frame:
     box_cen: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     box_half: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     vol_owner: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # links' overall boxes
+    sph_vol: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # inner spheres: volume,
+    sph_owner: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # link position in the model,
+    sph_cen: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))  # centre (link frame),
+    sph_rad: FloatArray = field(default_factory=lambda: np.zeros(0))  # radius
     vol_cen: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     vol_half: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
 
@@ -618,6 +679,7 @@ class PybulletPlanningScene:
         self._version = 0
         self._frames: dict[str, _Frame] = {}
         self._static_cache: tuple[int, tuple[FloatArray, FloatArray, FloatArray, FloatArray]] | None = None
+        self._shape_cache: tuple[Any, Any] | None = None
         self._last_q = robot.home.copy()
         self._last_fingers = self._fingers
 
@@ -654,7 +716,7 @@ class PybulletPlanningScene:
             r2 = float(np.max(np.linalg.norm(corners - o2, axis=1)))
             r1 = float(np.linalg.norm(o2 - o1)) + r2
             key = (str(urdf), mtime, model.links[lo_k].name, model.links[hi_k].name, j1, j2, tuple(lo), tuple(hi),
-                   GRID_CELLS, GRID_LEVELS)
+                   GRID_CELLS, GRID_LEVELS, GRID_SURE_MARGIN)
             maybe = _GRID_CACHE.get(key)
             if maybe is None:
                 ids = [self._joint_ids[j1], self._joint_ids[j2]]
@@ -669,20 +731,24 @@ class PybulletPlanningScene:
                     w = (hi - lo) / G
                     slack = r1 * w[0] / 2 + r2 * w[1] / 2
                     maybe = np.zeros((G, G), dtype=bool)
+                    surely = np.zeros((G, G), dtype=bool)
                     for i, j in zip(*np.nonzero(todo), strict=True):
                         c1, c2 = lo[0] + w[0] * (i + 0.5), lo[1] + w[1] * (j + 0.5)
                         pb.resetJointStatesMultiDof(body, ids, [[c1], [c2]], physicsClientId=cid)
                         pts = pb.getClosestPoints(body, body, GRID_DMAX, ia, ib, physicsClientId=cid)
                         d = min(pt[8] for pt in pts) if pts else GRID_DMAX
                         maybe[i, j] = d - slack <= BROAD_PHASE_MARGIN
+                        surely[i, j] = d + slack < -GRID_SURE_MARGIN
                     if not maybe.any():
                         break
+                maybe = maybe.astype(np.int8) + surely.astype(np.int8)  # 0 apart, 1 maybe, 2 in contact
                 _GRID_CACHE[key] = maybe
             G = maybe.shape[0]
             w = (hi - lo) / G
             out[(ka, kb)] = _Grid(j1, j2, lo, w, maybe)
-            log.debug("self pair %s-%s: %d x %d grid over joints %d, %d, %.1f%% of cells need the narrow phase",
-                      model.links[lo_k].name, model.links[hi_k].name, G, G, j1, j2, 100 * maybe.mean())
+            log.debug("self pair %s-%s: %d x %d grid over joints %d, %d: %.1f%% of cells in contact, %.1f%% need "
+                      "the narrow phase", model.links[lo_k].name, model.links[hi_k].name, G, G, j1, j2,
+                      100 * (maybe == 2).mean(), 100 * (maybe == 1).mean())
         return out
 
     def _always_touching(self, pairs: list[frozenset[int]], body: int) -> set[frozenset[int]]:
@@ -836,6 +902,7 @@ class PybulletPlanningScene:
         self._version += 1
         self._frames.clear()
         self._static_cache = None
+        self._shape_cache = None
 
     # ------------------------------------------------------------------ objects
     def add_object(self, obj: CollisionObject) -> None:
@@ -937,6 +1004,7 @@ class PybulletPlanningScene:
         o.pose = pose.matrix()
         self._set_base(o.body, o.inertial, o.pose)
         self._static_cache = None
+        self._shape_cache = None
 
     def object_names(self) -> list[str]:
         """Collision names of every object, attached ones included (insertion order)."""
@@ -1096,8 +1164,106 @@ class PybulletPlanningScene:
                 pairs.ms = table
             else:
                 pairs.mm = table
+        # inner-sphere proofs, per pair: a sphere inside a link closer than the padding to an object,
+        # or two spheres of a self pair overlapping, is a contact pybullet would report
+        sph_of: dict[int, list[int]] = {}
+        for si, vi in enumerate(fr.sph_vol):
+            sph_of.setdefault(int(vi), []).append(si)
+        kind_code = {"box": 0, "cylinder": 1, "sphere": 2}
+        rows_sure: list[tuple[int, list[tuple[int, int, float]]]] = []
+        for p in range(len(a)):
+            va_, vb_ = int(a[p]), int(b[p])
+            if vb_ >= nv:  # link vs static object
+                oname = fr.static[vb_ - nv]
+                code = kind_code.get(self._objects[oname].msg.shape, -1)
+                items = [(si, vb_ - nv, thr[p] + float(fr.sph_rad[si]) - SURE_MARGIN) for si in sph_of.get(va_, [])]
+            else:  # link vs link (attached volumes have no spheres)
+                code = 3
+                items = [(si, sj, thr[p] + float(fr.sph_rad[si] + fr.sph_rad[sj]) - SURE_MARGIN)
+                         for si in sph_of.get(va_, []) for sj in sph_of.get(vb_, [])]
+            rows_sure.append((code if items else -1, items))
+        width = max([len(it) for _, it in rows_sure] or [1]) or 1
+        sk = np.array([c for c, _ in rows_sure], dtype=int)
+        sa = np.zeros((len(a), width), dtype=int)
+        sb = np.zeros((len(a), width), dtype=int)
+        st = np.full((len(a), width), -1.0)
+        for p, (_, items) in enumerate(rows_sure):
+            for w, (x, y, t) in enumerate(items):
+                sa[p, w], sb[p, w], st[p, w] = x, y, t
+        pairs.sure = (sk, sa, sb, st)
         fr.cache[ctx] = pairs
         return pairs
+
+    def _sure_contact(self, fr: _Frame, pairs: _Pairs, rot: FloatArray, pos: FloatArray,
+                      cand: np.ndarray) -> np.ndarray:
+        """(N,) bool: configurations proven in contact by the inner spheres (no pybullet call).
+
+        Only the broad phase's candidate pairs ``cand`` (N, P) are examined.
+        """
+        n = rot.shape[0]
+        sure = np.zeros(n, dtype=bool)
+        if len(fr.sph_owner) == 0 or not pairs.sure:
+            return sure
+        sk, sa, sb, st = pairs.sure
+        ni, pi = np.nonzero(cand & (sk >= 0))
+        if len(ni) == 0:
+            return sure
+        lr = rot[:, fr.sph_owner]
+        c = pos[:, fr.sph_owner] + (lr @ fr.sph_cen[:, :, None])[..., 0]  # (N, S, 3) world centres
+        kinds = sk[pi]
+        hit = np.zeros(len(ni), dtype=bool)
+        m = kinds == 3
+        if m.any():
+            nn, pp = ni[m][:, None], pi[m]
+            dv = c[nn, sa[pp]] - c[nn, sb[pp]]
+            t = st[pp]
+            hit[m] = (((dv * dv).sum(-1) < t * t) & (t > 0)).any(-1)
+        if (kinds < 3).any():
+            _, Rs, ps, dims = self._static_shapes(fr)
+            for kind in (0, 1, 2):
+                m = kinds == kind
+                if not m.any():
+                    continue
+                nn, pp = ni[m][:, None], pi[m]
+                j = sb[pp][:, 0]
+                local = np.einsum("mwi,mij->mwj", c[nn, sa[pp]] - ps[j][:, None], Rs[j])  # object frame
+                dm = dims[j][:, None]
+                if kind == 0:
+                    qd = np.maximum(np.abs(local) - dm, 0.0)
+                    d2 = (qd * qd).sum(-1)
+                elif kind == 1:
+                    radial = np.maximum(np.sqrt(local[..., 0] ** 2 + local[..., 1] ** 2) - dm[..., 0], 0.0)
+                    axial = np.maximum(np.abs(local[..., 2]) - dm[..., 2], 0.0)
+                    d2 = radial * radial + axial * axial
+                else:
+                    d2 = np.maximum(np.sqrt((local * local).sum(-1)) - dm[..., 0], 0.0) ** 2
+                t = st[pp]
+                hit[m] = ((d2 < t * t) & (t > 0)).any(-1)
+        sure[ni[hit]] = True
+        return sure
+
+    def _static_shapes(self, fr: _Frame) -> tuple[np.ndarray, FloatArray, FloatArray, FloatArray]:
+        """Static primitives: kind (0 box, 1 cylinder, 2 sphere, 3 other), rotation, position and
+        dims (box: half extents; cylinder: radius, -, half height; sphere: radius)."""
+        key = ("shapes", self._version)
+        c = self._shape_cache
+        if c is not None and c[0] == key:
+            return c[1]
+        S = len(fr.static)
+        kinds = np.full(S, 3, dtype=int)
+        Rs, ps, dims = np.zeros((S, 3, 3)), np.zeros((S, 3)), np.zeros((S, 3))
+        for j, name in enumerate(fr.static):
+            o = self._objects[name]
+            Rs[j], ps[j] = o.pose[:3, :3], o.pose[:3, 3]
+            d = o.msg.dimensions
+            if o.msg.shape == "box":
+                kinds[j], dims[j] = 0, np.array(d, dtype=float) / 2
+            elif o.msg.shape == "cylinder":
+                kinds[j], dims[j] = 1, (d[0], 0.0, d[1] / 2)
+            elif o.msg.shape == "sphere":
+                kinds[j], dims[j] = 2, (d[0], 0.0, 0.0)
+        self._shape_cache = (key, (kinds, Rs, ps, dims))
+        return kinds, Rs, ps, dims
 
     def _static_boxes(self, fr: _Frame) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """World boxes of the static objects (one each): rot (S,3,3), centre (S,3), half (S,3),
@@ -1133,6 +1299,11 @@ class PybulletPlanningScene:
             rots.append(bx.rot)
             cens.append(bx.center)
             halfs.append(bx.half)
+        sph = [(i, k, c, r) for i, k in enumerate(fr.link_keys) for c, r in model.links[k].spheres]
+        fr.sph_vol = np.array([x[0] for x in sph], dtype=int)
+        fr.sph_owner = np.array([x[1] for x in sph], dtype=int)
+        fr.sph_cen = np.array([x[2] for x in sph]).reshape(-1, 3)
+        fr.sph_rad = np.array([x[3] for x in sph], dtype=float)
         fr.vol_owner = np.array(fr.link_keys, dtype=int)
         fr.vol_cen = np.array([model.links[k].box.center for k in fr.link_keys]).reshape(-1, 3)  # type: ignore[union-attr]
         fr.vol_half = np.array([model.links[k].box.half for k in fr.link_keys]).reshape(-1, 3)  # type: ignore[union-attr]
@@ -1176,16 +1347,18 @@ class PybulletPlanningScene:
         return ~(sep_a.any(-1) | sep_b.any(-1))
 
     def _candidates(self, model: _BodyModel, fr: _Frame, pairs: _Pairs, rot: FloatArray, pos: FloatArray,
-                    att_T: FloatArray | None, q: FloatArray | None = None) -> np.ndarray:
-        """(N, P) bool: pairs the broad phase cannot separate.
+                    att_T: FloatArray | None, q: FloatArray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(N, P) bool: pairs the broad phase cannot separate, and (N,) bool: configurations that a
+        self-pair grid proves in contact.
 
         Stage 1 compares the boxes' world AABBs (centre distance against summed extents) for
         every box pair; stage 2 runs the separating-axis test on the survivors only.
         """
         n = rot.shape[0]
         cand = np.zeros((n, len(pairs.a)), dtype=bool)
+        sure = np.zeros(n, dtype=bool)
         if len(pairs.a) == 0:
-            return cand
+            return cand, sure
         if pairs.grids:
             gp, gj, glo, gw, gm = pairs.grid_stack
             if q is None:
@@ -1195,7 +1368,9 @@ class PybulletPlanningScene:
                 G = gm.shape[1]
                 inside = ((x >= -1e-9) & (x <= G + 1e-9)).all(-1)
                 i = np.minimum(np.maximum(x.astype(int), 0), G - 1)
-                cand[:, gp] = gm[np.arange(len(gp)), i[..., 0], i[..., 1]] | ~inside
+                st = gm[np.arange(len(gp)), i[..., 0], i[..., 1]]
+                cand[:, gp] = (st > 0) | ~inside
+                sure = ((st == 2) & inside).any(-1)
         R, C, H = self._moving_boxes(model, fr, rot, pos, att_T)
         E = (np.abs(R) @ H[..., None])[..., 0]  # boxes' world AABB half extents (N, B, 3)
         # level 1: the volumes' world AABBs (links: their overall box; attached objects: their box)
@@ -1236,7 +1411,7 @@ class PybulletPlanningScene:
                     n2, a2, b2 = ni[mi], ia[mi, ci], ib[mi, ci]
                     ok = self._overlap(R[n2, a2], C[n2, a2], H[n2, a2] + g[ki[mi]][:, None], Rs[b2], Cs[b2], Hs[b2])
                     cand[n2[ok], pp[ki[mi[ok]]]] = True
-        return cand
+        return cand, sure
 
     # ------------------------------------------------------------------ narrow phase
     @contextmanager
@@ -1300,8 +1475,13 @@ class PybulletPlanningScene:
             if fr.attached:
                 att_T = np.zeros((len(Qc), 4, 4))
                 att_T[:, :3, :3], att_T[:, :3, 3], att_T[:, 3, 3] = rot[:, kat], pos[:, kat], 1.0
-            cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T, Qc)
-            need = np.flatnonzero(cand.any(axis=1))
+            cand, surely = self._candidates(self._robot, fr, pairs, rot, pos, att_T, Qc)
+            out[s:s + len(Qc)] &= ~surely
+            need = np.flatnonzero(cand.any(axis=1) & ~surely)
+            if len(need):
+                sure = self._sure_contact(fr, pairs, rot[need], pos[need], cand[need])
+                out[s + need[sure]] = False
+                need = need[~sure]
             for i in need:
                 self._set_robot(Qc[i], f)
                 if att_T is not None and pairs.uses_attached[cand[i]].any():
@@ -1329,7 +1509,7 @@ class PybulletPlanningScene:
         qj[0, self._hand_cols] = f
         rot, pos = self._hand.fk(T_att, qj)
         att_T = T_att[None] if fr.attached else None
-        cand = self._candidates(self._hand, fr, pairs, rot, pos, att_T)[0]
+        cand = self._candidates(self._hand, fr, pairs, rot, pos, att_T)[0][0]
         if not cand.any():
             return True
         with self._hand_placed():
@@ -1363,7 +1543,7 @@ class PybulletPlanningScene:
         if fr.attached:
             att_T = np.eye(4)[None].copy()
             att_T[0, :3, :3], att_T[0, :3, 3] = rot[0, kat], pos[0, kat]
-        cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T, qa[None])[0]
+        cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T, qa[None])[0][0]
         out: list[Contact] = []
         if not cand.any():
             return out
