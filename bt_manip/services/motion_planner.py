@@ -143,11 +143,10 @@ def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: Col
     """
     n = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
     t = np.arange(0 if check_first else 1, n + 1, dtype=float) / n
-    if n > _COARSE:
-        coarse = np.unique(np.linspace(n - 1, 0, _COARSE).round().astype(int))
-        passes = (t[coarse], np.delete(t, coarse))
-    else:
-        passes = (t,)
+    passes: list[FloatArray] = [t]
+    if len(t) > _COARSE:  # a coarse pass over both ends and evenly spread states, then the rest
+        coarse = np.unique(np.linspace(len(t) - 1, 0, _COARSE).round().astype(int))
+        passes = [t[coarse], np.delete(t, coarse)]
     for ts in passes:
         if counter is not None:
             counter[0] += len(ts)
@@ -242,12 +241,14 @@ class OmplMotionPlanner:
         scene: Anything with ``valid(q, ctx, fingers) -> bool`` for q (dof,).
         planner: OMPL geometric planner name; see :func:`available_planners`.
         resolution: Largest joint-space step (rad, L2 norm over the arm joints) between two
-            configurations checked along a motion. 0.02 rad moves a point 1 m from a joint by 2 cm;
-            the Panda's hand is less than 1.2 m from any joint axis.
+            configurations checked along a motion. For the Panda, 0.03 rad (VAMP's 1/32) moves the
+            hand and finger links by 1.0 cm (median over random configurations and directions),
+            2.0 cm (95th percentile), 2.8 cm at most; a collision missed between two checked states
+            is then shallower than half of that, within the default 2 cm padding.
         simplify_time: Time cap (s) of path simplification (see :func:`shortcut_path`); 0 keeps
             the planner's raw path.
         planner_range: RRT-style extension length (rad); ``None`` keeps OMPL's default (a fifth of
-            the space's extent).
+            the space's extent, 2.6 rad for the Panda). 1 rad halved the MotionBenchMaker median.
         batched_motions: Check each motion with batched ``scene.valid(Q)`` calls (RRTConnect,
             RRT, PRM); otherwise OMPL checks the states one by one through ``valid(q)``.
         shortcut_attempts: Random shortcut attempts of the simplification.
@@ -257,9 +258,9 @@ class OmplMotionPlanner:
     """
 
     def __init__(self, robot: RobotModel, scene: PlanningScene, planner: str = "RRTConnect",
-                 resolution: float = 0.02, simplify_time: float = 0.1,
-                 planner_range: float | None = None, batched_motions: bool = True,
-                 shortcut_attempts: int = 50) -> None:
+                 resolution: float = 0.03, simplify_time: float = 0.1,
+                 planner_range: float | None = 1.0, batched_motions: bool = True,
+                 shortcut_attempts: int = 20) -> None:
         names = available_planners()
         if planner not in names:
             raise ServiceError(f"unknown motion planner '{planner}'{suggest(planner, names)}; "

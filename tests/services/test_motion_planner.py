@@ -81,7 +81,8 @@ def test_path_valid_at_fine_resolution(robot):
     """Planned against the wall grown by more than half a motion step, the path is valid against
     the true wall when re-checked every 2 mrad: the motion checker misses nothing thicker."""
     start, goal = _start_goal(robot)
-    planner = OmplMotionPlanner(robot, _wall(robot, margin=0.6 * 0.02), resolution=0.02)
+    step = OmplMotionPlanner(robot, _wall(robot)).resolution  # the default
+    planner = OmplMotionPlanner(robot, _wall(robot, margin=0.6 * step))
     result = planner.plan(start, goal, seed=3)
     assert result.code is PlanCode.SUCCESS, result.message
     assert result.success and result.goal_index == 0
@@ -236,7 +237,8 @@ def test_context_and_fingers_reach_the_scene(robot):
 @pytest.mark.parametrize("name", available_planners())
 def test_every_planner_solves_the_wall(robot, name):
     start, goal = _start_goal(robot)
-    planner = OmplMotionPlanner(robot, _wall(robot, margin=0.012), planner=name)
+    planner = OmplMotionPlanner(robot, _wall(robot, margin=0.02), planner=name)
+    assert planner.resolution < 2 * 0.02
     result = planner.plan(start, goal, time_budget=5.0, seed=2)
     assert result.success, f"{name}: {result.message}"
     assert _wall(robot).valid(interpolate_path(result.path, 0.002)).all()
@@ -291,3 +293,51 @@ def test_interpolate_and_length():
     np.testing.assert_allclose(fine[-1], path[-1])
     assert np.all(np.linalg.norm(np.diff(fine, axis=0), axis=1) <= 0.1 + 1e-12)
     assert path_length(path[:1]) == 0.0
+
+
+def test_motion_valid_counts_and_detects(robot):
+    from bt_manip.services.motion_planner import motion_valid
+
+    scene = _wall(robot)
+    a, b = _start_goal(robot)
+    counter = [0]
+    assert not motion_valid(scene.valid, a, b, 0.03, None, None, counter)
+    assert scene.calls == 1 and counter[0] <= 8  # the coarse pass found it
+    c = a.copy()
+    c[3] += 0.3
+    counter = [0]
+    assert motion_valid(scene.valid, a, c, 0.03, None, None, counter, check_first=True)
+    assert counter[0] == 11  # 10 steps of 0.03 rad and the first state
+
+
+def test_shortcut_path_shortens_and_stays_valid(robot):
+    import time
+
+    from bt_manip.services.motion_planner import motion_valid, shortcut_path
+
+    start, goal = _start_goal(robot)
+    scene = _wall(robot)
+    rng = np.random.default_rng(0)
+    # A detour over the wall through random waypoints, all in the free space above it.
+    up = robot.home.copy()
+    up[1] = -1.5
+    mids = [up + np.r_[x, rng.uniform(-0.2, 0.2, 6) * [0, 1, 1, 1, 1, 1]] for x in np.linspace(-0.8, 0.8, 6)]
+    path = np.vstack([start, up + np.r_[-1.0, np.zeros(6)], *mids, up + np.r_[1.0, np.zeros(6)], goal])
+
+    def free(a, b):
+        return motion_valid(scene.valid, a, b, 0.01, None, None)
+
+    assert all(free(a, b) for a, b in zip(path[:-1], path[1:], strict=True))
+    out = shortcut_path(path, free, np.random.default_rng(1), time.perf_counter() + 5.0, 50)
+    assert path_length(out) < path_length(path)
+    assert len(out) < len(path)
+    np.testing.assert_array_equal(out[0], start)
+    np.testing.assert_array_equal(out[-1], goal)
+    assert scene.valid(interpolate_path(out, 0.002)).all()
+    again = shortcut_path(path, free, np.random.default_rng(1), time.perf_counter() + 5.0, 50)
+    np.testing.assert_array_equal(out, again)
+    # In free space the whole path becomes one segment.
+    free_space = JointBoxScene([])
+    straight = shortcut_path(path, lambda a, b: motion_valid(free_space.valid, a, b, 0.01, None, None),
+                             rng, time.perf_counter() + 5.0, 50)
+    assert len(straight) == 2
