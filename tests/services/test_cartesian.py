@@ -69,6 +69,8 @@ def test_complete_line_in_robot_frame_stays_on_the_line(robot, kin):
     assert res.distance == pytest.approx(0.1) and res.requested == pytest.approx(0.1)
     assert res.path.shape == (11, 7) and np.array_equal(res.path[0], robot.home)
     assert len(res.poses) == 11
+    for pose, q in zip(res.poses, res.path, strict=True):  # the poses are the FK of the path
+        assert np.allclose(pose.matrix(), kin.fk(q), atol=1e-9)
     assert np.allclose(res.poses[-1].p, t0[:3, 3] + [0.1, 0.0, 0.0], atol=1e-3)
     steps = np.linalg.norm(np.diff([p.p for p in res.poses], axis=0), axis=1)
     assert np.all(steps <= 0.01 + 1e-3)

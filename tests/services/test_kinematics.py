@@ -107,6 +107,8 @@ def test_ik_is_deterministic(robot, kin):
     assert np.array_equal(a.solutions, b.solutions) and np.array_equal(a.converged, b.converged)
     c = kin.ik(targets, rng=np.random.default_rng(0))
     assert np.array_equal(a.solutions, c.solutions)
+    d = kin.ik(np.stack([p.matrix() for p in targets]))  # (N, 4, 4) matrices work too
+    assert np.allclose(a.solutions, d.solutions, atol=1e-9)
 
 
 def test_ik_near_a_configuration_stays_near_it(robot, kin):
