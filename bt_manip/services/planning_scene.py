@@ -7,17 +7,34 @@ object. Frames: the scene's world frame is the frame of the collision objects' p
 base sits at ``robot.base_pose`` in it (identity for the shipped Panda, so world == robot_frame).
 Hand poses given to :meth:`~PybulletPlanningScene.hand_valid` are ``hand_frame`` in ``robot_frame``.
 
-How a query is answered (the same code for one configuration and for a batch):
+How a query is answered (the same code for one configuration and for a batch; a batch is
+vectorised in numpy, chunks of :data:`CHUNK` configurations):
 
-1. Forward kinematics of every collision link, vectorised in numpy over the batch (from the
-   URDF's joint origins; pybullet is not asked).
-2. Broad phase: every pair that may collide under the query's :class:`CollisionContext` (the
-   pair list is cached per context) is tested with oriented bounding boxes (separating-axis test
-   on the boxes' face axes), each box inflated by the pair's padding plus a safety margin. A
-   configuration whose pairs are all separated is free, without any pybullet call.
-3. Narrow phase, only for the pairs the broad phase could not separate: the arm and finger joints
-   are set in ONE ``resetJointStatesMultiDof`` call, attached objects are moved, and
-   ``getClosestPoints(distance=padding)`` is asked per pair, stopping at the first contact.
+1. Forward kinematics of every link, vectorised over the batch, from the URDF's joint origins
+   (pybullet is not asked). Tested against pybullet's link states.
+2. Broad phase over the pairs the query's :class:`CollisionContext` checks (the pair tables are
+   cached per context and scene version):
+
+   * self pairs whose relative pose depends on two arm joints only (the parent-grandparent
+     pairs of a serial arm) use a precomputed grid over those two joints (64 x 64 cells, cells
+     near contact refined twice to 256 x 256): a cell is *apart* when the pair's distance at its
+     centre exceeds the largest motion of the links' points within the cell (a Lipschitz bound
+     from the links' sizes), *in contact* when the penetration exceeds it, else *maybe*;
+   * every other pair: the world AABBs of the links' boxes, then the link's slab boxes (its
+     convex hull cut into up to 4 slabs, each slab's exact bounding box) and a separating-axis
+     test on the boxes' face axes, each box grown by the pair's padding plus
+     :data:`BROAD_PHASE_MARGIN`.
+
+   A configuration whose pairs are all apart is free without any pybullet call.
+3. Contact proofs without pybullet: a configuration is in collision when a grid cell says so,
+   or when a sphere inscribed in a link's convex hull (one per slab) is closer than the padding
+   to a primitive object (box, cylinder, sphere: exact point distances) or overlaps a sphere of
+   the other link of a self pair (with :data:`SURE_MARGIN` to spare).
+4. Narrow phase, only for what is left: the arm and finger joints are set in ONE
+   ``resetJointStatesMultiDof`` call, attached objects are moved, and
+   ``getClosestPoints(distance=padding)`` is asked per remaining pair, stopping at the first
+   contact. :meth:`PybulletPlanningScene.valid_reference` asks pybullet about every pair and is
+   the ground truth the fast path is tested against.
 
 Collision rules:
 
@@ -259,7 +276,7 @@ class _BodyModel:
             self._compile()
         n = qj.shape[0]
         L = len(self.links)
-        local = np.broadcast_to(self._const, (n, L, 4, 4)).copy()
+        local = self._const[None].copy() if n == 1 else np.broadcast_to(self._const, (n, L, 4, 4)).copy()
         if len(self._rev):
             th = qj[:, self._rev_slot]  # (N, R)
             rj = (np.eye(3) + np.sin(th)[..., None, None] * self._K
@@ -638,10 +655,11 @@ class PybulletPlanningScene:
 
         gp = {k: geom_parent(k) for k in self._link_keys}
         adjacent = {frozenset((k, p)) for k, p in gp.items() if p is not None}
-        grand = set()
+        grand: set[frozenset[int]] = set()
         for k, p in gp.items():
-            if p is not None and gp.get(p) is not None:
-                grand.add(frozenset((k, gp[p])))  # type: ignore[arg-type]
+            g2 = gp.get(p) if p is not None else None
+            if g2 is not None:
+                grand.add(frozenset((k, g2)))
         hand_joints = set(hd.hand_joints)
         by_hand = set()
         for i, ka in enumerate(self._link_keys):
@@ -724,6 +742,8 @@ class PybulletPlanningScene:
                 self._set_robot(self.robot.home, self._fingers)
                 G = GRID_CELLS
                 todo = np.ones((G, G), dtype=bool)
+                maybe = np.zeros((G, G), dtype=bool)
+                surely = np.zeros((G, G), dtype=bool)
                 for level in range(GRID_LEVELS):
                     if level:  # refine: each cell that may touch is split in 2 x 2
                         G *= 2
@@ -808,8 +828,8 @@ class PybulletPlanningScene:
                 out.append(ET.fromstring(ET.tostring(j)))
         fd, tmp = tempfile.mkstemp(suffix=".urdf", prefix="bt_manip_hand_")
         try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(ET.tostring(out, encoding="unicode"))
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(ET.tostring(out, encoding="unicode"))
             body = pb.loadURDF(tmp, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
             model = _body_model(pb, cid, body, Path(tmp))
         except pb.error as exc:
@@ -1326,6 +1346,7 @@ class PybulletPlanningScene:
             Rs, Cs, Hs = [R], [C], [H]
             for i, name in enumerate(fr.attached):
                 o = self._objects[name]
+                assert o.rel is not None
                 Tw = att_T @ o.rel  # (N, 4, 4)
                 Rs.append((Tw[:, :3, :3] @ o.box.rot)[:, None])
                 Cs.append((Tw[:, :3, :3] @ o.box.center + Tw[:, :3, 3])[:, None])
@@ -1344,7 +1365,7 @@ class PybulletPlanningScene:
         sep_a = np.abs(t) > Ha + (A @ Hb[..., None])[..., 0]
         tb = (np.swapaxes(Rb, -1, -2) @ d)[..., 0]
         sep_b = np.abs(tb) > Hb + (np.swapaxes(A, -1, -2) @ Ha[..., None])[..., 0]
-        return ~(sep_a.any(-1) | sep_b.any(-1))
+        return np.asarray(~(sep_a.any(-1) | sep_b.any(-1)))
 
     def _candidates(self, model: _BodyModel, fr: _Frame, pairs: _Pairs, rot: FloatArray, pos: FloatArray,
                     att_T: FloatArray | None, q: FloatArray | None = None) -> tuple[np.ndarray, np.ndarray]:
