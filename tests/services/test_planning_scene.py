@@ -317,3 +317,19 @@ def test_separate_clients_and_close(robot):
         a.valid(robot.home)
     with PybulletPlanningScene(robot) as c:
         assert c.valid(robot.home)
+
+
+def test_wrist_self_pairs_match_reference(scene, robot):
+    """Joints 6 and 7 sweep the hand past link 5: the grid proofs (apart / in contact) agree with pybullet."""
+    rng = np.random.default_rng(21)
+    Q = np.tile(robot.home, (400, 1))
+    Q[:, 5] = rng.uniform(robot.lower[5], robot.upper[5], 400)
+    Q[:, 6] = rng.uniform(robot.lower[6], robot.upper[6], 400)
+    fast = scene.valid(Q)
+    ref = np.array([scene.valid_reference(q) for q in Q])
+    assert np.array_equal(fast, ref)
+    assert 0 < (~fast).sum() < 400  # both classes
+    # outside the joint limits the grid is not used (no claim either way)
+    q = robot.home.copy()
+    q[5] = robot.upper[5] + 0.3
+    assert scene.valid(q) == scene.valid_reference(q)
