@@ -147,7 +147,8 @@ class SimArmController:
         if self._traj is not None and self._status is ExecStatus.RUNNING:
             q_des, qd_des, qdd_des = self._sample(w.time + index * w.physics_dt - self._t0)
         else:
-            q_des, qd_des, qdd_des = self._hold, 0.0, 0.0
+            zero = np.zeros_like(self._hold)
+            q_des, qd_des, qdd_des = self._hold, zero, zero
         q, qd = w.arm_positions(), w.arm_velocities()
         acc = qdd_des + self.kp * (q_des - q) + self.kd * (qd_des - qd)
         w.apply_arm_torques(w.inverse_dynamics(acc))
@@ -275,6 +276,9 @@ class SimHandController:
                 self._status, self._reason = ExecStatus.FAILED, f"fingers blocked at {pos.round(4).tolist()} m"
             return
         if self._elapsed > self._timeout:
+            if self._posture is HandPosture.GRASP:
+                self._status = ExecStatus.SUCCEEDED  # squeezing something with the effort limit
+                return
             self._status, self._reason = ExecStatus.FAILED, (
                 f"fingers did not reach {self._target} m within {self._timeout:.1f} s (at {pos.round(4).tolist()})")
 

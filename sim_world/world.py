@@ -179,6 +179,12 @@ class SimWorld:
             c.resetJointState(body, j, float(q))
         for j in self.finger_indices:
             c.resetJointState(body, j, r.gripper.open_position)
+        if len(self.finger_indices) == 2:
+            # couple the fingers like the real gripper's mechanism (both joints open positively)
+            gear = c.createConstraint(body, self.finger_indices[0], body, self.finger_indices[1],
+                                      jointType=c.JOINT_GEAR, jointAxis=[1, 0, 0], parentFramePosition=[0, 0, 0],
+                                      childFramePosition=[0, 0, 0])
+            c.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50)
         # Position motors hold the arm until an arm controller takes over with torque control.
         self.set_arm_targets(r.home)
         self.set_finger_targets(r.gripper.open_position, OPEN_EFFORT, r.gripper.velocity)
