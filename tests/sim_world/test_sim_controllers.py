@@ -90,7 +90,7 @@ def test_arm_fails_on_tracking_error(tabletop_world: SimWorld, panda: RobotModel
     arm, clock = SimArmController(tabletop_world), SimClock(tabletop_world)
     q0 = arm.joint_positions()
     jump = np.vstack([q0, q0 + 0.5, q0 + 0.5])  # half a radian in one period
-    t = np.arange(3) * panda.control_period
+    t = np.arange(3, dtype=float) * panda.control_period
     arm.execute(Trajectory(t, jump, np.zeros_like(jump), np.zeros_like(jump)))
     run(clock, arm)
     status, reason = arm.status()

@@ -12,7 +12,7 @@ import pytest
 from bt_manip.geometry import Pose, quat_angle
 from bt_manip.robot import CONFIG_DIR, RobotModel, load_robot
 from bt_manip.services.base import Perception, PerceptionResult
-from sim_world.camera import SimCamera
+from sim_world.camera import Frame, SimCamera
 from sim_world.perception import SimPerception, fit_box, model_id_of, model_key
 from sim_world.scene import ObjectSpec, load_scene
 from sim_world.world import SimWorld
@@ -93,12 +93,12 @@ def test_depth_noise_is_seeded(mixed: SimWorld) -> None:
     assert not np.array_equal(points(1), points(2))
 
 
-def side_views(world: SimWorld, target: tuple[float, ...]) -> np.ndarray:
+def side_views(world: SimWorld, target: tuple[float, ...]) -> list[Frame]:
     """Ground-truth surface points of the whole scene seen from four sides (no noise)."""
     out = []
     for eye in ([target[0] + 0.5, target[1], 0.35], [target[0] - 0.5, target[1], 0.35],
                 [target[0], target[1] + 0.5, 0.35], [target[0], target[1] - 0.5, 0.35]):
-        spec = replace(world.scene.camera, eye=tuple(eye), target=(target[0], target[1], 0.03), width=160,
+        spec = replace(world.scene.camera, eye=(eye[0], eye[1], eye[2]), target=(target[0], target[1], 0.03), width=160,
                        height=120, fov=20.0, depth_noise=0.0)
         out.append(SimCamera(world, spec).capture())
     return out

@@ -39,11 +39,12 @@ def test_pick_the_box_with_the_default_services(session: SimSession) -> None:
     def execute(path: np.ndarray) -> None:
         sv.arm.execute(sv.retimer.retime(path))
         assert wait(sv.arm) == (ExecStatus.SUCCEEDED, "")
-        assert sv.arm.max_tracking_error < 0.02
+        assert sv.arm.max_tracking_error < 0.02  # type: ignore[attr-defined]
 
     assert session.last_perception is not None
     box = next(o for o in session.last_perception.objects if o.collision_name == "box1")
     z0 = session.object_poses()["box1"].position[2]
+    assert sv.cluster_planner is not None
     for grasp in sv.cluster_planner.plan(box):
         pregrasp = grasp.grasp_pose @ Pose.of([0, 0, -grasp.desired_approach_distance])
         ik = sv.kinematics.ik([pregrasp], q_near=sv.arm.joint_positions())

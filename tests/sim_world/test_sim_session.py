@@ -57,9 +57,9 @@ def test_planning_scene_holds_what_perception_saw(session: SimSession) -> None:
 def test_refresh_forgets_objects_no_longer_seen(session: SimSession) -> None:
     session.world.set_object_pose("ball", session.world.object_pose("ball").translated([0, 0, -5.0]))
     try:
-        session.refresh_planning_scene()
+        seen = session.refresh_planning_scene()
         assert "ball" not in session.services.scene.object_names()
-        assert "ball" not in {o.collision_name for o in session.last_perception.objects}
+        assert "ball" not in {o.collision_name for o in seen.objects}
     finally:
         session.world.set_object_pose("ball", session.world.object_pose("ball").translated([0, 0, 5.0]))
     session.refresh_planning_scene()
