@@ -227,6 +227,7 @@ class _Link:
     box: _Box | None = None  # collision geometry bound in the link frame
     boxes: list[_Box] = field(default_factory=list)  # tighter cover of the geometry (link frame)
     spheres: list[tuple[FloatArray, float]] = field(default_factory=list)  # inside the geometry (link frame)
+    points: FloatArray | None = None  # (V, 3) points whose hull bounds the geometry (link frame)
 
 
 @dataclass
@@ -452,6 +453,7 @@ def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
         lk.box = _Box(c, np.eye(3), h)
         lk.boxes = _slab_boxes(pts)
         lk.spheres = _inner_spheres(links_xml[lk.name], urdf_dir, lk.boxes)
+        lk.points = pts
     if fallback:  # bound by pybullet's world AABB at the zero configuration, expressed in the link frame
         qz = np.zeros((1, len(movable)))
         base = _body_base_matrix(pb, cid, body, model)
@@ -729,7 +731,10 @@ class PybulletPlanningScene:
             hi = np.array([self.robot.upper[j1], self.robot.upper[j2]])
             bx = model.links[hi_k].box
             assert bx is not None
-            corners = _corners(bx.center, bx.half) @ rot[0, hi_k].T + pos[0, hi_k]
+            local_pts = model.links[hi_k].points
+            if local_pts is None or len(local_pts) == 0:
+                local_pts = _corners(bx.center, bx.half)
+            corners = local_pts @ rot[0, hi_k].T + pos[0, hi_k]
             o1, o2 = pos[0, k1], pos[0, k2]
             r2 = float(np.max(np.linalg.norm(corners - o2, axis=1)))
             r1 = float(np.linalg.norm(o2 - o1)) + r2
