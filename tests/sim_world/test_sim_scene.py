@@ -68,6 +68,8 @@ def test_every_feature_is_read_as_written() -> None:
     ("duplicate_names.yaml", [(4, "objects[1].name", "duplicate name 'box1' (first used at line 3)")]),
     ("off_table.yaml", [(4, "objects[1]", "object 'faraway' is off the table")]),
     ("overlap.yaml", [(4, "objects[1]", "'b' overlaps 'a' (footprints intersect by 15.0 mm)")]),
+    ("overlap_obstacle.yaml", [(4, "objects[1].position", "object 'sunk' reaches -0.020 m, below the table top"),
+                               (6, "obstacles[0]", "'wall' overlaps 'box1' (footprints intersect by 20.0 mm)")]),
     ("missing_urdf.yaml", [(3, "objects[0].urdf", "URDF 'no_such_model.urdf' not found")]),
     ("wrong_types.yaml", [(1, "table.top_z", "expected a number, got a string"),
                           (3, "objects[0].mass", "expected a number, got a string"),
