@@ -33,8 +33,8 @@ class SimArmController:
 
     Status: ``IDLE`` before the first trajectory; ``RUNNING``; ``SUCCEEDED`` once the trajectory
     ended and the arm settled within ``settle_tolerance`` of its last point; ``FAILED`` with a
-    reason on tracking error beyond ``tracking_tolerance``, an unexpected contact (an arm link
-    that is not a hand touch link touching anything), a start far from the current
+    reason on tracking error beyond ``tracking_tolerance``, an unexpected contact (a moving arm
+    link that is not a hand touch link touching anything with more than ``contact_force``), a start far from the current
     configuration, no settling within ``settle_timeout``, or :meth:`stop`.
 
     Args:
@@ -59,7 +59,8 @@ class SimArmController:
         self.settle_timeout = settle_timeout
         self.start_tolerance = start_tolerance
         self.contact_force = contact_force
-        self._touch = set(world.robot.hand.hand_touch_links)
+        # links whose contacts are expected: the hand's touch links, and the fixed base (it may stand on a table)
+        self._touch = set(world.robot.hand.hand_touch_links) | {world.link_names[-1]}
         self._hold = world.arm_positions()
         self._traj: Trajectory | None = None
         self._t0 = 0.0
