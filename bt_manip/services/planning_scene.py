@@ -700,6 +700,7 @@ class PybulletPlanningScene:
         self._frames: dict[str, _Frame] = {}
         self._static_cache: tuple[int, tuple[FloatArray, FloatArray, FloatArray, FloatArray]] | None = None
         self._shape_cache: tuple[Any, Any] | None = None
+        self._aabb_cache: tuple[int, list[Any]] | None = None
         self._last_q = robot.home.copy()
         self._last_fingers = self._fingers
 
@@ -928,6 +929,7 @@ class PybulletPlanningScene:
         self._frames.clear()
         self._static_cache = None
         self._shape_cache = None
+        self._aabb_cache = None
 
     # ------------------------------------------------------------------ objects
     def add_object(self, obj: CollisionObject) -> None:
@@ -1030,6 +1032,7 @@ class PybulletPlanningScene:
         self._set_base(o.body, o.inertial, o.pose)
         self._static_cache = None
         self._shape_cache = None
+        self._aabb_cache = None
 
     def object_names(self) -> list[str]:
         """Collision names of every object, attached ones included (insertion order)."""
@@ -1493,6 +1496,8 @@ class PybulletPlanningScene:
             return bool(out[0]) if single else out
         pairs = self._pairs("arm", ctx)
         fr = self._frame("arm")
+        if single:
+            return self._valid_one(qa, f, pairs, fr)
         kat = self._robot.by_name[self.robot.hand.attach_link]
         for s in range(0, len(Q), CHUNK):
             Qc = Q[s:s + CHUNK]
@@ -1515,6 +1520,65 @@ class PybulletPlanningScene:
                 if self._first_contact(pairs, cand[i]) >= 0:
                     out[s + i] = False
         return bool(out[0]) if single else out
+
+    def _valid_one(self, q: FloatArray, f: FloatArray, pairs: _Pairs, fr: _Frame) -> bool:
+        """One configuration, with pybullet doing the kinematics (numpy's per-call overhead
+        dominates for one configuration): set the joints, read the links' world AABBs, keep the
+        pairs whose padded AABBs overlap (grid pairs: the grid's verdict), ask pybullet about those.
+        The same answer as the batched path (both exact; tested).
+        """
+        if len(pairs.a) == 0:
+            return True
+        pb, cid = self._pb, self.cid
+        cand = np.zeros(len(pairs.a), dtype=bool)
+        if pairs.grids:
+            gp, gj, glo, gw, gm = pairs.grid_stack
+            x = (q[gj] - glo) / gw  # (K, 2) in cells
+            G = gm.shape[1]
+            inside = ((x >= -1e-9) & (x <= G + 1e-9)).all(-1)
+            i = np.minimum(np.maximum(x.astype(int), 0), G - 1)
+            st = gm[np.arange(len(gp)), i[:, 0], i[:, 1]]
+            if ((st == 2) & inside).any():
+                return False
+            cand[gp] = (st > 0) | ~inside
+        self._set_robot(q, f)
+        body = self._robot.body
+        model = self._robot
+        boxes = [pb.getAABB(body, model.links[k].index, physicsClientId=cid) for k in fr.link_keys]
+        if fr.attached:
+            st_ = pb.getLinkState(body, model.links[model.by_name[self.robot.hand.attach_link]].index,
+                                  computeForwardKinematics=1, physicsClientId=cid)
+            T = Pose.of(st_[4], st_[5]).matrix()
+            self._place_attached(T)
+            boxes += [pb.getAABB(self._objects[n].body, -1, physicsClientId=cid) for n in fr.attached]
+        boxes += self._static_aabbs(fr)
+        lohi = np.array(boxes)  # (V, 2, 3)
+        lo, hi = lohi[:, 0], lohi[:, 1]
+        a, b = pairs.a, pairs.b
+        g = (pairs.thr + BROAD_PHASE_MARGIN)[:, None]
+        over = ((lo[a] - g <= hi[b]) & (lo[b] - g <= hi[a])).all(-1)
+        if pairs.grids:
+            over[pairs.grid_stack[0]] = False
+        cand |= over
+        return self._first_contact(pairs, cand) < 0
+
+    def _static_aabbs(self, fr: _Frame) -> list[Any]:
+        """pybullet's world AABBs of the static objects (cached per scene version and move)."""
+        c = self._aabb_cache
+        if c is not None and c[0] == self._version:
+            return c[1]
+        out = []
+        for name in fr.static:
+            body = self._objects[name].body
+            n = self._pb.getNumJoints(body, physicsClientId=self.cid)
+            los, his = [], []
+            for li in range(-1, n):
+                lo_, hi_ = self._pb.getAABB(body, li, physicsClientId=self.cid)
+                los.append(lo_)
+                his.append(hi_)
+            out.append((tuple(np.min(los, axis=0)), tuple(np.max(his, axis=0))))
+        self._aabb_cache = (self._version, out)
+        return out
 
     def hand_valid(self, hand_pose: Pose, fingers: Sequence[float], ctx: CollisionContext | None = None) -> bool:
         """The floating hand alone (attach_link and the links below it), no arm, collision-free?
