@@ -265,8 +265,8 @@ def resolve_pickup(goal_file: GoalFile, objects: dict[str, msgs.GraspableObject]
     name = goal.collision_object_name or goal.target.collision_name
     if name not in objects:
         line = goal_file.doc.problem(("pickup", "target"), "")
-        raise GoalError([replace(line, message=f"no object '{name}' in the scene{suggest(name, objects)}; "
-                                               f"objects: {choices_text(objects)}")])
+        raise GoalError([replace(line, message=f"perception saw no object '{name}'{suggest(name, objects)}; "
+                                               f"objects seen: {choices_text(objects) or 'none'}")])
     target = goal.target
     if not target.cluster.points and not target.potential_models:
         target = objects[name]

@@ -57,8 +57,8 @@ def test_bad_goal_files_are_located(text: str, message: str) -> None:
 def test_unknown_target_names_the_line_and_the_objects() -> None:
     g = parse_goal("pickup:\n  target: bx1\n", "base", "goal.yaml")
     objects = {"box1": msgs.GraspableObject("base", collision_name="box1"), "can": msgs.GraspableObject()}
-    with pytest.raises(GoalError, match=r"goal.yaml:2:3: pickup.target: no object 'bx1' in the scene "
-                                        r"\(did you mean 'box1'\?\); objects: 'box1', 'can'"):
+    with pytest.raises(GoalError, match=r"goal.yaml:2:3: pickup.target: perception saw no object 'bx1' "
+                                        r"\(did you mean 'box1'\?\); objects seen: 'box1', 'can'"):
         resolve_pickup(g, objects, "table")
     seen = msgs.GraspableObject("base", cluster=msgs.PointCluster("base", ((0.5, 0.0, 0.05),)), collision_name="box1")
     goal = resolve_pickup(parse_goal("pickup:\n  target: box1\n", "base"), {"box1": seen}, "table")

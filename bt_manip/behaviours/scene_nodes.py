@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
+from bt_manip.geometry import Pose
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.services.contexts import object_name
 
@@ -24,12 +25,17 @@ def _name(node: BtNode) -> str:
 class AttachObject(BtNode):
     """Attaches an object to the hand's attach_link in the planning scene, where it is now."""
 
-    PORTS = _PORTS
+    PORTS = (*_PORTS, Port.output("object_in_hand", "pose",
+                                  description="the object's pose in the hand_frame (how it is held)"))
 
     def update(self) -> Status:
-        assert self.services is not None, f"{self.name}: needs the robot's services"
+        s = self.services
+        assert s is not None, f"{self.name}: needs the robot's services"
         name = _name(self)
-        self.services.scene.attach(name, self.services.arm.joint_positions())
+        q = s.arm.joint_positions()
+        s.scene.attach(name, q)
+        hand = Pose.from_matrix(s.kinematics.fk(q))
+        self.write("object_in_hand", hand.inverse() @ s.scene.object_pose(name))
         self.feedback_message = f"attached '{name}'"
         return Status.SUCCESS
 

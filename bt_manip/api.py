@@ -1,0 +1,203 @@
+"""The Python API: run a task tree in a world, or call ``pickup()`` / ``place()`` / ``pick_and_place()``.
+
+Example::
+
+    from bt_manip import api
+    result = api.pickup("tabletop", target="box1")          # -> PickupResult
+    task = api.open_task("trees/pickup.yaml", "tabletop", "goal.yaml", seed=3)
+    outcome = task.run()                                     # -> TaskOutcome (status, results, timings)
+
+Worlds come from a backend (:mod:`bt_manip.backend`, default ``sim``); goal files are described in
+:mod:`bt_manip.goals`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from py_trees.common import Status
+
+from bt_manip import msgs
+from bt_manip.backend import Session, load_backend
+from bt_manip.errors import BtManipError
+from bt_manip.executive import Executive
+from bt_manip.goals import GoalFile, goal_from_doc, load_goal, resolve_pickup
+from bt_manip.language import TreeSpec, load_tree
+from bt_manip.yamlio import YamlDoc
+
+log = logging.getLogger(__name__)
+
+#: The repository's trees directory (the shipped trees).
+TREES_DIR = Path(__file__).resolve().parent.parent / "trees"
+
+#: Tree outputs reported in results, by result key.
+RESULT_OUTPUTS = {"pickup": "pickup_result", "place": "place_result"}
+
+
+def tree_path(name_or_path: str | Path) -> Path:
+    """A tree file: a path, or the name of a shipped tree (``pickup`` -> ``trees/pickup.yaml``)."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        return p
+    return TREES_DIR / f"{name_or_path}.yaml"
+
+
+@dataclass
+class TaskOutcome:
+    """What a finished (or stopped) task run produced.
+
+    Attributes:
+        status: The root's final status (SUCCESS, FAILURE, or RUNNING when stopped by ``max_ticks``).
+        ticks: Ticks run.
+        sim_time_s: Simulated time (s).
+        wall_time_s: Wall-clock time of the run (s).
+        planning_time_s: Sum of every planning computation (grasp planning, feasibility, motion plans,
+            Cartesian paths, timing).
+        results: Result messages by key (``pickup``, ``place``) as the tree wrote them.
+        objects: Ground-truth final object poses (from the world, for reports only).
+        timings: (stage, seconds) of each planning computation.
+    """
+
+    status: Status
+    ticks: int
+    sim_time_s: float
+    wall_time_s: float
+    planning_time_s: float
+    results: dict[str, Any] = field(default_factory=dict)
+    objects: dict[str, Any] = field(default_factory=dict)
+    timings: list[tuple[str, float]] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        """The result file's content (codes by name)."""
+        out: dict[str, Any] = {
+            "status": self.status.name, "ticks": self.ticks, "sim_time_s": round(self.sim_time_s, 4),
+            "wall_time_s": round(self.wall_time_s, 4), "planning_time_s": round(self.planning_time_s, 4),
+        }
+        for key, value in self.results.items():
+            out[key] = msgs.to_dict(value)
+        out["objects"] = {name: pose.to_dict() for name, pose in self.objects.items()}
+        return out
+
+
+class Task:
+    """A tree, its world session and its goal, ready to tick. Use :func:`open_task`.
+
+    Attributes:
+        executive: The executive (tick, run, breakpoints, tick log).
+        session: The world.
+        goal_file: The parsed goal file (None when inputs were given directly).
+    """
+
+    def __init__(self, executive: Executive, session: Session, goal_file: GoalFile | None) -> None:
+        self.executive = executive
+        self.session = session
+        self.goal_file = goal_file
+        self.wall_time = 0.0
+
+    def run(self, max_ticks: int | None = None) -> TaskOutcome:
+        """Tick until the root finishes (or ``max_ticks``; default: 5 simulated minutes)."""
+        period = self.session.services.robot.control_period
+        limit = max_ticks if max_ticks is not None else int(300.0 / period)
+        t0 = time.perf_counter()
+        self.executive.run(max_ticks=limit)
+        self.wall_time += time.perf_counter() - t0
+        return self.outcome()
+
+    def outcome(self) -> TaskOutcome:
+        """The outcome so far."""
+        s = self.session.services
+        results = {}
+        for key, output in RESULT_OUTPUTS.items():
+            value = self.executive.get(output)
+            if value is not None:
+                results[key] = value
+        return TaskOutcome(self.executive.status, self.executive.tick_count, float(s.clock.time), self.wall_time,
+                           sum(t for _, t in s.timings), results, self.session.object_poses(), list(s.timings))
+
+    def close(self) -> None:
+        """Close the tick log and the world."""
+        self.executive.close()
+        self.session.close()
+
+    def __enter__(self) -> Task:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def perceived_objects(session: Session) -> tuple[dict[str, msgs.GraspableObject], str]:
+    """What perception saw when the session opened (perceiving now if it has not)."""
+    seen = getattr(session, "last_perception", None) or session.services.perception.perceive()
+    return {o.collision_name: o for o in seen.objects}, seen.support_surface
+
+
+def goal_inputs(goal_file: GoalFile, session: Session) -> dict[str, Any]:
+    """Tree inputs from a goal file, with object names resolved against perception."""
+    inputs = goal_file.inputs()
+    if goal_file.pickup is not None:
+        objects, support = perceived_objects(session)
+        inputs["pickup"] = resolve_pickup(goal_file, objects, support)
+    return inputs
+
+
+def open_task(tree: str | Path | TreeSpec, scene: str | Path,
+              goal: str | Path | GoalFile | dict[str, Any] | None = None, *,
+              seed: int = 0, gui: bool = False, log_path: str | Path | None = None, backend: str = "sim",
+              options: dict[str, Any] | None = None, inputs: dict[str, Any] | None = None,
+              keep_log: bool = False) -> Task:
+    """Validate a tree, open the scene's world, resolve the goal, and build the executive.
+
+    Args:
+        tree: A tree file, a shipped tree's name, or a loaded spec.
+        scene: A scene file or a shipped scene's name.
+        goal: A goal file, a parsed one, or its plain data; its sections fill the tree inputs of the
+            same name.
+        seed: Seed of the world and of the services' generator.
+        gui: Open the world in a window.
+        log_path: Write the tick log there.
+        backend: The world backend.
+        options: Backend options.
+        inputs: More tree inputs (override the goal file's).
+        keep_log: Keep tick log records in memory.
+
+    Raises:
+        TreeError, SceneError, GoalError: bad input, every problem located.
+    """
+    spec = tree if isinstance(tree, TreeSpec) else load_tree(str(tree_path(tree)))
+    factory = load_backend(backend)
+    session = factory(scene, seed=seed, gui=gui, options=options)
+    try:
+        robot_frame = session.services.robot.hand.robot_frame
+        if isinstance(goal, dict):
+            goal_file: GoalFile | None = goal_from_doc(YamlDoc("<goal>", goal), robot_frame)
+        elif isinstance(goal, (str, Path)):
+            goal_file = load_goal(goal, robot_frame)
+        else:
+            goal_file = goal
+        values = goal_inputs(goal_file, session) if goal_file is not None else {}
+        values.update(inputs or {})
+        if "seed" in spec.inputs and "seed" not in values:
+            values["seed"] = seed
+        executive = Executive(spec, services=session.services, inputs=values, log_path=log_path, keep_log=keep_log)
+    except BaseException:
+        session.close()
+        raise
+    return Task(executive, session, goal_file)
+
+
+def _run(tree: str, scene: str | Path, goal: dict[str, Any], key: str, seed: int) -> Any:
+    with open_task(tree, scene, goal, seed=seed) as task:
+        out = task.run()
+    if key not in out.results:
+        raise BtManipError(f"tree '{tree}' wrote no {RESULT_OUTPUTS[key]} (it ended {out.status.name})")
+    return out.results[key]
+
+
+def pickup(scene: str | Path, target: str, *, seed: int = 0, tree: str = "pickup", **goal: Any) -> msgs.PickupResult:
+    """Pick up ``target`` in ``scene``; ``goal`` holds more pickup-section keys (``lift``, ...)."""
+    return _run(tree, scene, {"pickup": {"target": target, **goal}}, "pickup", seed)  # type: ignore[no-any-return]

@@ -1,0 +1,80 @@
+# The object_manipulator's pickup action as a behaviour tree.
+# Plan grasp candidates, test every one for feasibility (cheapest checks first, each failure with
+# its GraspResult code), then try the feasible ones in order until one is held and lifted.
+tree: pickup
+description: pick up the goal's target object (PickupGoal -> PickupResult)
+inputs:
+  pickup: {type: PickupGoal, required: true, description: the pickup goal}
+  seed: {type: int, default: 0, description: motion planner seed}
+outputs:
+  pickup_result: {type: PickupResult, description: the PickupResult}
+  object_in_hand: {type: pose, description: how the object is held (its pose in the hand frame)}
+  current_grasp: {type: int, description: index (1-based) of the grasp being tried}
+  total_grasps: {type: int, description: number of feasible grasps}
+subtrees:
+  execute_grasp:
+    description: execute one feasible grasp; failures report their GraspResult code
+    inputs:
+      goal: {type: PickupGoal, required: true}
+      plan: {type: any, required: true, description: a GraspPlan from TestGrasps}
+      seed: {type: int, default: 0}
+    outputs:
+      object_in_hand: {type: pose}
+    root:
+      Sequence:
+        name: execute_grasp
+        children:
+          - MoveArmTo: {name: move_to_pregrasp, joints: $plan.pregrasp_q, goal: $goal, stage: move, seed: $seed,
+                        failure_code: MOVE_ARM_FAILED, continuation: true}
+          - SetHandPosture: {name: open_hand, posture: PRE_GRASP}
+          - InterpolatedMove: {name: approach, along: approach, distance: $plan.approach_distance,
+                               min_distance: $plan.grasp.min_approach_distance, goal: $goal, stage: grasp,
+                               failure_code: MOVE_ARM_FAILED}
+          - SetHandPosture: {name: close_hand, posture: GRASP, max_effort: $goal.max_contact_force}
+          - Selector:
+              name: check_grasp
+              children:
+                - CheckGrasp: {name: hand_occupied}
+                - Sequence:
+                    name: empty_hand
+                    children:
+                      - SetHandPosture: {name: release, posture: RELEASE}
+                      - InterpolatedMove: {name: retreat_empty, along: retreat, distance: $plan.grasp.min_approach_distance,
+                                           min_distance: 0.0, goal: $goal, stage: retreat, failure_code: GRASP_FAILED}
+                      - Fail: {name: grasp_failed, code: GRASP_FAILED, message: the hand closed on nothing}
+          - AttachObject: {name: attach, goal: $goal, object_in_hand: $object_in_hand}
+          - InterpolatedMove: {name: lift, translation: $goal.lift, goal: $goal, stage: lift, failure_code: LIFT_FAILED}
+root:
+  Sequence:
+    name: pickup
+    children:
+      - FailureIsSuccess:
+          name: pickup_main
+          child:
+            Sequence:
+              name: plan_and_try
+              children:
+                - PlanGrasps: {goal: $pickup, grasps: $grasps, error: $error}
+                - TestGrasps: {goal: $pickup, grasps: $grasps, plans: $plans, tested: $tested}
+                - Selector:
+                    name: execute_unless_testing
+                    children:
+                      - CheckBlackboard: {name: feasibility_only, key: $pickup.only_perform_feasibility_test, value: true}
+                      - TryEach:
+                          name: try_grasps
+                          items: $plans
+                          item: $plan
+                          index: $current_grasp
+                          count: $total_grasps
+                          continue_if: $continuation
+                          child:
+                            Attempt:
+                              name: grasp_attempt
+                              item: $plan
+                              kind: grasp
+                              attempts: $attempts
+                              continuation: $continuation
+                              child:
+                                Subtree: {ref: execute_grasp, ports: {goal: $pickup, plan: $plan, seed: $seed,
+                                                                      object_in_hand: $object_in_hand}}
+      - MakePickupResult: {goal: $pickup, tested: $tested, attempts: $attempts, error: $error, result: $pickup_result}
