@@ -1,50 +1,64 @@
 """Access to pybullet with its native console chatter kept out of users' output.
 
-pybullet's C code prints to the process's stdout (``argv[0]=`` on connect, the build time on
-import, URDF warnings). :func:`quiet` redirects file descriptor 1 to the null device around such
-calls; :func:`new_client` opens a client of its own (no module-level simulator state).
+pybullet's C code prints to the process's stdout and stderr (its build time on import,
+``argv[0]=`` on connect, URDF warnings). :func:`quiet` redirects those file descriptors to the
+null device around such calls; :func:`new_client` opens a client of its own (no module-level
+simulator state).
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import ctypes.util
 import os
 import sys
 from collections.abc import Iterator
 from typing import Any
 
 
-@contextlib.contextmanager
-def quiet() -> Iterator[None]:
-    """Silence native writes to stdout (fd 1) for the duration of the block."""
-    try:
-        sys.stdout.flush()
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # captured or replaced stdout: nothing to silence
-        yield
-        return
-    saved = os.dup(fd)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), fd)
-        yield
-    finally:
-        _flush_c_stdio()
-        os.dup2(saved, fd)
-        os.close(saved)
-
-
 def _flush_c_stdio() -> None:
+    """Flush the C library's stdio buffers (native prints are buffered when stdout is a pipe)."""
+    name = ctypes.util.find_library("c") or "libc.so.6"
     try:
-        ctypes.CDLL(None).fflush(None)
-    except (OSError, AttributeError):  # no C library handle on this platform
+        ctypes.CDLL(name).fflush(None)
+    except (OSError, AttributeError):  # no C library to flush on this platform
         pass
 
 
+@contextlib.contextmanager
+def quiet(stderr: bool = False) -> Iterator[None]:
+    """Silence native writes to stdout (fd 1), and to stderr (fd 2) with ``stderr``, within the block.
+
+    Does nothing for a stream that is not a real file descriptor (e.g. captured by a test runner).
+    """
+    saved: list[tuple[int, int]] = []
+    for stream, wanted in ((sys.stdout, True), (sys.stderr, stderr)):
+        if not wanted:
+            continue
+        try:
+            stream.flush()
+            fd = stream.fileno()
+        except (AttributeError, OSError, ValueError):
+            continue
+        saved.append((fd, os.dup(fd)))
+    try:
+        with open(os.devnull, "w") as null:
+            for fd, _ in saved:
+                os.dup2(null.fileno(), fd)
+        yield
+    finally:
+        _flush_c_stdio()
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
 def pybullet_module() -> Any:
-    """The ``pybullet`` module, imported quietly."""
-    with quiet():
+    """The ``pybullet`` module, imported quietly (its build-time banner goes to stderr)."""
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    with quiet(stderr=True):
         import pybullet
     return pybullet
 
@@ -55,4 +69,5 @@ def new_client(gui: bool = False) -> Any:
     from pybullet_utils.bullet_client import BulletClient
 
     with quiet():
-        return BulletClient(p.GUI if gui else p.DIRECT)
+        client = BulletClient(p.GUI if gui else p.DIRECT)
+    return client
