@@ -1376,12 +1376,14 @@ class PybulletPlanningScene:
         return np.asarray(~(sep_a.any(-1) | sep_b.any(-1)))
 
     def _candidates(self, model: _BodyModel, fr: _Frame, pairs: _Pairs, rot: FloatArray, pos: FloatArray,
-                    att_T: FloatArray | None, q: FloatArray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(N, P) bool: pairs the broad phase cannot separate, and (N,) bool: configurations that a
-        self-pair grid proves in contact.
+                    att_T: FloatArray | None, q: FloatArray | None = None,
+                    prove: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Broad phase: (N, P) bool pairs it cannot separate, and (N,) bool configurations proven
+        in contact (by a self-pair grid; with ``prove`` also by the inner spheres).
 
-        Stage 1 compares the boxes' world AABBs (centre distance against summed extents) for
-        every box pair; stage 2 runs the separating-axis test on the survivors only.
+        Level 1 compares the volumes' world AABBs; with ``prove``, the configurations with level-1
+        survivors are tried with the inner spheres (a proof ends a configuration); level 2
+        compares the survivors' slab boxes' AABBs, then runs the separating-axis test.
         """
         n = rot.shape[0]
         cand = np.zeros((n, len(pairs.a)), dtype=bool)
@@ -1410,36 +1412,48 @@ class PybulletPlanningScene:
         if fr.attached:
             Cv = np.concatenate([Cv, C[:, nb:]], 1)
             Ev = np.concatenate([Ev, E[:, nb:]], 1)
-        va, vb, pp, g, bxa, bxb, bxv = pairs.mm
-        if len(va):
-            gap = np.abs(Cv[:, va] - Cv[:, vb]) - Ev[:, va] - Ev[:, vb]
-            ni, ki = np.nonzero((gap <= g[:, None]).all(-1))
-            if len(ni):
-                ia, ib = bxa[ki], bxb[ki]  # (M, K)
-                nn = ni[:, None]
-                gk = g[ki][:, None, None]
-                gap2 = np.abs(C[nn, ia] - C[nn, ib]) - E[nn, ia] - E[nn, ib]
-                mi, ci = np.nonzero((gap2 <= gk).all(-1) & bxv[ki])
-                if len(mi):
-                    n2, a2, b2 = ni[mi], ia[mi, ci], ib[mi, ci]
-                    ok = self._overlap(R[n2, a2], C[n2, a2], H[n2, a2] + g[ki[mi]][:, None],
-                                       R[n2, b2], C[n2, b2], H[n2, b2])
-                    cand[n2[ok], pp[ki[mi[ok]]]] = True
-        va, vb, pp, g, bxa, bxb, bxv = pairs.ms
-        if len(va):
-            Rs, Cs, Hs, Es = self._static_boxes(fr)
-            gap = np.abs(Cv[:, va] - Cs[vb]) - Ev[:, va] - Es[vb]
-            ni, ki = np.nonzero((gap <= g[:, None]).all(-1))
-            if len(ni):
-                ia, ib = bxa[ki], bxb[ki]
-                nn = ni[:, None]
-                gk = g[ki][:, None, None]
+        Rs, Cs, Hs, Es = self._static_boxes(fr)
+        level1 = []
+        for table, static in ((pairs.mm, False), (pairs.ms, True)):
+            va, vb = table[0], table[1]
+            if not len(va):
+                level1.append((np.zeros(0, dtype=int), np.zeros(0, dtype=int)))
+                continue
+            if static:
+                gap = np.abs(Cv[:, va] - Cs[vb]) - Ev[:, va] - Es[vb]
+            else:
+                gap = np.abs(Cv[:, va] - Cv[:, vb]) - Ev[:, va] - Ev[:, vb]
+            level1.append(np.nonzero((gap <= table[3][:, None]).all(-1)))
+        if prove:
+            c1 = cand.copy()
+            for (ni, ki), table in zip(level1, (pairs.mm, pairs.ms), strict=True):
+                c1[ni, table[2][ki]] = True
+            rows = np.flatnonzero(c1.any(axis=1) & ~sure)
+            if len(rows):
+                sure[rows] = self._sure_contact(fr, pairs, rot[rows], pos[rows], c1[rows])
+            if sure.any():
+                level1 = [(ni[~sure[ni]], ki[~sure[ni]]) for ni, ki in level1]
+        for (ni, ki), table, static in zip(level1, (pairs.mm, pairs.ms), (False, True), strict=True):
+            if not len(ni):
+                continue
+            va, vb, pp, g, bxa, bxb, bxv = table
+            ia, ib = bxa[ki], bxb[ki]  # (M, K)
+            nn = ni[:, None]
+            gk = g[ki][:, None, None]
+            if static:
                 gap2 = np.abs(C[nn, ia] - Cs[ib]) - E[nn, ia] - Es[ib]
-                mi, ci = np.nonzero((gap2 <= gk).all(-1) & bxv[ki])
-                if len(mi):
-                    n2, a2, b2 = ni[mi], ia[mi, ci], ib[mi, ci]
-                    ok = self._overlap(R[n2, a2], C[n2, a2], H[n2, a2] + g[ki[mi]][:, None], Rs[b2], Cs[b2], Hs[b2])
-                    cand[n2[ok], pp[ki[mi[ok]]]] = True
+            else:
+                gap2 = np.abs(C[nn, ia] - C[nn, ib]) - E[nn, ia] - E[nn, ib]
+            mi, ci = np.nonzero((gap2 <= gk).all(-1) & bxv[ki])
+            if not len(mi):
+                continue
+            n2, a2, b2 = ni[mi], ia[mi, ci], ib[mi, ci]
+            if static:
+                ok = self._overlap(R[n2, a2], C[n2, a2], H[n2, a2] + g[ki[mi]][:, None], Rs[b2], Cs[b2], Hs[b2])
+            else:
+                ok = self._overlap(R[n2, a2], C[n2, a2], H[n2, a2] + g[ki[mi]][:, None],
+                                   R[n2, b2], C[n2, b2], H[n2, b2])
+            cand[n2[ok], pp[ki[mi[ok]]]] = True
         return cand, sure
 
     # ------------------------------------------------------------------ narrow phase
@@ -1506,13 +1520,9 @@ class PybulletPlanningScene:
             if fr.attached:
                 att_T = np.zeros((len(Qc), 4, 4))
                 att_T[:, :3, :3], att_T[:, :3, 3], att_T[:, 3, 3] = rot[:, kat], pos[:, kat], 1.0
-            cand, surely = self._candidates(self._robot, fr, pairs, rot, pos, att_T, Qc)
+            cand, surely = self._candidates(self._robot, fr, pairs, rot, pos, att_T, Qc, prove=True)
             out[s:s + len(Qc)] &= ~surely
             need = np.flatnonzero(cand.any(axis=1) & ~surely)
-            if len(need):
-                sure = self._sure_contact(fr, pairs, rot[need], pos[need], cand[need])
-                out[s + need[sure]] = False
-                need = need[~sure]
             for i in need:
                 self._set_robot(Qc[i], f)
                 if att_T is not None and pairs.uses_attached[cand[i]].any():
