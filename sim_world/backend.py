@@ -191,6 +191,7 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
     model = robot if isinstance(robot, RobotModel) else load_robot(robot if robot is not None else sc.robot)
     world = SimWorld(sc, model, seed=seed, gui=gui)
+    planning: dict[str, Any] = {}
     try:
         spec = sc.camera
         if opts["depth_noise"] is not None:
@@ -217,6 +218,9 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
         if opts["perceive"]:
             session.refresh_planning_scene()
     except BaseException:
+        ps = planning.get("scene")
+        if ps is not None and not isinstance(ps, UnavailableService) and hasattr(ps, "close"):
+            ps.close()
         world.close()
         raise
     return session
