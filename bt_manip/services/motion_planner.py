@@ -126,8 +126,8 @@ def _log_bridge() -> _OmplLogBridge:
 #: variant that KPIECE and its kin (and PRM's roadmap expansion) use.
 _TWO_STATE_MOTION_PLANNERS = frozenset({"RRTConnect", "RRT"})
 
-#: States of the first, coarse pass of a batched motion check.
-_COARSE = 8
+#: Sizes of the coarse passes of a batched motion check (then every remaining state at once).
+_COARSE: tuple[int, ...] = (8,)
 
 
 def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: CollisionContext | None,
@@ -136,22 +136,30 @@ def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: Col
     """Whether the straight joint-space motion ``a -> b`` (dof,) is collision-free.
 
     Discretised like OMPL's ``DiscreteMotionValidator``: steps of at most ``step`` rad (L2); ``b``
-    is checked, ``a`` only with ``check_first`` (otherwise it is assumed valid). A coarse pass
-    over at most :data:`_COARSE` evenly spread states finds most collisions with one batched
-    ``valid(Q)`` call; the remaining states take one more. Checked states are added to
+    is checked, ``a`` only with ``check_first`` (otherwise it is assumed valid). Coarse passes
+    over a few evenly spread states (:data:`_COARSE`) find most collisions with one batched
+    ``valid(Q)`` call each; the remaining states take one more. Checked states are added to
     ``counter[0]``.
     """
     n = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
     t = np.arange(0 if check_first else 1, n + 1, dtype=float) / n
-    passes: list[FloatArray] = [t]
-    if len(t) > _COARSE:  # a coarse pass over both ends and evenly spread states, then the rest
-        coarse = np.unique(np.linspace(len(t) - 1, 0, _COARSE).round().astype(int))
-        passes = [t[coarse], np.delete(t, coarse)]
-    for ts in passes:
+    left = np.ones(len(t), dtype=bool)
+    for size in (*_COARSE, len(t)):
+        if size >= left.sum():
+            idx = np.flatnonzero(left)
+        else:  # evenly spread over the motion, the far end first
+            idx = np.unique(np.linspace(len(t) - 1, 0, size).round().astype(int))
+            idx = idx[left[idx]]
+        if not len(idx):
+            continue
+        left[idx] = False
         if counter is not None:
-            counter[0] += len(ts)
-        if not np.all(valid(a + ts[:, None] * (b - a), ctx, fingers)):
+            counter[0] += len(idx)
+        q = a + t[idx, None] * (b - a)
+        if not np.all(valid(q[0] if len(idx) == 1 else q, ctx, fingers)):
             return False
+        if not left.any():
+            break
     return True
 
 
@@ -260,7 +268,7 @@ class OmplMotionPlanner:
     def __init__(self, robot: RobotModel, scene: PlanningScene, planner: str = "RRTConnect",
                  resolution: float = 0.03, simplify_time: float = 0.1,
                  planner_range: float | None = 1.0, batched_motions: bool = True,
-                 shortcut_attempts: int = 20) -> None:
+                 shortcut_attempts: int = 10) -> None:
         names = available_planners()
         if planner not in names:
             raise ServiceError(f"unknown motion planner '{planner}'{suggest(planner, names)}; "
@@ -338,6 +346,9 @@ class OmplMotionPlanner:
             seed: Seeds OMPL's samplers; the same seed gives the same path for the same request.
             fingers: Finger joint positions used in every check (``None``: the scene's default).
 
+        The straight line to each collision-free goal is tried first (returned as a two-point
+        path when free); otherwise OMPL plans and the path is shortened (:func:`shortcut_path`).
+
         Returns:
             A :class:`PlanResult`. A start or every goal in collision is reported as such
             without planning; goals of the wrong shape or outside the joint limits give
@@ -386,6 +397,18 @@ class OmplMotionPlanner:
             return self._fail(PlanCode.GOAL_IN_COLLISION,
                               f"{what} in collision{self._explain(g[0], ctx, fingers)}", checks)
 
+        # The straight line first: free for many requests, and cheap to refute (one coarse pass).
+        t0 = time.perf_counter()
+        direct = [0]
+        for i in free:
+            if motion_valid(valid, q0, g[i], self.resolution, ctx, fingers, direct):
+                planning_time = time.perf_counter() - t0
+                path = np.vstack([q0, g[i]])
+                message = f"straight line, length {path_length(path):.3f} rad, {planning_time * 1e3:.1f} ms"
+                logger.debug("plan: %s", message)
+                return PlanResult(PlanCode.SUCCESS, message, path, i, planning_time, 0.0, checks + direct[0])
+        checks += direct[0]
+
         bridge = self._bridge
         bridge.sync_level()
         if seed is not None:
@@ -420,9 +443,8 @@ class OmplMotionPlanner:
                 region.addState(self._state(space, g[i]))
             ss.setGoal(region)
 
-        t0 = time.perf_counter()
         try:
-            status = ss.solve(float(time_budget))
+            status = ss.solve(max(1e-3, float(time_budget) - (time.perf_counter() - t0)))
         finally:
             bridge.drain()
         planning_time = time.perf_counter() - t0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 import pytest
@@ -341,3 +342,13 @@ def test_shortcut_path_shortens_and_stays_valid(robot):
     straight = shortcut_path(path, lambda a, b: motion_valid(free_space.valid, a, b, 0.01, None, None),
                              rng, time.perf_counter() + 5.0, 50)
     assert len(straight) == 2
+
+
+def test_free_straight_line_is_returned_directly(robot):
+    start, goal = _start_goal(robot)
+    scene = JointBoxScene([])
+    result = OmplMotionPlanner(robot, scene).plan(start, goal)
+    assert result.success and "straight line" in result.message
+    np.testing.assert_array_equal(result.path, np.vstack([start, goal]))
+    assert result.simplification_time == 0.0
+    assert result.validity_checks == 2 + math.ceil(np.linalg.norm(goal - start) / 0.03)
