@@ -46,14 +46,20 @@ class SimArmController:
         contact_force: Contacts with less normal force (N) are ignored.
         kp: Position gain (1/s^2).
         kd: Velocity gain (1/s).
+        ki: Integral gain (1/s^3): removes the steady error under loads the model lacks (a held
+            object); ``ki < kp * kd`` keeps the loop stable.
+        integral_limit: Bound (rad/s^2) of the integral term's contribution (anti-windup).
     """
 
     def __init__(self, world: SimWorld, tracking_tolerance: float = 0.05, settle_tolerance: float = 0.01,
                  settle_timeout: float = 1.0, start_tolerance: float = 0.1, contact_force: float = 0.5,
-                 kp: float = 900.0, kd: float = 60.0) -> None:
+                 kp: float = 900.0, kd: float = 60.0, ki: float = 6000.0, integral_limit: float = 40.0) -> None:
         self.world = world
         self.kp = kp
         self.kd = kd
+        self.ki = ki
+        self.integral_limit = integral_limit
+        self._integral = np.zeros(len(world.robot.arm_joints))
         self.tracking_tolerance = tracking_tolerance
         self.settle_tolerance = settle_tolerance
         self.settle_timeout = settle_timeout
@@ -151,7 +157,10 @@ class SimArmController:
             zero = np.zeros_like(self._hold)
             q_des, qd_des, qdd_des = self._hold, zero, zero
         q, qd = w.arm_positions(), w.arm_velocities()
-        acc = qdd_des + self.kp * (q_des - q) + self.kd * (qd_des - qd)
+        if self.ki > 0:
+            lim = self.integral_limit / self.ki
+            self._integral = np.clip(self._integral + (q_des - q) * w.physics_dt, -lim, lim)
+        acc = qdd_des + self.kp * (q_des - q) + self.kd * (qd_des - qd) + self.ki * self._integral
         w.apply_arm_torques(w.inverse_dynamics(acc))
 
     def after_step(self) -> None:

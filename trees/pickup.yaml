@@ -9,6 +9,7 @@ inputs:
 outputs:
   pickup_result: {type: PickupResult, description: the PickupResult}
   object_in_hand: {type: pose, description: how the object is held (its pose in the hand frame)}
+  object_pose: {type: pose, description: where the object rested before it was lifted}
   current_grasp: {type: int, description: index (1-based) of the grasp being tried}
   total_grasps: {type: int, description: number of feasible grasps}
 subtrees:
@@ -20,6 +21,7 @@ subtrees:
       seed: {type: int, default: 0}
     outputs:
       object_in_hand: {type: pose}
+      object_pose: {type: pose}
     root:
       Sequence:
         name: execute_grasp
@@ -42,7 +44,7 @@ subtrees:
                       - InterpolatedMove: {name: retreat_empty, along: retreat, distance: $plan.grasp.min_approach_distance,
                                            min_distance: 0.0, goal: $goal, stage: retreat, failure_code: GRASP_FAILED}
                       - Fail: {name: grasp_failed, code: GRASP_FAILED, message: the hand closed on nothing}
-          - AttachObject: {name: attach, goal: $goal, object_in_hand: $object_in_hand}
+          - AttachObject: {name: attach, goal: $goal, object_in_hand: $object_in_hand, object_pose: $object_pose}
           - InterpolatedMove: {name: lift, translation: $goal.lift, goal: $goal, stage: lift, failure_code: LIFT_FAILED}
 root:
   Sequence:
@@ -76,5 +78,6 @@ root:
                               continuation: $continuation
                               child:
                                 Subtree: {ref: execute_grasp, ports: {goal: $pickup, plan: $plan, seed: $seed,
-                                                                      object_in_hand: $object_in_hand}}
+                                                                      object_in_hand: $object_in_hand,
+                                                                      object_pose: $object_pose}}
       - MakePickupResult: {goal: $pickup, tested: $tested, attempts: $attempts, error: $error, result: $pickup_result}

@@ -25,17 +25,20 @@ def _name(node: BtNode) -> str:
 class AttachObject(BtNode):
     """Attaches an object to the hand's attach_link in the planning scene, where it is now."""
 
-    PORTS = (*_PORTS, Port.output("object_in_hand", "pose",
-                                  description="the object's pose in the hand_frame (how it is held)"))
+    PORTS = (*_PORTS,
+             Port.output("object_in_hand", "pose", description="the object's pose in the hand_frame (how it is held)"),
+             Port.output("object_pose", "pose", description="the object's pose when it was attached (robot_frame)"))
 
     def update(self) -> Status:
         s = self.services
         assert s is not None, f"{self.name}: needs the robot's services"
         name = _name(self)
         q = s.arm.joint_positions()
+        pose = s.scene.object_pose(name)
         s.scene.attach(name, q)
         hand = Pose.from_matrix(s.kinematics.fk(q))
-        self.write("object_in_hand", hand.inverse() @ s.scene.object_pose(name))
+        self.write("object_in_hand", hand.inverse() @ pose)
+        self.write("object_pose", pose)
         self.feedback_message = f"attached '{name}'"
         return Status.SUCCESS
 

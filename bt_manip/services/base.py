@@ -134,6 +134,10 @@ class PlanningScene(Protocol):
         """Current pose of an object (an attached object's pose follows the last checked q)."""
         ...
 
+    def object(self, name: str) -> CollisionObject:
+        """The collision object (shape and dimensions) as it was added."""
+        ...
+
     def attach(self, name: str, q: FloatArray) -> None:
         """Attach an object to ``attach_link`` rigidly, at its pose relative to the hand at ``q``."""
         ...
@@ -254,6 +258,18 @@ class CartesianPlanner(Protocol):
         (in hand_frame, post-multiplied). With ``reverse`` the path is returned in reverse order
         (from the far end back to the anchor) and is the longest valid suffix: the original's
         way of computing an approach from the grasp back to the pregrasp.
+        """
+        ...
+
+    def lines(self, anchor_qs: FloatArray, directions: Sequence[float] | FloatArray,
+              distances: float | Sequence[float] | FloatArray, *, frame: str = "robot", reverse: bool = False,
+              ctx: CollisionContext | None = None,
+              fingers: Sequence[float] | None = None) -> list[CartesianResult]:
+        """N independent lines at once: result ``i`` is ``line(anchor_qs[i], directions[i], distances[i], ...)``.
+
+        ``anchor_qs`` (N, dof); ``directions`` (3,) for all or (N, 3); ``distances`` one float or (N,);
+        one ``frame``, ``reverse``, ``ctx`` and ``fingers`` for all. An implementation advances the
+        lines together (batched IK and collision queries); results are in the order of the anchors.
         """
         ...
 

@@ -1,0 +1,126 @@
+"""Where a held object may go: resolving written place locations and generating them in a region.
+
+A place location is the object's pose in the robot frame. Written as ``xy`` (+ ``yaw``) it means
+the object resting upright on the support surface there, turned to ``yaw`` (its absolute yaw
+about z), at the height above the support it had before it was picked up.
+
+The region generator proposes a grid of spots (``spacing`` apart) inside a rectangle on the support
+(or the whole support top, minus a margin), keeps those where the object's footprint (its
+bounding circle, plus ``clearance``) is free of every other object of the planning scene, and
+orders them by distance from the rectangle's centre, each spot with every yaw of the region in
+the order given. Reachability is left to the feasibility test, which follows.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from bt_manip.errors import ServiceError
+from bt_manip.geometry import Pose, matrix_to_quat, rot_z
+from bt_manip.msgs import CollisionObject
+
+
+def top_z(obj: CollisionObject) -> float:
+    """Height (m) of the top of a support surface (a box, cylinder or sphere; z-up)."""
+    z = obj.pose.position[2]
+    if obj.shape == "box":
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * 0.5 * np.asarray(
+            obj.dimensions[:3])
+        return float(np.max(obj.pose.apply(corners)[:, 2]))
+    if obj.shape == "cylinder":
+        return z + obj.dimensions[1] / 2
+    if obj.shape == "sphere":
+        return z + obj.dimensions[0]
+    raise ServiceError(f"support surface '{obj.name}' is a {obj.shape}; a box, cylinder or sphere is needed "
+                       "to know its top")
+
+
+def footprint_radius(obj: CollisionObject) -> float:
+    """Radius (m) of a circle about the object's origin containing its footprint on the support."""
+    d = obj.dimensions
+    if obj.shape == "box":
+        return 0.5 * math.hypot(d[0], d[1])
+    if obj.shape in ("cylinder", "sphere"):
+        return float(d[0])
+    return 0.05 * max(obj.scale, 1e-3) if not d else float(max(d))
+
+
+def yaw_of(pose: Pose) -> float:
+    """The yaw (rad) of a pose's x axis projected on the horizontal plane."""
+    r = pose.rotation
+    return math.atan2(r[1, 0], r[0, 0])
+
+
+def resting_location(xy: Sequence[float], yaw: float, start_pose: Pose, start_support_top: float,
+                     support_top: float, lift: float = 0.0) -> Pose:
+    """The object pose at ``xy`` turned to absolute ``yaw``, resting like it rested at ``start_pose``.
+
+    Args:
+        xy: Where (robot frame, m).
+        yaw: Its absolute yaw (rad).
+        start_pose: The object's pose when it rested before pickup.
+        start_support_top: Top of the support it rested on then (m).
+        support_top: Top of the support where it goes (m).
+        lift: Extra height (m) above resting (a small release height).
+    """
+    turn = rot_z(yaw - yaw_of(start_pose))
+    rot = turn @ start_pose.rotation
+    z = support_top + (start_pose.position[2] - start_support_top) + lift
+    return Pose.of([xy[0], xy[1], z], matrix_to_quat(rot))
+
+
+def obstacles_xy(objects: Sequence[CollisionObject], poses: Sequence[Pose]) -> list[tuple[float, float, float]]:
+    """(x, y, radius) circles bounding the footprints of objects."""
+    return [(p.position[0], p.position[1], footprint_radius(o)) for o, p in zip(objects, poses, strict=True)]
+
+
+def region_locations(support: CollisionObject, held: CollisionObject, start_pose: Pose, start_support_top: float,
+                     others: Sequence[tuple[float, float, float]], *, lo: Sequence[float] | None = None,
+                     hi: Sequence[float] | None = None, yaws: Sequence[float] = (0.0, math.pi / 2),
+                     spacing: float = 0.04, clearance: float = 0.01, margin: float = 0.05,
+                     max_locations: int = 40, lift: float = 0.0) -> list[Pose]:
+    """Free spots for ``held`` in a rectangle of ``support`` (see the module docstring).
+
+    Args:
+        support: The support surface (a z-up box).
+        held: The held object's collision object (its footprint).
+        start_pose, start_support_top: How it rested before pickup (see :func:`resting_location`).
+        others: (x, y, radius) of the other objects' footprints.
+        lo, hi: The rectangle's corners (x, y); the support's top (less ``margin``) when omitted.
+        yaws: Yaws to try at each spot, in order.
+        spacing: Grid step (m).
+        clearance: Free space (m) kept around the footprint.
+        margin: Distance (m) kept from the support's edges.
+        max_locations: At most this many locations.
+        lift: Release height (m) above resting.
+    """
+    if support.shape != "box":
+        raise ServiceError(f"region on '{support.name}': only box supports have a rectangle top")
+    cx, cy = support.pose.position[0], support.pose.position[1]
+    hx, hy = support.dimensions[0] / 2 - margin, support.dimensions[1] / 2 - margin
+    s_lo = (cx - hx, cy - hy) if lo is None else (max(lo[0], cx - hx), max(lo[1], cy - hy))
+    s_hi = (cx + hx, cy + hy) if hi is None else (min(hi[0], cx + hx), min(hi[1], cy + hy))
+    if not (s_lo[0] <= s_hi[0] and s_lo[1] <= s_hi[1]):
+        return []
+    xs = np.arange(s_lo[0], s_hi[0] + 1e-9, spacing)
+    ys = np.arange(s_lo[1], s_hi[1] + 1e-9, spacing)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    r = footprint_radius(held) + clearance
+    if others:
+        circ = np.asarray(others, dtype=float)
+        d = np.linalg.norm(pts[:, None, :] - circ[None, :, :2], axis=2)
+        pts = pts[np.all(d >= circ[None, :, 2] + r, axis=1)]
+    centre = 0.5 * (np.asarray(s_lo) + np.asarray(s_hi))
+    order = np.lexsort((pts[:, 1], pts[:, 0], np.round(np.linalg.norm(pts - centre, axis=1), 9)))
+    top = top_z(support)
+    out: list[Pose] = []
+    for i in order:
+        for yaw in yaws:
+            out.append(resting_location(pts[i], float(yaw), start_pose, start_support_top, top, lift))
+            if len(out) >= max_locations:
+                return out
+    return out

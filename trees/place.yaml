@@ -1,0 +1,71 @@
+# The object_manipulator's place action as a behaviour tree (the object is already held).
+# Resolve the place locations (written poses, xy + yaw on the support, or a region), test each one
+# (PlaceLocationResult codes, in the original's order), then try the feasible ones in order:
+# move to the preplace, descend, release, detach, retreat.
+tree: place
+description: place the held object (PlaceGoal -> PlaceResult)
+inputs:
+  place: {type: any, required: true, description: the place section of the goal (locations or a region)}
+  pickup: {type: PickupGoal, required: true, description: the pickup goal that picked the object}
+  grasp: {type: any, default: null, description: the grasp holding the object}
+  object_in_hand: {type: pose, required: true, description: the object's pose in the hand frame}
+  object_pose: {type: pose, required: true, description: where the object rested before pickup}
+  seed: {type: int, default: 0, description: motion planner seed}
+outputs:
+  place_result: {type: PlaceResult, description: the PlaceResult}
+  current_location: {type: int, description: index (1-based) of the location being tried}
+  total_locations: {type: int, description: number of feasible locations}
+subtrees:
+  execute_place:
+    description: execute one feasible place location; failures report their PlaceLocationResult code
+    inputs:
+      goal: {type: PlaceGoal, required: true}
+      plan: {type: any, required: true, description: a PlacePlan from TestPlaceLocations}
+      seed: {type: int, default: 0}
+    root:
+      Sequence:
+        name: execute_place
+        children:
+          - MoveArmTo: {name: move_to_preplace, joints: $plan.preplace_q, goal: $goal, stage: move, seed: $seed,
+                        failure_code: MOVE_ARM_FAILED, continuation: true}
+          - InterpolatedMove: {name: descend, translation: $goal.approach, distance: $plan.approach_distance,
+                               goal: $goal, stage: place, failure_code: PLACE_FAILED}
+          - SetHandPosture: {name: release, posture: RELEASE}
+          - DetachObject: {name: detach, goal: $goal}
+          - InterpolatedMove: {name: retreat, along: retreat, distance: $goal.desired_retreat_distance,
+                               min_distance: $goal.min_retreat_distance, goal: $goal, stage: retreat,
+                               failure_code: RETREAT_FAILED}
+root:
+  Sequence:
+    name: place
+    children:
+      - FailureIsSuccess:
+          name: place_main
+          child:
+            Sequence:
+              name: plan_and_try
+              children:
+                - PlanPlaceLocations: {place: $place, pickup: $pickup, grasp: $grasp, object_pose: $object_pose,
+                                       goal: $goal, locations: $locations}
+                - TestPlaceLocations: {goal: $goal, object_in_hand: $object_in_hand, plans: $plans, tested: $tested}
+                - Selector:
+                    name: execute_unless_testing
+                    children:
+                      - CheckBlackboard: {name: feasibility_only, key: $goal.only_perform_feasibility_test, value: true}
+                      - TryEach:
+                          name: try_locations
+                          items: $plans
+                          item: $plan
+                          index: $current_location
+                          count: $total_locations
+                          continue_if: $continuation
+                          child:
+                            Attempt:
+                              name: place_attempt
+                              item: $plan
+                              kind: place
+                              attempts: $attempts
+                              continuation: $continuation
+                              child:
+                                Subtree: {ref: execute_place, ports: {goal: $goal, plan: $plan, seed: $seed}}
+      - MakePlaceResult: {goal: $goal, tested: $tested, attempts: $attempts, result: $place_result}
