@@ -155,7 +155,8 @@ def test_finger_limits(robot):
 # --------------------------------------------------------------------------- the command
 def test_bench_planner_command(tmp_path, capsys):
     out = tmp_path / "figures.json"
-    code = cli.run(["bench", "planner", "--problems", str(PROBLEMS), "--json", str(out), "--seed", "3"])
+    code = cli.run(["bench", "planner", "--problems", str(PROBLEMS), "--json", str(out), "--seed", "3",
+                    "--timeout", "5"])
     captured = capsys.readouterr()
     assert code == 0, captured.err
     report = json.loads(out.read_text())
