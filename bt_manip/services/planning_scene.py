@@ -92,6 +92,7 @@ MAX_SLABS = 4
 #: Cells per joint of the distance grids of self pairs that depend on two joints only, and the
 #: distance (m) beyond which a grid cell is simply "far".
 GRID_CELLS = 64
+GRID_CELLS_1D = 1024
 GRID_DMAX = 0.2
 #: Refinement levels: cells that may touch are split 2 x 2 (up to 64 * 2**(levels-1) cells a side).
 GRID_LEVELS = 3
@@ -508,15 +509,7 @@ class _Grid:
     j2: int
     lo: FloatArray  # (2,) rad
     width: FloatArray  # (2,) cell width, rad
-    maybe: np.ndarray  # (G, G) int8: 0 apart in the whole cell, 1 maybe, 2 in contact in the whole cell
-
-    def lookup(self, q: FloatArray) -> np.ndarray:
-        """(N,) bool: may the pair touch at configurations q (N, dof)? Outside the grid: True."""
-        x = (q[:, [self.j1, self.j2]] - self.lo) / self.width
-        G = self.maybe.shape[0]
-        inside = ((x >= -1e-9) & (x <= G + 1e-9)).all(axis=1)
-        i = np.clip(x.astype(int), 0, G - 1)
-        return np.where(inside, self.maybe[i[:, 0], i[:, 1]] > 0, True)
+    maybe: np.ndarray  # (G, G) or (G,) for one joint (j2 == j1), int8: 0 apart, 1 maybe, 2 in contact
 
 
 @dataclass
@@ -538,7 +531,8 @@ class _Pairs:
     mm: tuple[np.ndarray, ...] = ()  # moving vs moving
     ms: tuple[np.ndarray, ...] = ()  # moving vs static
     grids: list[tuple[int, _Grid]] = field(default_factory=list)  # (pair index, grid) instead of boxes
-    grid_stack: tuple[np.ndarray, ...] = ()  # pair indices, joints (K,2), lo (K,2), width (K,2), maybe (K,G,G)
+    # grids: pair indices (K,), joints (K, 2), lo (K, 2), cell width (K, 2), cells (K, 2), offset (K,), states
+    grid_flat: tuple[np.ndarray, ...] = ()
     # proofs of contact by inner spheres: (sphere, static object, threshold) and (sphere, sphere, threshold)
     sure: tuple[np.ndarray, ...] = ()  # per pair: kind (0-2 object shape, 3 self, -1 none), spheres, thresholds
 
@@ -724,7 +718,14 @@ class PybulletPlanningScene:
                 if model.links[k].jtype != "fixed":
                     chain.append(k)
                 k = idx_to_key[model.links[k].parent]
-            if k != lo_k or len(chain) != 2 or any(model.links[c].joint not in arm for c in chain):
+            if k != lo_k or not chain:
+                continue
+            if len(chain) == 1:
+                g1 = self._grid_1d(body, urdf, mtime, lo_k, hi_k, chain[0], rot, pos)
+                if g1 is not None:
+                    out[(ka, kb)] = g1
+                continue
+            if len(chain) != 2 or any(model.links[c].joint not in arm for c in chain):
                 continue
             k2, k1 = chain  # distal, proximal joint (their child links)
             j1, j2 = arm.index(model.links[k1].joint), arm.index(model.links[k2].joint)
@@ -776,6 +777,46 @@ class PybulletPlanningScene:
                       "the narrow phase", model.links[lo_k].name, model.links[hi_k].name, G, G, j1, j2,
                       100 * (maybe == 2).mean(), 100 * (maybe == 1).mean())
         return out
+
+    def _grid_1d(self, body: int, urdf: Path, mtime: float, lo_k: int, hi_k: int, kj: int, rot: FloatArray,
+                 pos: FloatArray) -> _Grid | None:
+        """A 1-D grid for a self pair whose relative pose depends on one joint (arm or hand)."""
+        pb, cid, model = self._pb, self.cid, self._robot
+        names = [*self.robot.arm_joints, *self.robot.hand.hand_joints]
+        jl = model.links[kj]
+        if jl.joint not in names:
+            return None
+        j = names.index(jl.joint)
+        lo, hi = self._joint_limit(jl.joint)
+        if jl.jtype == "prismatic":
+            r = 1.0  # points move by the joint's displacement
+        else:
+            bx = model.links[hi_k].box
+            assert bx is not None
+            pts = model.links[hi_k].points
+            if pts is None or len(pts) == 0:
+                pts = _corners(bx.center, bx.half)
+            world = pts @ rot[0, hi_k].T + pos[0, hi_k]
+            r = float(np.max(np.linalg.norm(world - pos[0, kj], axis=1)))
+        G = GRID_CELLS_1D
+        w = (hi - lo) / G
+        slack = r * w / 2
+        key = ("1d", str(urdf), mtime, model.links[lo_k].name, model.links[hi_k].name, j, lo, hi, G, GRID_SURE_MARGIN)
+        state = _GRID_CACHE.get(key)
+        if state is None:
+            self._set_robot(self.robot.home, self._fingers)
+            ia, ib = model.links[lo_k].index, model.links[hi_k].index
+            state = np.zeros(G, dtype=np.int8)
+            for i in range(G):
+                pb.resetJointStatesMultiDof(body, [self._joint_ids[j]], [[lo + w * (i + 0.5)]], physicsClientId=cid)
+                pts_ = pb.getClosestPoints(body, body, GRID_DMAX, ia, ib, physicsClientId=cid)
+                d = min(pt[8] for pt in pts_) if pts_ else GRID_DMAX
+                state[i] = 2 if d + slack < -GRID_SURE_MARGIN else (1 if d - slack <= BROAD_PHASE_MARGIN else 0)
+            _GRID_CACHE[key] = state
+        log.debug("self pair %s-%s: %d-cell grid over joint %s: %.1f%% in contact, %.1f%% need the narrow phase",
+                  model.links[lo_k].name, model.links[hi_k].name, G, jl.joint, 100 * (state == 2).mean(),
+                  100 * (state == 1).mean())
+        return _Grid(j, j, np.array([lo, lo]), np.array([w, w]), state)
 
     def _always_touching(self, pairs: list[frozenset[int]], body: int) -> set[frozenset[int]]:
         """Pairs in contact in every one of ALWAYS_TOUCH_SAMPLES seeded random configurations."""
@@ -1156,14 +1197,25 @@ class PybulletPlanningScene:
         # grids replace the boxes of some self pairs
         skip = {p for p, _ in gridded}
         pairs.grids = gridded
-        if gridded:  # one stack at the finest resolution (coarser grids repeated)
-            gmax = max(g.maybe.shape[0] for _, g in gridded)
-            ups = [gmax // g.maybe.shape[0] for _, g in gridded]
-            pairs.grid_stack = (np.array([p for p, _ in gridded]), np.array([[g.j1, g.j2] for _, g in gridded]),
-                                np.stack([g.lo for _, g in gridded]),
-                                np.stack([g.width / u for (_, g), u in zip(gridded, ups, strict=True)]),
-                                np.stack([np.repeat(np.repeat(g.maybe, u, 0), u, 1)
-                                          for (_, g), u in zip(gridded, ups, strict=True)]))
+        if gridded:  # every grid flattened into one array: cell (i1, i2) of grid k at off[k] + i1 * G2[k] + i2
+            dims, lo_, w_, js, offs, flat = [], [], [], [], [], []
+            off = 0
+            for _, g in gridded:
+                if g.maybe.ndim == 1:  # one joint: a second axis of one cell spanning its range
+                    G1 = g.maybe.shape[0]
+                    dims.append((G1, 1))
+                    lo_.append((g.lo[0], g.lo[0]))
+                    w_.append((g.width[0], g.width[0] * G1))
+                else:
+                    dims.append(g.maybe.shape)
+                    lo_.append(tuple(g.lo))
+                    w_.append(tuple(g.width))
+                js.append((g.j1, g.j2))
+                offs.append(off)
+                flat.append(g.maybe.reshape(-1))
+                off += g.maybe.size
+            pairs.grid_flat = (np.array([p for p, _ in gridded]), np.array(js), np.array(lo_), np.array(w_),
+                               np.array(dims), np.array(offs), np.concatenate(flat))
         # volume pairs (level 1) with, per pair, its box pairs (level 2), padded to a fixed width
         boxes_of: dict[int, list[int]] = {}
         for bi, v in enumerate(fr.box_vol):
@@ -1341,6 +1393,27 @@ class PybulletPlanningScene:
         fr.box_cen = np.array(cens).reshape(-1, 3)
         fr.box_half = np.array(halfs).reshape(-1, 3)
 
+    @staticmethod
+    def _apply_grids(pairs: _Pairs, q: FloatArray | None, cand: np.ndarray) -> np.ndarray:
+        """Grid verdicts: sets ``cand`` (N, P) for the gridded pairs; returns (N,) proven contacts.
+
+        ``q`` is (N, dof + fingers): arm joints then finger joints (None: every gridded pair is a
+        candidate). Outside a grid's range the pair is a candidate and nothing is proven.
+        """
+        n = cand.shape[0]
+        if not pairs.grid_flat:
+            return np.zeros(n, dtype=bool)
+        gp, gj, glo, gw, gdim, goff, flat = pairs.grid_flat
+        if q is None:
+            cand[:, gp] = True
+            return np.zeros(n, dtype=bool)
+        x = (q[:, gj] - glo) / gw  # (N, K, 2) in cells
+        inside = ((x >= -1e-9) & (x <= gdim + 1e-9)).all(-1)
+        i = np.minimum(np.maximum(x.astype(int), 0), gdim - 1)
+        st = flat[goff + i[..., 0] * gdim[:, 1] + i[..., 1]]
+        cand[:, gp] = (st > 0) | ~inside
+        return np.asarray(((st == 2) & inside).any(-1))
+
     def _moving_boxes(self, model: _BodyModel, fr: _Frame, rot: FloatArray, pos: FloatArray,
                       att_T: FloatArray | None) -> tuple[FloatArray, FloatArray, FloatArray]:
         """World boxes (N, B, ...) of the moving volumes' boxes (links, then attached objects)."""
@@ -1391,17 +1464,7 @@ class PybulletPlanningScene:
         if len(pairs.a) == 0:
             return cand, sure
         if pairs.grids:
-            gp, gj, glo, gw, gm = pairs.grid_stack
-            if q is None:
-                cand[:, gp] = True
-            else:
-                x = (q[:, gj] - glo) / gw  # (N, K, 2) in cells
-                G = gm.shape[1]
-                inside = ((x >= -1e-9) & (x <= G + 1e-9)).all(-1)
-                i = np.minimum(np.maximum(x.astype(int), 0), G - 1)
-                st = gm[np.arange(len(gp)), i[..., 0], i[..., 1]]
-                cand[:, gp] = (st > 0) | ~inside
-                sure = ((st == 2) & inside).any(-1)
+            sure = self._apply_grids(pairs, q, cand)
         R, C, H = self._moving_boxes(model, fr, rot, pos, att_T)
         E = (np.abs(R) @ H[..., None])[..., 0]  # boxes' world AABB half extents (N, B, 3)
         # level 1: the volumes' world AABBs (links: their overall box; attached objects: their box)
@@ -1423,7 +1486,8 @@ class PybulletPlanningScene:
                 gap = np.abs(Cv[:, va] - Cs[vb]) - Ev[:, va] - Es[vb]
             else:
                 gap = np.abs(Cv[:, va] - Cv[:, vb]) - Ev[:, va] - Ev[:, vb]
-            level1.append(np.nonzero((gap <= table[3][:, None]).all(-1)))
+            ni_, ki_ = np.nonzero((gap <= table[3][:, None]).all(-1))
+            level1.append((ni_, ki_))
         if prove:
             c1 = cand.copy()
             for (ni, ki), table in zip(level1, (pairs.mm, pairs.ms), strict=True):
@@ -1520,7 +1584,8 @@ class PybulletPlanningScene:
             if fr.attached:
                 att_T = np.zeros((len(Qc), 4, 4))
                 att_T[:, :3, :3], att_T[:, :3, 3], att_T[:, 3, 3] = rot[:, kat], pos[:, kat], 1.0
-            cand, surely = self._candidates(self._robot, fr, pairs, rot, pos, att_T, Qc, prove=True)
+            qf = np.concatenate([Qc, np.broadcast_to(f, (len(Qc), len(f)))], axis=1)
+            cand, surely = self._candidates(self._robot, fr, pairs, rot, pos, att_T, qf, prove=True)
             out[s:s + len(Qc)] &= ~surely
             need = np.flatnonzero(cand.any(axis=1) & ~surely)
             for i in need:
@@ -1542,15 +1607,10 @@ class PybulletPlanningScene:
         pb, cid = self._pb, self.cid
         cand = np.zeros(len(pairs.a), dtype=bool)
         if pairs.grids:
-            gp, gj, glo, gw, gm = pairs.grid_stack
-            x = (q[gj] - glo) / gw  # (K, 2) in cells
-            G = gm.shape[1]
-            inside = ((x >= -1e-9) & (x <= G + 1e-9)).all(-1)
-            i = np.minimum(np.maximum(x.astype(int), 0), G - 1)
-            st = gm[np.arange(len(gp)), i[:, 0], i[:, 1]]
-            if ((st == 2) & inside).any():
+            c1 = cand[None]
+            if self._apply_grids(pairs, np.concatenate([q, f])[None], c1)[0]:
                 return False
-            cand[gp] = (st > 0) | ~inside
+            cand = c1[0]
         self._set_robot(q, f)
         body = self._robot.body
         model = self._robot
@@ -1567,8 +1627,8 @@ class PybulletPlanningScene:
         a, b = pairs.a, pairs.b
         g = (pairs.thr + BROAD_PHASE_MARGIN)[:, None]
         over = ((lo[a] - g <= hi[b]) & (lo[b] - g <= hi[a])).all(-1)
-        if pairs.grids:
-            over[pairs.grid_stack[0]] = False
+        for p_, _ in pairs.grids:
+            over[p_] = False
         cand |= over
         return self._first_contact(pairs, cand) < 0
 
@@ -1643,7 +1703,7 @@ class PybulletPlanningScene:
         if fr.attached:
             att_T = np.eye(4)[None].copy()
             att_T[0, :3, :3], att_T[0, :3, 3] = rot[0, kat], pos[0, kat]
-        cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T, qa[None])[0][0]
+        cand = self._candidates(self._robot, fr, pairs, rot, pos, att_T, np.concatenate([qa, f])[None])[0][0]
         out: list[Contact] = []
         if not cand.any():
             return out
