@@ -17,9 +17,12 @@ vectorised in numpy, chunks of :data:`CHUNK` configurations):
 
    * self pairs whose relative pose depends on two arm joints only (the parent-grandparent
      pairs of a serial arm) use a precomputed grid over those two joints (64 x 64 cells, cells
-     near contact refined twice to 256 x 256): a cell is *apart* when the pair's distance at its
-     centre exceeds the largest motion of the links' points within the cell (a Lipschitz bound
-     from the links' sizes), *in contact* when the penetration exceeds it, else *maybe*;
+     near contact refined twice to 256 x 256), pairs that depend on one joint (arm or finger,
+     e.g. link 6 and the hand, link 7 and a finger) a 1024-cell grid: a cell is *apart* when the
+     pair's distance at its centre exceeds the largest motion of the links' points within the
+     cell (a Lipschitz bound from the hull's vertices), *in contact* when the penetration
+     exceeds it, else *maybe*. Grids are computed once per process and URDF (a few seconds for
+     the Panda, then cached); outside the joint limits they claim nothing;
    * every other pair: the world AABBs of the links' boxes, then the link's slab boxes (its
      convex hull cut into up to 4 slabs, each slab's exact bounding box) and a separating-axis
      test on the boxes' face axes, each box grown by the pair's padding plus
@@ -35,6 +38,12 @@ vectorised in numpy, chunks of :data:`CHUNK` configurations):
    ``getClosestPoints(distance=padding)`` is asked per remaining pair, stopping at the first
    contact. :meth:`PybulletPlanningScene.valid_reference` asks pybullet about every pair and is
    the ground truth the fast path is tested against.
+
+A single configuration (q of shape (dof,)) takes a leaner path, because numpy's per-call overhead
+dominates there: the grids, then the joints set in one call, pybullet's world AABBs of the links
+(padded) against each other and the objects', then the narrow phase. Batches are several times
+faster per configuration (see ``benchmarks/bench_collision.py``): check an edge's states with one
+``valid(Q)`` call rather than one call per state.
 
 Collision rules:
 
