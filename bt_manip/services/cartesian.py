@@ -9,6 +9,14 @@ predecessor) is redone alone, seeded from the previous solution (extrapolated), 
 seeds around it, which decides the stop reason. The chain of solutions is collision-checked in one
 batched query of the planning scene. The result is the longest valid part of the line that starts
 at the anchor, and why it stopped.
+
+:meth:`InterpolatedIK.lines` advances N lines together (the feasibility tester's approaches and
+lifts of every candidate): each round is one batched IK call for the next chunk of every line, the
+failed waypoints of all lines are redone in one call, and all paths are checked in one
+``scene.valid`` query; :meth:`InterpolatedIK.line` is ``lines`` with N = 1, and a line's answer
+does not depend on the other lines of its batch. The retry of a failed waypoint solves its
+``retry_seeds`` seeds (the previous solution, then normal noise of 0.4 rad from
+``default_rng(k)``, ``k`` the waypoint index) as independent one-seed problems.
 """
 
 from __future__ import annotations
@@ -29,20 +37,64 @@ log = logging.getLogger(__name__)
 FRAMES = ("robot", "hand")
 
 
+def _quats(r: FloatArray) -> FloatArray:
+    """Unit quaternions (N, 4) ``[x, y, z, w]`` (w >= 0) of rotations (N, 3, 3), vectorised
+    Shepperd: each from the largest of (trace, r00, r11, r22), accurate at 180 degrees too."""
+    n = len(r)
+    q = np.empty((n, 4))
+    d0, d1, d2 = r[:, 0, 0], r[:, 1, 1], r[:, 2, 2]
+    case = np.argmax(np.stack([d0 + d1 + d2, d0, d1, d2], axis=1), axis=1)
+    for c in range(4):
+        m = case == c
+        if not m.any():
+            continue
+        rm = r[m]
+        a0, a1, a2 = rm[:, 0, 0], rm[:, 1, 1], rm[:, 2, 2]
+        if c == 0:
+            s = 2.0 * np.sqrt(np.maximum(1.0 + a0 + a1 + a2, 1e-300))
+            q[m] = np.stack([(rm[:, 2, 1] - rm[:, 1, 2]) / s, (rm[:, 0, 2] - rm[:, 2, 0]) / s,
+                             (rm[:, 1, 0] - rm[:, 0, 1]) / s, 0.25 * s], axis=1)
+        elif c == 1:
+            s = 2.0 * np.sqrt(np.maximum(1.0 + a0 - a1 - a2, 1e-300))
+            q[m] = np.stack([0.25 * s, (rm[:, 0, 1] + rm[:, 1, 0]) / s, (rm[:, 0, 2] + rm[:, 2, 0]) / s,
+                             (rm[:, 2, 1] - rm[:, 1, 2]) / s], axis=1)
+        elif c == 2:
+            s = 2.0 * np.sqrt(np.maximum(1.0 + a1 - a0 - a2, 1e-300))
+            q[m] = np.stack([(rm[:, 0, 1] + rm[:, 1, 0]) / s, 0.25 * s, (rm[:, 1, 2] + rm[:, 2, 1]) / s,
+                             (rm[:, 0, 2] - rm[:, 2, 0]) / s], axis=1)
+        else:
+            s = 2.0 * np.sqrt(np.maximum(1.0 + a2 - a0 - a1, 1e-300))
+            q[m] = np.stack([(rm[:, 0, 2] + rm[:, 2, 0]) / s, (rm[:, 1, 2] + rm[:, 2, 1]) / s, 0.25 * s,
+                             (rm[:, 1, 0] - rm[:, 0, 1]) / s], axis=1)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 3] < 0] *= -1.0
+    return q
+
+
 def _poses(t: FloatArray) -> list[Pose]:
     """Poses of homogeneous matrices (N, 4, 4), quaternions computed for all at once (w >= 0)."""
-    r = t[:, :3, :3]
-    w = 0.5 * np.sqrt(np.maximum(1.0 + r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2], 0.0))
-    quats = np.empty((len(t), 4))
-    good = w > 0.1  # the trace formula is accurate away from 180 degree rotations
-    wg = w[good]
-    quats[good] = np.stack([(r[good, 2, 1] - r[good, 1, 2]) / (4 * wg), (r[good, 0, 2] - r[good, 2, 0]) / (4 * wg),
-                            (r[good, 1, 0] - r[good, 0, 1]) / (4 * wg), wg], axis=1)
-    for i in np.flatnonzero(~good):
-        quats[i] = matrix_to_quat(r[i])
-    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
-    return [Pose((float(p[0]), float(p[1]), float(p[2])), (float(q[0]), float(q[1]), float(q[2]), float(q[3])))
-            for p, q in zip(t[:, :3, 3], quats, strict=True)]
+    quats = _quats(t[:, :3, :3]).tolist()
+    return [Pose((p[0], p[1], p[2]), (q[0], q[1], q[2], q[3])) for p, q in zip(t[:, :3, 3].tolist(), quats, strict=True)]
+
+
+class _Line:
+    """The state of one line of a batch while it is advanced."""
+
+    __slots__ = ("i", "q0", "distance", "n", "poses", "qs", "k", "reason", "message")
+
+    def __init__(self, i: int, q0: FloatArray, distance: float, n: int, poses: list[Pose]) -> None:
+        self.i = i
+        self.q0 = q0
+        self.distance = distance
+        self.n = n
+        self.poses = poses
+        self.qs: list[FloatArray] = [q0]
+        self.k = 1
+        self.reason = StopReason.COMPLETE
+        self.message = ""
+
+    def here(self) -> str:
+        return f"at {self.distance * self.k / self.n:.3f} m of {self.distance:.3f} m"
 
 
 class InterpolatedIK:
@@ -83,37 +135,80 @@ class InterpolatedIK:
         hi = q >= self.robot.upper - self.limit_margin
         return [self.robot.arm_joints[i] for i in np.flatnonzero(lo | hi)]
 
-    def _step(self, pose: Pose, qs: list[FloatArray], here: str,
-              k: int) -> tuple[FloatArray | None, StopReason, str]:
-        """One waypoint by IK seeded at the extrapolated previous solution, then (if that fails)
-        ``retry_seeds`` seeds around the previous one; returns (q or None, reason, message)."""
+    def _steps(self, lines: list[_Line]) -> None:
+        """The next waypoint of each of ``lines`` alone (their chunk failed or was a single step).
+
+        First one IK seed at the extrapolated previous solution, for all of them in one call; the
+        ones that fail get ``retry_seeds`` seeds around their previous solution (itself, then
+        normal noise of 0.4 rad from ``default_rng(k)``, ``k`` the waypoint index), again in one
+        call; a converged retry at the previous solution is preferred, else the converged one
+        closest to it. A waypoint still unsolved (or jumping more than ``max_joint_step``) ends its
+        line, with the reason: OUT_OF_REACH when the failed first attempt ended at a joint limit,
+        else UNFEASIBLE. Solved waypoints are appended to their line (``k`` advances).
+        """
         robot = self.robot
-        prev = qs[-1]
-        guess = np.clip(2.0 * prev - qs[-2], robot.lower, robot.upper) if len(qs) > 1 else prev
-        res = self.kinematics.ik([pose], q_near=guess, num_seeds=1)
-        at_limit = self._at_limit(np.asarray(res.solutions[0])) if not bool(res.converged[0]) else []
-        if not bool(res.converged[0]) and self.retry_seeds > 1:
-            res = self.kinematics.ik([pose], q_near=prev, num_seeds=self.retry_seeds, rng=np.random.default_rng(k))
-        if not bool(res.converged[0]):
-            if at_limit:
-                return None, StopReason.OUT_OF_REACH, f"joint limit of {', '.join(at_limit)} reached {here}"
-            return None, StopReason.UNFEASIBLE, (
-                f"no IK solution {here} (position error {1e3 * float(res.position_error[0]):.1f} mm, "
-                f"orientation error {float(res.orientation_error[0]):.3f} rad)")
-        q = np.asarray(res.solutions[0], dtype=float)
-        jump = np.abs(q - prev)
-        if float(jump.max()) > self.max_joint_step:
-            if at_limit:
-                return None, StopReason.OUT_OF_REACH, f"joint limit of {', '.join(at_limit)} reached {here}"
-            j = int(np.argmax(jump))
-            return None, StopReason.UNFEASIBLE, (f"joint '{robot.arm_joints[j]}' would jump {jump[j]:.3f} rad "
-                                                 f"(limit {self.max_joint_step:.3f}) {here}")
-        return q, StopReason.COMPLETE, ""
+        dof = robot.dof
+        prev = np.stack([ln.qs[-1] for ln in lines])
+        guess = np.stack([np.clip(2.0 * ln.qs[-1] - ln.qs[-2], robot.lower, robot.upper) if len(ln.qs) > 1
+                          else ln.qs[-1] for ln in lines])
+        poses = [ln.poses[ln.k] for ln in lines]
+        res = self.kinematics.ik(poses, q_near=guess, num_seeds=1)
+        sol = np.array(res.solutions, dtype=float).reshape(len(lines), dof)
+        conv = np.array(res.converged, dtype=bool).reshape(len(lines))
+        pe = np.array(res.position_error, dtype=float).reshape(len(lines))
+        oe = np.array(res.orientation_error, dtype=float).reshape(len(lines))
+        at_limit = [self._at_limit(sol[j]) if not conv[j] else [] for j in range(len(lines))]
+        retry = np.flatnonzero(~conv)
+        if len(retry) and self.retry_seeds > 1:
+            s = self.retry_seeds
+            seeds = np.empty((len(retry), s, dof))
+            for r, j in enumerate(retry):
+                noise = np.random.default_rng(lines[j].k).normal(0.0, 0.4, size=(s - 1, dof))
+                seeds[r, 0] = prev[j]
+                seeds[r, 1:] = np.clip(prev[j] + noise, robot.lower, robot.upper)
+            res2 = self.kinematics.ik([poses[j] for j in retry for _ in range(s)], q_near=seeds.reshape(-1, dof),
+                                      num_seeds=1)
+            sol2 = np.asarray(res2.solutions, dtype=float).reshape(len(retry), s, dof)
+            conv2 = np.asarray(res2.converged, dtype=bool).reshape(len(retry), s)
+            pe2 = np.asarray(res2.position_error, dtype=float).reshape(len(retry), s)
+            oe2 = np.asarray(res2.orientation_error, dtype=float).reshape(len(retry), s)
+            score = np.where(conv2, np.linalg.norm(sol2 - prev[retry][:, None], axis=2), 1e6 + pe2 + 0.1 * oe2)
+            score[:, 0] = np.where(conv2[:, 0], -1.0, score[:, 0])  # the previous solution itself first
+            best = np.argmin(score, axis=1)
+            rows = np.arange(len(retry))
+            sol[retry], conv[retry] = sol2[rows, best], conv2[rows, best]
+            pe[retry], oe[retry] = pe2[rows, best], oe2[rows, best]
+        for j, ln in enumerate(lines):
+            here = ln.here()
+            if not conv[j]:
+                if at_limit[j]:
+                    ln.reason, ln.message = StopReason.OUT_OF_REACH, (
+                        f"joint limit of {', '.join(at_limit[j])} reached {here}")
+                else:
+                    ln.reason, ln.message = StopReason.UNFEASIBLE, (
+                        f"no IK solution {here} (position error {1e3 * float(pe[j]):.1f} mm, "
+                        f"orientation error {float(oe[j]):.3f} rad)")
+                continue
+            jump = np.abs(sol[j] - prev[j])
+            if float(jump.max()) > self.max_joint_step:
+                if at_limit[j]:
+                    ln.reason, ln.message = StopReason.OUT_OF_REACH, (
+                        f"joint limit of {', '.join(at_limit[j])} reached {here}")
+                else:
+                    w = int(np.argmax(jump))
+                    ln.reason, ln.message = StopReason.UNFEASIBLE, (
+                        f"joint '{robot.arm_joints[w]}' would jump {jump[w]:.3f} rad "
+                        f"(limit {self.max_joint_step:.3f}) {here}")
+                continue
+            ln.qs.append(sol[j].copy())
+            ln.k += 1
 
     def line(self, anchor_q: FloatArray, direction: Sequence[float], distance: float, *, frame: str = "robot",
              reverse: bool = False, ctx: CollisionContext | None = None,
              fingers: Sequence[float] | None = None) -> CartesianResult:
         """Move the hand from its pose at ``anchor_q`` along ``direction`` by ``distance``.
+
+        The same as :meth:`lines` with one line.
 
         Args:
             anchor_q: (dof,) the configuration the line starts from (rad).
@@ -134,8 +229,7 @@ class InterpolatedIK:
         Raises:
             ServiceError: malformed arguments (shape, zero direction, negative distance, frame).
         """
-        robot = self.robot
-        dof = robot.dof
+        dof = self.robot.dof
         q0 = np.asarray(anchor_q, dtype=float)
         if q0.shape != (dof,) or not np.all(np.isfinite(q0)):
             raise ServiceError(f"anchor_q must be a finite ({dof},) joint vector, got shape {np.shape(anchor_q)}")
@@ -144,67 +238,150 @@ class InterpolatedIK:
             raise ServiceError(f"direction must be a non-zero 3-vector, got {list(np.ravel(direction))}")
         if not (math.isfinite(distance) and distance >= 0):
             raise ServiceError(f"distance must be a finite number >= 0, got {distance}")
+        return self.lines(q0[None], d, float(distance), frame=frame, reverse=reverse, ctx=ctx, fingers=fingers)[0]
+
+    def lines(self, anchor_qs: FloatArray, directions: Sequence[float] | FloatArray,
+              distances: float | Sequence[float] | FloatArray, *, frame: str = "robot", reverse: bool = False,
+              ctx: CollisionContext | None = None, fingers: Sequence[float] | None = None) -> list[CartesianResult]:
+        """N independent lines advanced together: result ``i`` is ``line(anchor_qs[i], ...)``.
+
+        Every round solves the next chunk of waypoints of every line still going in one batched
+        IK call (each waypoint seeded at its own line's last solution); the waypoints that fail
+        are redone in one batched call for all lines (see :meth:`_steps`); at the end the paths of
+        every line are collision-checked in one batched ``scene.valid`` query. A line's answer
+        does not depend on the others in the batch.
+
+        Args:
+            anchor_qs: (N, dof) anchor configurations (rad).
+            directions: (3,) one direction for all, or (N, 3); in ``frame``, normalised here.
+            distances: One length (m, >= 0) for all, or (N,).
+            frame: ``"robot"`` or ``"hand"`` (each line in its own anchor's hand frame).
+            reverse: Return every path reversed (ending at its anchor).
+            ctx: Allowed collisions and padding, for every waypoint of every line.
+            fingers: Finger joint positions for the collision checks.
+
+        Returns:
+            N :class:`CartesianResult`, in the order of the anchors (see :meth:`line`).
+
+        Raises:
+            ServiceError: malformed arguments (shapes, zero direction, negative distance, frame).
+        """
+        robot = self.robot
+        dof = robot.dof
+        q0s = np.asarray(anchor_qs, dtype=float)
+        if q0s.ndim != 2 or q0s.shape[1] != dof or not np.all(np.isfinite(q0s)):
+            raise ServiceError(f"anchor_qs must be finite (N, {dof}) joint vectors, got shape {np.shape(anchor_qs)}")
+        n_lines = len(q0s)
+        d = np.asarray(directions, dtype=float)
+        if d.shape == (3,):
+            d = np.broadcast_to(d, (n_lines, 3))
+        if d.shape != (n_lines, 3) or not np.all(np.isfinite(d)) or np.any(np.linalg.norm(d, axis=1) < 1e-12):
+            raise ServiceError(f"directions must be a non-zero 3-vector or ({n_lines}, 3) of them, got "
+                               f"{np.asarray(directions).tolist()}")
+        dist = np.asarray(distances, dtype=float)
+        if dist.ndim == 0:
+            dist = np.full(n_lines, float(dist))
+        if dist.shape != (n_lines,) or not np.all(np.isfinite(dist)) or np.any(dist < 0):
+            raise ServiceError(f"distances must be a finite number >= 0 or ({n_lines},) of them, got "
+                               f"{np.asarray(distances).tolist()}")
         if frame not in FRAMES:
             raise ServiceError(f"frame must be one of 'robot', 'hand', got {frame!r}")
-        d = d / np.linalg.norm(d)
-        t0 = np.asarray(self.kinematics.fk(q0), dtype=float)
+        if n_lines == 0:
+            return []
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        t0 = np.asarray(self.kinematics.fk(q0s), dtype=float).reshape(n_lines, 4, 4)
         if frame == "hand":
-            d = t0[:3, :3] @ d
+            d = np.einsum("nij,nj->ni", t0[:, :3, :3], d)
+        results: list[CartesianResult | None] = [None] * n_lines
+        going: list[_Line] = []
+        states: list[_Line] = []
+        for i in range(n_lines):
+            q0 = q0s[i]
+            if not robot.within_limits(q0, tol=1e-9):
+                bad = [robot.arm_joints[j] for j in np.flatnonzero((q0 < robot.lower - 1e-9) |
+                                                                   (q0 > robot.upper + 1e-9))]
+                results[i] = self._result(np.zeros((0, dof)), [], float(dist[i]), StopReason.OUT_OF_REACH,
+                                          f"the anchor configuration is outside the joint limits of "
+                                          f"{', '.join(bad)}", 1, reverse)
+                continue
+            n = int(math.ceil(dist[i] / self.step - 1e-9)) if dist[i] > 0 else 0
+            pts = t0[i, :3, 3] + np.outer(np.linspace(0.0, dist[i], n + 1), d[i])
+            quat = tuple(float(x) for x in matrix_to_quat(t0[i, :3, :3]))
+            poses = [Pose((float(x), float(y), float(z)), quat) for x, y, z in pts]  # type: ignore[arg-type]
+            ln = _Line(i, q0.copy(), float(dist[i]), n, poses)
+            states.append(ln)
+            if n >= 1:
+                going.append(ln)
+        while going:
+            # A chunk of waypoints of every line in one batched IK call, each seeded at its line's
+            # last solution; the first of a chunk that fails or jumps is redone alone (_steps).
+            chunked = [ln for ln in going if min(self.batch, ln.n + 1 - ln.k) > 1]
+            single = [ln for ln in going if min(self.batch, ln.n + 1 - ln.k) <= 1]
+            if chunked:
+                sizes = [min(self.batch, ln.n + 1 - ln.k) for ln in chunked]
+                targets = [p for ln, c in zip(chunked, sizes, strict=True) for p in ln.poses[ln.k:ln.k + c]]
+                near = np.repeat(np.stack([ln.qs[-1] for ln in chunked]), sizes, axis=0)
+                res = self.kinematics.ik(targets, q_near=near, num_seeds=1)
+                sol_all = np.asarray(res.solutions, dtype=float).reshape(len(targets), dof)
+                conv_all = np.asarray(res.converged, dtype=bool).reshape(len(targets))
+                start = 0
+                for ln, c in zip(chunked, sizes, strict=True):
+                    sol, conv = sol_all[start:start + c], conv_all[start:start + c]
+                    start += c
+                    prev = np.vstack([ln.qs[-1][None], sol[:-1]])
+                    good = conv & (np.abs(sol - prev).max(axis=1) <= self.max_joint_step)
+                    m = c if good.all() else int(np.argmin(good))
+                    ln.qs.extend(sol[:m])
+                    ln.k += m
+                    if m < c:
+                        single.append(ln)
+            if single:
+                self._steps(single)
+            going = [ln for ln in going if ln.reason is StopReason.COMPLETE and ln.k <= ln.n]
 
-        def result(path: FloatArray, reason: StopReason, message: str, n_steps: int) -> CartesianResult:
-            m = len(path)
-            achieved = distance * (m - 1) / n_steps if m and n_steps else 0.0
-            if reason is StopReason.COMPLETE:
-                achieved = distance
-            poses = _poses(np.asarray(self.kinematics.fk(path))) if m else []
-            if reverse:
-                path, poses = path[::-1].copy(), poses[::-1]
-            if reason is not StopReason.COMPLETE:
-                log.debug("interpolated IK stopped after %.3f of %.3f m: %s (%s)", achieved, distance,
-                          reason.value, message)
-            return CartesianResult(path=path, poses=poses, distance=float(achieved), requested=float(distance),
-                                   reason=reason, message=message)
+        # One collision query for the waypoints of every line.
+        paths = [np.asarray(ln.qs) for ln in states]
+        if paths:
+            allq = np.concatenate(paths)
+            ok_all = np.atleast_1d(np.asarray(self.scene.valid(allq, ctx, fingers), dtype=bool))
+            if ok_all.shape != (len(allq),):
+                raise ServiceError(f"scene.valid returned shape {ok_all.shape} for {len(allq)} configurations")
+        cuts: list[int] = []
+        start = 0
+        for path in paths:
+            ok = ok_all[start:start + len(path)]
+            start += len(path)
+            cuts.append(len(path) if ok.all() else int(np.argmin(ok)))
+        kept = [p[:c] for p, c in zip(paths, cuts, strict=True)]
+        kept_all = np.concatenate(kept) if kept else np.zeros((0, dof))
+        all_poses = _poses(np.asarray(self.kinematics.fk(kept_all)).reshape(-1, 4, 4)) if len(kept_all) else []
+        start = 0
+        for ln, path, cut in zip(states, kept, cuts, strict=True):
+            poses = all_poses[start:start + cut]
+            start += cut
+            n_steps = max(ln.n, 1)
+            if cut < len(ln.qs):
+                contacts = self.scene.contacts(ln.qs[cut], ctx, fingers)
+                pairs = ", ".join(f"{c.a}-{c.b} ({c.distance * 1e3:.1f} mm)" for c in contacts[:5]) or \
+                    "unknown contact"
+                where = "the anchor" if cut == 0 else f"{ln.distance * cut / n_steps:.3f} m of {ln.distance:.3f} m"
+                results[ln.i] = self._result(path, poses, ln.distance, StopReason.COLLISION,
+                                             f"collision at {where}: {pairs}", n_steps, reverse)
+            else:
+                results[ln.i] = self._result(path, poses, ln.distance, ln.reason, ln.message, n_steps, reverse)
+        return [r for r in results if r is not None]
 
-        if not robot.within_limits(q0, tol=1e-9):
-            bad = [robot.arm_joints[i] for i in np.flatnonzero((q0 < robot.lower - 1e-9) | (q0 > robot.upper + 1e-9))]
-            return result(np.zeros((0, dof)), StopReason.OUT_OF_REACH,
-                          f"the anchor configuration is outside the joint limits of {', '.join(bad)}", 1)
-
-        n = int(math.ceil(distance / self.step - 1e-9)) if distance > 0 else 0
-        targets = np.repeat(t0[None], n + 1, axis=0)
-        targets[:, :3, 3] = t0[:3, 3] + np.outer(np.linspace(0.0, distance, n + 1), d)
-        quat = tuple(float(x) for x in matrix_to_quat(t0[:3, :3]))
-        poses = [Pose((float(x), float(y), float(z)), quat) for x, y, z in targets[:, :3, 3]]  # type: ignore[arg-type]
-        qs = [q0]
-        reason, message = StopReason.COMPLETE, ""
-        k = 1
-        while k <= n:
-            # A chunk of waypoints in one batched IK call, every one seeded at the last solution;
-            # the first that fails or jumps is redone alone, stepwise, to find why it stops.
-            chunk = min(self.batch, n + 1 - k)
-            if chunk > 1:
-                res = self.kinematics.ik(poses[k:k + chunk], q_near=qs[-1], num_seeds=1)
-                sol = np.asarray(res.solutions, dtype=float)
-                prev = np.vstack([qs[-1][None], sol[:-1]])
-                good = np.asarray(res.converged, dtype=bool) & (np.abs(sol - prev).max(axis=1) <= self.max_joint_step)
-                m = chunk if good.all() else int(np.argmin(good))
-                qs.extend(sol[:m])
-                k += m
-                if m == chunk:
-                    continue
-            q, reason, message = self._step(poses[k], qs, f"at {distance * k / n:.3f} m of {distance:.3f} m", k)
-            if q is None:
-                break
-            qs.append(q)
-            k += 1
-        path = np.asarray(qs)
-        ok = np.atleast_1d(np.asarray(self.scene.valid(path, ctx, fingers), dtype=bool))
-        if ok.shape != (len(path),):
-            raise ServiceError(f"scene.valid returned shape {ok.shape} for {len(path)} configurations")
-        if not ok.all():
-            first = int(np.argmin(ok))
-            contacts = self.scene.contacts(path[first], ctx, fingers)
-            pairs = ", ".join(f"{c.a}-{c.b} ({c.distance * 1e3:.1f} mm)" for c in contacts[:5]) or "unknown contact"
-            where = "the anchor" if first == 0 else f"{distance * first / max(n, 1):.3f} m of {distance:.3f} m"
-            return result(path[:first], StopReason.COLLISION, f"collision at {where}: {pairs}", max(n, 1))
-        return result(path, reason, message, max(n, 1))
+    @staticmethod
+    def _result(path: FloatArray, poses: list[Pose], distance: float, reason: StopReason, message: str,
+                n_steps: int, reverse: bool) -> CartesianResult:
+        m = len(path)
+        achieved = distance * (m - 1) / n_steps if m and n_steps else 0.0
+        if reason is StopReason.COMPLETE:
+            achieved = distance
+        if reverse:
+            path, poses = path[::-1].copy(), poses[::-1]
+        if reason is not StopReason.COMPLETE:
+            log.debug("interpolated IK stopped after %.3f of %.3f m: %s (%s)", achieved, distance,
+                      reason.value, message)
+        return CartesianResult(path=path, poses=poses, distance=float(achieved), requested=float(distance),
+                               reason=reason, message=message)

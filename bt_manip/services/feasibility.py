@@ -12,7 +12,10 @@ The original object_manipulator's grasp tester, in its order, each failure with 
 8. the last lift configuration, closed ...................... LIFT_OUT_OF_REACH
 
 Place locations mirror it (PLACE / PREPLACE / RETREAT codes). Every stage is batched over the
-candidates still alive, so the cheap floating-hand checks prune before IK and Cartesian paths.
+candidates still alive, so the cheap floating-hand checks prune before IK and Cartesian paths: IK
+of every target in a few batched calls (cheap seeds first), the approach and lift lines of every
+candidate in one ``CartesianPlanner.lines`` call each, the end configurations in one
+``scene.valid`` query each.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from bt_manip.msgs import (
     PlaceLocationResultCode,
 )
 from bt_manip.robot import RobotModel
-from bt_manip.services.base import CartesianPlanner, Kinematics, PlanningScene, StopReason
+from bt_manip.services.base import CartesianPlanner, CollisionContext, Kinematics, PlanningScene, StopReason
 from bt_manip.services.contexts import stage_context
 
 log = logging.getLogger(__name__)
@@ -122,12 +125,19 @@ _REASON_SUFFIX = {StopReason.COLLISION: "IN_COLLISION", StopReason.OUT_OF_REACH:
 class FeasibilityTester:
     """Tests grasps (pickup) and place locations (place) against the planning scene.
 
+    Every stage is batched over the candidates still alive: the floating-hand checks (one
+    candidate at a time, cheapest first), IK at every target (see :meth:`solve_ik`), the
+    approach / lift (descent / retreat) lines of every candidate in one
+    :meth:`~bt_manip.services.base.CartesianPlanner.lines` call each, and the end configurations
+    in one ``scene.valid`` query each. A candidate's code is the first check it fails, in the
+    original's order.
+
     Args:
         robot: The robot description.
         kinematics: IK/FK.
         scene: The planning scene (the robot's belief).
         cartesian: Interpolated-IK paths.
-        num_seeds: IK seeds per target.
+        num_seeds: IK seeds per target (the last round of :meth:`solve_ik`).
     """
 
     def __init__(self, robot: RobotModel, kinematics: Kinematics, scene: PlanningScene,
@@ -138,19 +148,73 @@ class FeasibilityTester:
         self.cartesian = cartesian
         self.num_seeds = num_seeds
 
+    # ------------------------------------------------------------------ IK
+    def solve_ik(self, targets: Sequence[Pose], q_near: FloatArray | None,
+                 rng: np.random.Generator | None = None) -> tuple[FloatArray, np.ndarray]:
+        """IK of ``hand_frame`` targets (robot_frame) for the candidates, cheapest seeds first.
+
+        With ``q_near`` (dof,): (1) one seed at ``q_near`` for every target; (2) for the targets
+        left, one seed at the solution of the nearest solved target (position distance plus
+        0.2 m per radian of rotation between the poses); (3) for the rest, the full
+        ``num_seeds`` search around ``q_near``. Without ``q_near``, one ``num_seeds`` search.
+
+        Returns:
+            solutions (N, dof) and converged (N,) bool.
+        """
+        n, dof = len(targets), self.robot.dof
+        sol = np.zeros((n, dof))
+        conv = np.zeros(n, dtype=bool)
+        if n == 0:
+            return sol, conv
+        if q_near is None:
+            res = self.kinematics.ik(list(targets), q_near=None, num_seeds=self.num_seeds, rng=rng)
+            return (np.asarray(res.solutions, dtype=float).reshape(n, dof),
+                    np.asarray(res.converged, dtype=bool).reshape(n))
+        near = np.asarray(q_near, dtype=float)
+
+        def attempt(idx: np.ndarray, seeds: FloatArray, num_seeds: int) -> None:
+            res = self.kinematics.ik([targets[i] for i in idx], q_near=seeds, num_seeds=num_seeds, rng=rng)
+            ok = np.asarray(res.converged, dtype=bool).reshape(len(idx))
+            sol[idx] = np.asarray(res.solutions, dtype=float).reshape(len(idx), dof)
+            conv[idx] = ok
+
+        attempt(np.arange(n), near, 1)
+        left = np.flatnonzero(~conv)
+        if len(left) and conv.any() and self.num_seeds > 1:
+            done = np.flatnonzero(conv)
+            pos = np.array([p.position for p in targets], dtype=float)
+            quat = np.array([p.orientation for p in targets], dtype=float)
+            quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+            dp = np.linalg.norm(pos[left][:, None] - pos[done][None], axis=2)
+            angle = 2.0 * np.arccos(np.clip(np.abs(quat[left] @ quat[done].T), 0.0, 1.0))
+            nearest = done[np.argmin(dp + 0.2 * angle, axis=1)]
+            attempt(left, sol[nearest], 1)
+            left = np.flatnonzero(~conv)
+        if len(left) and self.num_seeds > 1:
+            attempt(left, near, self.num_seeds)
+        return sol, conv
+
+    def _valid(self, qs: FloatArray, ctx: CollisionContext, fingers: Sequence[float]) -> np.ndarray:
+        """``scene.valid`` of (N, dof) configurations as an (N,) bool array (N may be 0)."""
+        if not len(qs):
+            return np.zeros(0, dtype=bool)
+        return np.atleast_1d(np.asarray(self.scene.valid(np.asarray(qs, dtype=float), ctx, fingers), dtype=bool))
+
     # ------------------------------------------------------------------ pickup
     def test_grasps(self, goal: PickupGoal, grasps: Sequence[Grasp], q_near: FloatArray | None = None,
                     rng: np.random.Generator | None = None) -> FeasibilityReport:
-        """Test every grasp in order; results[i] is grasp i's GraspResult.
+        """Test every grasp; results[i] is grasp i's GraspResult, plans in candidate order.
 
         Feasibility failures are ``continuation_possible=True`` (the next grasp may work).
+        ``report.timings`` holds the seconds of each stage: floating_hand, ik, cartesian,
+        end_configurations.
         """
         r = self.robot
         n = len(grasps)
         codes: list[GraspResultCode | None] = [None] * n
         report = FeasibilityReport()
         opened, closed = r.hand_posture("open"), r.hand_posture("closed")
-        approach = r.hand.hand_approach_direction
+        approach = np.asarray(r.hand.hand_approach_direction, dtype=float)
         grasp_ctx = stage_context(r, goal, "grasp")
         lift_ctx = stage_context(r, goal, "lift")
         pre_ctx = stage_context(r, goal, "pregrasp")
@@ -167,7 +231,7 @@ class FeasibilityTester:
             elif not self.scene.hand_valid(translation_pose(r, pose, goal.lift, goal.lift.desired_distance),
                                            closed, lift_ctx):
                 codes[i] = GraspResultCode.LIFT_IN_COLLISION
-            elif not self.scene.hand_valid(hand_offset(pose, -np.asarray(approach), g.desired_approach_distance),
+            elif not self.scene.hand_valid(hand_offset(pose, -approach, g.desired_approach_distance),
                                            opened, pre_ctx):
                 codes[i] = GraspResultCode.PREGRASP_IN_COLLISION
         t1 = time.perf_counter()
@@ -176,43 +240,56 @@ class FeasibilityTester:
         idx = alive()
         grasp_q: dict[int, FloatArray] = {}
         if idx:
-            ik = self.kinematics.ik([grasps[i].grasp_pose for i in idx], q_near=q_near, num_seeds=self.num_seeds,
-                                    rng=rng)
+            sol, conv = self.solve_ik([grasps[i].grasp_pose for i in idx], q_near, rng)
+            free = np.zeros(len(idx), dtype=bool)
+            free[conv] = self._valid(sol[conv], grasp_ctx, opened)
             for k, i in enumerate(idx):
-                if not ik.converged[k]:
+                if not conv[k]:
                     codes[i] = GraspResultCode.GRASP_OUT_OF_REACH
-                elif not bool(self.scene.valid(ik.solutions[k], grasp_ctx, opened)):
+                elif not free[k]:
                     codes[i] = GraspResultCode.GRASP_IN_COLLISION
                 else:
-                    grasp_q[i] = ik.solutions[k]
+                    grasp_q[i] = sol[k]
         t2 = time.perf_counter()
         report.timings["ik"] = t2 - t1
 
         paths: dict[int, tuple[FloatArray, float, FloatArray, float]] = {}
-        for i in alive():
-            g = grasps[i]
-            app = self.cartesian.line(grasp_q[i], -np.asarray(approach), g.desired_approach_distance,
-                                      frame="hand", reverse=True, ctx=grasp_ctx, fingers=opened)
-            if app.distance < g.min_approach_distance - 1e-6:
-                codes[i] = GraspResultCode[f"PREGRASP_{_REASON_SUFFIX.get(app.reason, 'UNFEASIBLE')}"]
-                continue
-            lift = self.cartesian.line(grasp_q[i], goal.lift.direction.vector, goal.lift.desired_distance,
-                                       frame=translation_frame(r, goal.lift), ctx=lift_ctx, fingers=closed)
-            if lift.distance < goal.lift.min_distance - 1e-6:
-                codes[i] = GraspResultCode[f"LIFT_{_REASON_SUFFIX.get(lift.reason, 'UNFEASIBLE')}"]
-                continue
-            paths[i] = (app.path[0], app.distance, lift.path[-1], lift.distance)
+        idx = alive()
+        if idx:
+            apps = self.cartesian.lines(np.stack([grasp_q[i] for i in idx]), -approach,
+                                        np.array([grasps[i].desired_approach_distance for i in idx], dtype=float),
+                                        frame="hand", reverse=True, ctx=grasp_ctx, fingers=opened)
+            for i, app in zip(idx, apps, strict=True):
+                if app.distance < grasps[i].min_approach_distance - 1e-6:
+                    codes[i] = GraspResultCode[f"PREGRASP_{_REASON_SUFFIX.get(app.reason, 'UNFEASIBLE')}"]
+            approached = {i: app for i, app in zip(idx, apps, strict=True)}
+            idx = alive()
+            if idx:
+                lifts = self.cartesian.lines(np.stack([grasp_q[i] for i in idx]), goal.lift.direction.vector,
+                                             float(goal.lift.desired_distance), frame=translation_frame(r, goal.lift),
+                                             ctx=lift_ctx, fingers=closed)
+                for i, lift in zip(idx, lifts, strict=True):
+                    if lift.distance < goal.lift.min_distance - 1e-6:
+                        codes[i] = GraspResultCode[f"LIFT_{_REASON_SUFFIX.get(lift.reason, 'UNFEASIBLE')}"]
+                        continue
+                    app = approached[i]
+                    paths[i] = (app.path[0], app.distance, lift.path[-1], lift.distance)
         t3 = time.perf_counter()
         report.timings["cartesian"] = t3 - t2
 
-        for i in alive():
-            pre_q, app_d, lift_q, lift_d = paths[i]
-            if not bool(self.scene.valid(pre_q, move_ctx, opened)):
-                codes[i] = GraspResultCode.PREGRASP_OUT_OF_REACH
-            elif not bool(self.scene.valid(lift_q, lift_ctx, closed)):
-                codes[i] = GraspResultCode.LIFT_OUT_OF_REACH
-            else:
-                report.plans.append(GraspPlan(grasps[i], grasp_q[i], pre_q, lift_q, app_d, lift_d))
+        idx = alive()
+        if idx:
+            pre_ok = self._valid(np.stack([paths[i][0] for i in idx]), move_ctx, opened)
+            lift_ok = np.zeros(len(idx), dtype=bool)
+            lift_ok[pre_ok] = self._valid(np.stack([paths[i][2] for i in idx])[pre_ok], lift_ctx, closed)
+            for k, i in enumerate(idx):
+                pre_q, app_d, lift_q, lift_d = paths[i]
+                if not pre_ok[k]:
+                    codes[i] = GraspResultCode.PREGRASP_OUT_OF_REACH
+                elif not lift_ok[k]:
+                    codes[i] = GraspResultCode.LIFT_OUT_OF_REACH
+                else:
+                    report.plans.append(GraspPlan(grasps[i], grasp_q[i], pre_q, lift_q, app_d, lift_d))
         report.timings["end_configurations"] = time.perf_counter() - t3
         report.results = [GraspResult(c if c is not None else GraspResultCode.SUCCESS, True) for c in codes]
         log.info("tested %d grasps: %d feasible in %.1f ms", n, len(report.plans),
@@ -223,13 +300,17 @@ class FeasibilityTester:
     def test_places(self, goal: PlaceGoal, locations: Sequence[Pose], object_in_hand: Pose,
                     held: Sequence[float], q_near: FloatArray | None = None,
                     rng: np.random.Generator | None = None) -> FeasibilityReport:
-        """Test place locations (object poses, robot frame) in order.
+        """Test place locations (object poses, robot frame); results[i] is location i's.
 
         Args:
             goal: The place goal (approach, retreat distances, names, padding).
             locations: Object poses where it may go.
             object_in_hand: The object's pose in the hand frame (how it is held).
             held: The finger joint positions while holding it.
+            q_near: Configuration to stay near (dof,).
+            rng: Source of IK seeds.
+
+        ``report.timings``: floating_hand, ik, cartesian, end_configurations (s).
         """
         r = self.robot
         n = len(locations)
@@ -237,15 +318,19 @@ class FeasibilityTester:
         report = FeasibilityReport()
         opened = r.hand_posture("open")
         held = tuple(held)
-        approach = r.hand.hand_approach_direction
+        approach = np.asarray(r.hand.hand_approach_direction, dtype=float)
         place_ctx = stage_context(r, goal, "place")
         move_ctx = stage_context(r, goal, "move")
         retreat_ctx = stage_context(r, goal, "retreat")
         hand_at = [loc @ object_in_hand.inverse() for loc in locations]
         t0 = time.perf_counter()
+
+        def alive() -> list[int]:
+            return [i for i in range(n) if codes[i] is None]
+
         for i, hp in enumerate(hand_at):
             pre = translation_pose(r, hp, goal.approach, -goal.approach.desired_distance)
-            ret = hand_offset(hp, -np.asarray(approach), goal.desired_retreat_distance)
+            ret = hand_offset(hp, -approach, goal.desired_retreat_distance)
             if not self.scene.hand_valid(hp, held, place_ctx):
                 codes[i] = PlaceLocationResultCode.PLACE_IN_COLLISION
             elif not self.scene.hand_valid(pre, held, move_ctx):
@@ -254,40 +339,64 @@ class FeasibilityTester:
                 codes[i] = PlaceLocationResultCode.RETREAT_IN_COLLISION
         t1 = time.perf_counter()
         report.timings["floating_hand"] = t1 - t0
-        idx = [i for i in range(n) if codes[i] is None]
+
+        idx = alive()
         place_q: dict[int, FloatArray] = {}
         if idx:
-            ik = self.kinematics.ik([hand_at[i] for i in idx], q_near=q_near, num_seeds=self.num_seeds, rng=rng)
+            sol, conv = self.solve_ik([hand_at[i] for i in idx], q_near, rng)
+            free = np.zeros(len(idx), dtype=bool)
+            free[conv] = self._valid(sol[conv], place_ctx, held)
             for k, i in enumerate(idx):
-                if not ik.converged[k]:
+                if not conv[k]:
                     codes[i] = PlaceLocationResultCode.PLACE_OUT_OF_REACH
-                elif not bool(self.scene.valid(ik.solutions[k], place_ctx, held)):
+                elif not free[k]:
                     codes[i] = PlaceLocationResultCode.PLACE_IN_COLLISION
                 else:
-                    place_q[i] = ik.solutions[k]
+                    place_q[i] = sol[k]
         t2 = time.perf_counter()
         report.timings["ik"] = t2 - t1
-        for i in [i for i in range(n) if codes[i] is None]:
-            descent = self.cartesian.line(place_q[i], goal.approach.direction.vector, goal.approach.desired_distance,
-                                          frame=translation_frame(r, goal.approach), reverse=True, ctx=place_ctx,
-                                          fingers=held)
-            if descent.distance < goal.approach.min_distance - 1e-6:
-                codes[i] = PlaceLocationResultCode.PLACE_UNFEASIBLE
-                continue
-            retreat = self.cartesian.line(place_q[i], -np.asarray(approach), goal.desired_retreat_distance,
-                                          frame="hand", ctx=retreat_ctx, fingers=opened)
-            if retreat.distance < goal.min_retreat_distance - 1e-6:
-                codes[i] = PlaceLocationResultCode.RETREAT_UNFEASIBLE
-                continue
-            pre_q, ret_q = descent.path[0], retreat.path[-1]
-            if not bool(self.scene.valid(pre_q, move_ctx, held)):
-                codes[i] = PlaceLocationResultCode.PREPLACE_OUT_OF_REACH
-            elif not bool(self.scene.valid(ret_q, move_ctx, opened)):
-                codes[i] = PlaceLocationResultCode.RETREAT_OUT_OF_REACH
-            else:
-                report.plans.append(PlacePlan(locations[i], hand_at[i], place_q[i], pre_q, ret_q,
-                                              descent.distance, retreat.distance))
-        report.timings["cartesian"] = time.perf_counter() - t2
+
+        paths: dict[int, tuple[FloatArray, float, FloatArray, float]] = {}
+        idx = alive()
+        if idx:
+            descents = self.cartesian.lines(np.stack([place_q[i] for i in idx]), goal.approach.direction.vector,
+                                            float(goal.approach.desired_distance),
+                                            frame=translation_frame(r, goal.approach), reverse=True, ctx=place_ctx,
+                                            fingers=held)
+            for i, descent in zip(idx, descents, strict=True):
+                if descent.distance < goal.approach.min_distance - 1e-6:
+                    codes[i] = PlaceLocationResultCode.PLACE_UNFEASIBLE
+            descended = {i: dsc for i, dsc in zip(idx, descents, strict=True)}
+            idx = alive()
+            if idx:
+                retreats = self.cartesian.lines(np.stack([place_q[i] for i in idx]), -approach,
+                                                float(goal.desired_retreat_distance), frame="hand", ctx=retreat_ctx,
+                                                fingers=opened)
+                for i, retreat in zip(idx, retreats, strict=True):
+                    if retreat.distance < goal.min_retreat_distance - 1e-6:
+                        codes[i] = PlaceLocationResultCode.RETREAT_UNFEASIBLE
+                        continue
+                    dsc = descended[i]
+                    paths[i] = (dsc.path[0], dsc.distance, retreat.path[-1], retreat.distance)
+        t3 = time.perf_counter()
+        report.timings["cartesian"] = t3 - t2
+
+        idx = alive()
+        if idx:
+            pre_ok = self._valid(np.stack([paths[i][0] for i in idx]), move_ctx, held)
+            ret_ok = np.zeros(len(idx), dtype=bool)
+            ret_ok[pre_ok] = self._valid(np.stack([paths[i][2] for i in idx])[pre_ok], move_ctx, opened)
+            for k, i in enumerate(idx):
+                pre_q, dsc_d, ret_q, ret_d = paths[i]
+                if not pre_ok[k]:
+                    codes[i] = PlaceLocationResultCode.PREPLACE_OUT_OF_REACH
+                elif not ret_ok[k]:
+                    codes[i] = PlaceLocationResultCode.RETREAT_OUT_OF_REACH
+                else:
+                    report.plans.append(PlacePlan(locations[i], hand_at[i], place_q[i], pre_q, ret_q, dsc_d, ret_d))
+        report.timings["end_configurations"] = time.perf_counter() - t3
         report.results = [PlaceLocationResult(c if c is not None else PlaceLocationResultCode.SUCCESS, True)
                           for c in codes]
+        log.info("tested %d place locations: %d feasible in %.1f ms", n, len(report.plans),
+                 1e3 * (time.perf_counter() - t0))
         return report

@@ -185,7 +185,15 @@ class TorchKinematics:
         tip = frames[:, self._tip_joint] @ self._tip_tail
         z = frames[:, :, :3, 2]  # (B, dof, 3)
         r = tip[:, None, :3, 3] - frames[:, :, :3, 3]
-        jac = np.concatenate([np.cross(z, r), z], axis=-1).transpose(0, 2, 1)
+        jac = np.empty((q.shape[0], 6, self.dof))
+        zx, zy, zz = z[..., 0], z[..., 1], z[..., 2]
+        rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
+        jac[:, 0] = zy * rz - zz * ry  # z x r, written out (np.cross costs more than the FK here)
+        jac[:, 1] = zz * rx - zx * rz
+        jac[:, 2] = zx * ry - zy * rx
+        jac[:, 3] = zx
+        jac[:, 4] = zy
+        jac[:, 5] = zz
         return tip, jac
 
     def _tip(self, q: FloatArray) -> FloatArray:
@@ -279,13 +287,26 @@ class TorchKinematics:
                         break
                 snapshot[active] = energy
             # (J^T J + l I)^-1 J^T e  ==  J^T (J J^T + l I)^-1 e: a 6x6 solve per problem
-            jt = jac.transpose(0, 2, 1)
-            h = jac @ jt + (0.1 * energy + 1e-3)[:, None, None] * np.eye(6)
-            dq = (jt @ np.linalg.solve(h, e[..., None]))[..., 0]
+            damping = (0.1 * energy + 1e-3)[:, None, None] * np.eye(6)
+            dq = self._lm_step(jac, e, damping)
+            # A joint at a limit that the step pushes further out is dropped from the Jacobian and
+            # the step is recomputed without it (active set): the other joints take over instead
+            # of the clipped step stalling at the limit.
+            blocked = ((qa <= self.lower + 1e-9) & (dq < 0.0)) | ((qa >= self.upper - 1e-9) & (dq > 0.0))
+            rows = np.flatnonzero(blocked.any(axis=1))
+            if len(rows):
+                jb = jac[rows] * ~blocked[rows][:, None, :]
+                dq[rows] = self._lm_step(jb, e[rows], damping[rows])
             big = np.max(np.abs(dq), axis=1)
             dq *= np.minimum(1.0, 1.0 / np.maximum(big, 1e-12))[:, None]
             q[active] = np.clip(qa + dq, self.lower, self.upper)
         return q
+
+    @staticmethod
+    def _lm_step(jac: FloatArray, e: FloatArray, damping: FloatArray) -> FloatArray:
+        """Damped least-squares steps (B, dof): ``J^T (J J^T + D)^-1 e`` for J (B, 6, dof), e (B, 6)."""
+        jt = jac.transpose(0, 2, 1)
+        return (jt @ np.linalg.solve(jac @ jt + damping, e[..., None]))[..., 0]
 
     def _errors(self, target: FloatArray, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         tip = self._tip(q)
