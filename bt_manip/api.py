@@ -201,3 +201,94 @@ def _run(tree: str, scene: str | Path, goal: dict[str, Any], key: str, seed: int
 def pickup(scene: str | Path, target: str, *, seed: int = 0, tree: str = "pickup", **goal: Any) -> msgs.PickupResult:
     """Pick up ``target`` in ``scene``; ``goal`` holds more pickup-section keys (``lift``, ...)."""
     return _run(tree, scene, {"pickup": {"target": target, **goal}}, "pickup", seed)  # type: ignore[no-any-return]
+
+
+class Workcell:
+    """A world kept open across several tasks: pick up, then place, then pick up another...
+
+    Each call runs a shipped tree (``pickup``, ``place``) to the end on the same world and
+    services, and keeps what the next call needs (the held object's grasp and pose in the hand).
+
+    Example::
+
+        with api.Workcell("clutter", seed=2) as cell:
+            cell.pickup("box1")
+            cell.place(locations=[{"xy": [0.45, -0.25]}])
+
+    Args:
+        scene: A scene file or a shipped scene's name.
+        seed: Seed of the world and the services.
+        backend, options, gui: As for :func:`open_task`.
+    """
+
+    def __init__(self, scene: str | Path, *, seed: int = 0, backend: str = "sim", gui: bool = False,
+                 options: dict[str, Any] | None = None) -> None:
+        self.session: Session = load_backend(backend)(scene, seed=seed, gui=gui, options=options)
+        self.seed = seed
+        self.held: dict[str, Any] | None = None
+        self.outcomes: list[TaskOutcome] = []
+
+    def _run(self, tree: str, inputs: dict[str, Any], max_ticks: int | None = None) -> Executive:
+        spec = load_tree(str(tree_path(tree)))
+        if "seed" in spec.inputs:
+            inputs.setdefault("seed", self.seed)
+        executive = Executive(spec, services=self.session.services, inputs=inputs)
+        task = Task(executive, self.session, None)
+        self.outcomes.append(task.run(max_ticks))
+        return executive
+
+    def pickup(self, target: str, **goal: Any) -> msgs.PickupResult:
+        """Pick up ``target``; ``goal`` holds more pickup-section keys. Perceives the scene first."""
+        refresh = getattr(self.session, "refresh_planning_scene", None)
+        if refresh is not None and self.held is None:
+            refresh()
+        robot_frame = self.session.services.robot.hand.robot_frame
+        goal_file = goal_from_doc(YamlDoc("<pickup goal>", {"pickup": {"target": target, **goal}}), robot_frame)
+        ex = self._run("pickup", goal_inputs(goal_file, self.session))
+        result: msgs.PickupResult = ex.get("pickup_result")
+        if result.manipulation_result is msgs.ManipulationResult.SUCCESS:
+            self.held = {"pickup": ex.get("pickup"), "grasp": result.grasp,
+                         "object_in_hand": ex.get("object_in_hand"), "object_pose": ex.get("object_pose")}
+        return result
+
+    def place(self, **place: Any) -> msgs.PlaceResult:
+        """Place the held object; ``place`` holds the place-section keys (``locations`` or ``region``...).
+
+        Raises:
+            BtManipError: nothing is held (no successful :meth:`pickup` since the last place).
+        """
+        if self.held is None:
+            raise BtManipError("place: the hand holds nothing; pick something up first")
+        robot_frame = self.session.services.robot.hand.robot_frame
+        goal_file = goal_from_doc(YamlDoc("<place goal>", {"place": place}), robot_frame)
+        ex = self._run("place", {"place": goal_file.place, **self.held})
+        result: msgs.PlaceResult = ex.get("place_result")
+        if result.manipulation_result in (msgs.ManipulationResult.SUCCESS, msgs.ManipulationResult.RETREAT_FAILED):
+            self.held = None
+        return result
+
+    def close(self) -> None:
+        """Close the world."""
+        self.session.close()
+
+    def __enter__(self) -> Workcell:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def place(cell: Workcell, **place_section: Any) -> msgs.PlaceResult:
+    """Place what ``cell`` holds (see :meth:`Workcell.place`)."""
+    return cell.place(**place_section)
+
+
+def pick_and_place(scene: str | Path, pickup: dict[str, Any], place: dict[str, Any], *,
+                   seed: int = 0) -> tuple[msgs.PickupResult, msgs.PlaceResult | None]:
+    """Run ``trees/pick_and_place.yaml``; returns the PickupResult and the PlaceResult (None when the
+    pickup failed and place never ran)."""
+    with open_task("pick_and_place", scene, {"pickup": pickup, "place": place}, seed=seed) as task:
+        out = task.run()
+    if "pickup" not in out.results:
+        raise BtManipError(f"pick_and_place wrote no pickup_result (it ended {out.status.name})")
+    return out.results["pickup"], out.results.get("place")

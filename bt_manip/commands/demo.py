@@ -1,8 +1,10 @@
-"""``bt-manip demo``: build a scene, perceive it, write what was seen.
+"""``bt-manip demo``: pick and place in the default scene, and show what happened.
 
-Writes ``DIR/perception.json`` (each object's collision name, point count, centroid and fitted
-collision shape; the timings) and ``DIR/scene.png`` (the scene camera's image), and prints where
-they are. The world is reached only through the backend (``load_backend("sim")``).
+Runs ``trees/pick_and_place.yaml`` in the default scene with the shipped goal and writes into
+``DIR``: ``result.json`` (result codes, attempts, times, final object poses), ``perception.json``
+(what perception saw first), ``before.png`` / ``after.png`` (the scene camera) and
+``trajectories.png`` (every executed trajectory with its TOPP-RA limits); prints a short summary.
+The world is reached only through the backend (``load_backend("sim")``).
 """
 
 from __future__ import annotations
@@ -17,10 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from bt_manip.backend import Session, load_backend
+from bt_manip.backend import Session
 from bt_manip.msgs import to_dict
 
-DEFAULT_SCENE = "tabletop_mixed"
+DEFAULT_SCENE = "tabletop"
+DEFAULT_GOAL = Path(__file__).resolve().parent.parent.parent / "config" / "goals" / "pick_and_place_box1.yaml"
 
 
 def write_png(path: str | Path, rgb: np.ndarray) -> None:
@@ -65,56 +68,103 @@ def perception_summary(session: Session) -> dict[str, Any]:
     }
 
 
-def run_demo(out: str | Path, scene: str = DEFAULT_SCENE, seed: int = 0, gui: bool = False,
-             backend: str = "sim") -> dict[str, Any]:
-    """Open the scene, perceive it, and write ``perception.json`` and ``scene.png`` into ``out``.
+def plot_trajectories(path: str | Path, executed: list[tuple[str, Any]], velocity_limits: np.ndarray,
+                      acceleration_limits: np.ndarray, joint_names: tuple[str, ...]) -> None:
+    """Plot the executed joint trajectories (positions, velocities, accelerations) end to end in
+    execution order, with the TOPP-RA velocity and acceleration limits, to a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+    t0 = 0.0
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (name, traj) in enumerate(executed):
+        t = np.asarray(traj.times) + t0
+        for j in range(traj.positions.shape[1]):
+            c = colours[j % len(colours)]
+            label = joint_names[j] if k == 0 else None
+            axes[0].plot(t, traj.positions[:, j], color=c, label=label)
+            axes[1].plot(t, traj.velocities[:, j] / velocity_limits[j], color=c)
+            axes[2].plot(t, traj.accelerations[:, j] / acceleration_limits[j], color=c)
+        axes[0].axvline(t0, color="0.8", lw=0.8)
+        axes[0].text(t0, axes[0].get_ylim()[1] if k else 0, f" {name}", fontsize=7, rotation=90, va="top")
+        t0 = float(t[-1]) if len(t) else t0
+    for ax in axes[1:]:
+        ax.axhline(1.0, color="k", ls="--", lw=0.8)
+        ax.axhline(-1.0, color="k", ls="--", lw=0.8)
+    axes[0].set_ylabel("position (rad)")
+    axes[1].set_ylabel("velocity / limit")
+    axes[2].set_ylabel("acceleration / limit")
+    axes[2].set_xlabel("execution time (s), trajectories end to end")
+    axes[0].legend(fontsize=7, ncol=4, loc="lower right")
+    fig.suptitle("Executed trajectories (TOPP-RA) with their joint limits (dashed)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run_demo(out: str | Path, scene: str = DEFAULT_SCENE, goal: str | Path = DEFAULT_GOAL, seed: int = 0,
+             gui: bool = False, backend: str = "sim") -> dict[str, Any]:
+    """Pick and place in ``scene`` with ``goal``; write the result, pictures and a trajectory plot.
+
+    Writes into ``out``: ``result.json`` (the run's result), ``perception.json`` (what perception saw
+    first), ``before.png`` and ``after.png`` (camera images), ``trajectories.png``.
 
     Returns:
-        The summary written to ``perception.json``, plus ``files`` (the paths written).
+        The result (as written) with ``files`` (the paths written).
     """
+    from bt_manip.api import open_task
+
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    session = load_backend(backend)(scene, seed=seed, gui=gui)
-    open_s = time.perf_counter() - t0
-    try:
-        summary: dict[str, Any] = {"scene": session.scene_name, "seed": seed}
-        summary.update(perception_summary(session))
-        t1 = time.perf_counter()
-        image = session.render(640, 480)
-        render_s = time.perf_counter() - t1
-        summary["ground_truth"] = {name: to_dict(p) for name, p in session.object_poses().items()}
-        summary["timing"] = {"open_session_s": round(open_s, 4), "perceive_s": summary.pop("perceive_s"),
-                             "render_s": round(render_s, 4)}
-    finally:
-        session.close()
-    json_path = out_dir / "perception.json"
-    png_path = out_dir / "scene.png"
-    json_path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    write_png(png_path, image)
-    summary["files"] = {"perception": str(json_path), "image": str(png_path)}
-    return summary
+    files = {name: out_dir / name for name in ("result.json", "perception.json", "before.png", "after.png",
+                                              "trajectories.png")}
+    with open_task("pick_and_place", scene, goal, seed=seed, gui=gui, backend=backend) as task:
+        session = task.session
+        perception = {"scene": session.scene_name, "seed": seed, **perception_summary(session)}
+        write_png(files["before.png"], session.render(640, 480))
+        outcome = task.run()
+        write_png(files["after.png"], session.render(640, 480))
+        s = session.services
+        plot_trajectories(files["trajectories.png"], s.executed, s.robot.velocity, s.robot.acceleration,
+                          s.robot.arm_joints)
+    result = outcome.to_json()
+    result["scene"] = perception["scene"]
+    result["seed"] = seed
+    result["executed_motion_s"] = round(sum(t.duration for _, t in s.executed), 3)
+    stages: dict[str, list[float]] = {}
+    for stage, seconds in outcome.timings:
+        stages.setdefault(stage, []).append(seconds)
+    result["planning_ms_by_stage"] = {k: round(1e3 * sum(v), 2) for k, v in stages.items()}
+    files["result.json"].write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    files["perception.json"].write_text(json.dumps(perception, indent=2) + "\n", encoding="utf-8")
+    result["files"] = {k: str(v) for k, v in files.items()}
+    return result
 
 
 def _main(args: argparse.Namespace) -> int:
-    summary = run_demo(args.out, scene=args.scene, seed=args.seed, gui=args.gui)
-    print(f"scene {summary['scene']}: perceived {len(summary['objects'])} objects "
-          f"in {summary['timing']['perceive_s']:.3f} s")
-    for obj in summary["objects"]:
-        kind = f"model {obj['models'][0]['model_id']}" if obj["models"] else "unknown"
-        print(f"  {obj['collision_name']:<10} {obj['point_count']:5d} points  centroid {obj['centroid']}  ({kind})")
-    print(f"wrote {summary['files']['perception']}")
-    print(f"wrote {summary['files']['image']}")
-    return 0
+    from bt_manip.commands.run import summary
+
+    result = run_demo(args.out, scene=args.scene, goal=args.goal, seed=args.seed, gui=args.gui)
+    print(f"pick and place in scene '{result['scene']}' (seed {result['seed']})")
+    print(summary(result))
+    print(f"executed motion: {result['executed_motion_s']:.2f} s; planning by stage (ms): "
+          + ", ".join(f"{k} {v:.0f}" for k, v in result["planning_ms_by_stage"].items()))
+    for path in result["files"].values():
+        print(f"wrote {path}")
+    return 0 if result["status"] == "SUCCESS" else 1
 
 
 def register(subparsers: Any) -> None:
     """Add the ``demo`` sub-command."""
-    p = subparsers.add_parser("demo", help="build a scene, perceive it, write a JSON summary and a camera image",
+    p = subparsers.add_parser("demo", help="pick and place in the default scene; write the result, images and a plot",
                               description=__doc__.splitlines()[0] if __doc__ else None)
     p.add_argument("--out", default="out", metavar="DIR", help="output directory (default: out)")
     p.add_argument("--scene", default=DEFAULT_SCENE,
                    help=f"scene file or shipped scene name (default: {DEFAULT_SCENE})")
+    p.add_argument("--goal", default=str(DEFAULT_GOAL), help="goal file (default: the shipped pick-and-place goal)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--gui", action="store_true", help="open a pybullet window (needs a display)")
     p.set_defaults(func=_main)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from bt_manip.language import builtins as _builtins  # noqa: F401 - registers the built-in node types
 from bt_manip.language.builder import BuiltTree, NodeInfo, build, convert_inputs, make_node
-from bt_manip.language.builtins import SubtreeNode, TryEach
+from bt_manip.language.builtins import ForEach, SubtreeNode, TryEach
 from bt_manip.language.loader import load_tree, loads_tree, validate_files
 from bt_manip.language.node import Binding, Bindings, Blackboard, BtDecorator, BtNode
 from bt_manip.language.ports import MISSING, Port, PortError, port_type_names, register_port_type
@@ -37,7 +37,7 @@ from bt_manip.language.spec import Literal, NodeSpec, Ref, SubtreeDef, TreeSpec,
 __all__ = [
     "ENTRY_POINT_GROUP", "MISSING", "REGISTRY", "Binding", "Bindings", "Blackboard", "BtDecorator", "BtNode",
     "BuiltTree", "Literal", "NodeInfo", "NodeSpec", "NodeType", "Port", "PortError", "Ref", "Registry",
-    "RegistryError", "SubtreeDef", "SubtreeNode", "TreeSpec", "TryEach", "VarDecl", "build", "convert_inputs",
+    "RegistryError", "SubtreeDef", "SubtreeNode", "TreeSpec", "TryEach", "ForEach", "VarDecl", "build", "convert_inputs",
     "default_registry", "load_tree", "loads_tree", "make_node", "port_type_names", "register_node",
     "register_port_type", "validate_files",
 ]

@@ -1,5 +1,5 @@
 """Built-in node types: py_trees' composites and decorators under stable names, a few generic
-nodes (blackboard, waiting, scripted statuses) and the candidate iterator :class:`TryEach`.
+nodes (blackboard, waiting, scripted statuses) the candidate iterator :class:`TryEach` and the loop :class:`ForEach`.
 
 Imported by :func:`bt_manip.language.registry.default_registry`; each is registered once in
 :data:`~bt_manip.language.registry.REGISTRY`.
@@ -344,6 +344,77 @@ class TryEach(BtDecorator):
             return Status.RUNNING
         self.feedback_message = "no candidates left"
         return Status.FAILURE
+
+
+@register_node
+class ForEach(BtDecorator):
+    """Ticks its child once per item of a list, in order, until every item is done."""
+
+    PORTS = (
+        Port.input("items", "list", required=True, description="the items, in order"),
+        Port.output("item", "any", description="the current item"),
+        Port.output("index", "int", description="1-based number of the current item"),
+        Port.output("count", "int", description="number of items"),
+        Port.output("failed", "list", description="the items whose child run failed"),
+        Port.input("stop_on_failure", "bool", default=True,
+                   description="a failed item ends the loop with FAILURE; false: go on, and fail at the end"),
+    )
+
+    def __init__(self, name: str, bindings: Bindings | None, services: Services | None, child: Behaviour) -> None:
+        super().__init__(name, bindings, services, child)
+        self._items: list[Any] = []
+        self._index = 0
+        self._failed: list[Any] = []
+
+    def _select(self, index: int) -> None:
+        self._index = index
+        self.write("item", self._items[index])
+        self.write("index", index + 1)
+
+    def initialise(self) -> None:
+        self._items = list(self.read("items") or [])
+        self._failed = []
+        self.write("count", len(self._items))
+        self.write("failed", [])
+        self._index = 0
+        if self._items:
+            self._select(0)
+            self.feedback_message = f"item 1/{len(self._items)}"
+        else:
+            self.feedback_message = "no items"
+
+    def tick(self) -> Iterator[Behaviour]:
+        if self.status != Status.RUNNING:
+            self.initialise()
+            if not self._items:
+                self.stop(Status.SUCCESS)
+                yield self
+                return
+        yield from self.decorated.tick()
+        new_status = self.update()
+        if new_status != Status.RUNNING:
+            self.stop(new_status)
+        self.status = new_status
+        yield self
+
+    def update(self) -> Status:
+        n = len(self._items)
+        child = self.decorated.status
+        if child == Status.RUNNING:
+            self.feedback_message = f"item {self._index + 1}/{n}"
+            return Status.RUNNING
+        if child == Status.FAILURE:
+            self._failed.append(self._items[self._index])
+            self.write("failed", list(self._failed))
+            if self.read("stop_on_failure"):
+                self.feedback_message = f"item {self._index + 1}/{n} failed"
+                return Status.FAILURE
+        if self._index + 1 < n:
+            self._select(self._index + 1)
+            self.feedback_message = f"item {self._index + 1}/{n}"
+            return Status.RUNNING
+        self.feedback_message = f"{n - len(self._failed)} of {n} items done"
+        return Status.FAILURE if self._failed else Status.SUCCESS
 
 
 class SubtreeNode(py_trees.decorators.Decorator):

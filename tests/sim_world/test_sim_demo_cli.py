@@ -23,20 +23,25 @@ def png_size(path: Path) -> tuple[int, int]:
     return w, h
 
 
-def test_demo_writes_perception_json_and_scene_png(tmp_path: Path) -> None:
-    summary = run_demo(tmp_path / "out", scene="tabletop_mixed", seed=0)
-    data = json.loads((tmp_path / "out" / "perception.json").read_text())
-    assert data["scene"] == "tabletop_mixed" and data["support_surface"] == "table"
-    names = {o["collision_name"] for o in data["objects"]}
-    assert names == {"box1", "can", "ball", "duck"}
-    for o in data["objects"]:
-        assert o["point_count"] > 100 and len(o["centroid"]) == 3
-        assert o["collision_object"]["name"] == o["collision_name"]
-    can = next(o for o in data["objects"] if o["collision_name"] == "can")
-    assert can["models"] and can["collision_object"]["shape"] == "cylinder"
-    assert {"open_session_s", "perceive_s", "render_s"} <= set(data["timing"])
-    assert png_size(tmp_path / "out" / "scene.png") == (640, 480)
-    assert summary["files"]["image"].endswith("scene.png")
+def test_demo_picks_and_places_and_writes_its_files(tmp_path: Path) -> None:
+    summary = run_demo(tmp_path / "out", seed=0)
+    out = tmp_path / "out"
+    result = json.loads((out / "result.json").read_text())
+    assert result["status"] == "SUCCESS", result
+    assert result["pickup"]["manipulation_result"] == "SUCCESS"
+    assert result["place"]["manipulation_result"] == "SUCCESS"
+    placed = result["place"]["place_location"]["position"]
+    final = result["objects"]["box1"]["position"]
+    assert abs(final[0] - placed[0]) < 0.02 and abs(final[1] - placed[1]) < 0.02
+    assert result["executed_motion_s"] > 0 and result["planning_ms_by_stage"]["motion_plan"] > 0
+    data = json.loads((out / "perception.json").read_text())
+    assert data["scene"] == "tabletop" and data["support_surface"] == "table"
+    assert [o["collision_name"] for o in data["objects"]] == ["box1"]
+    assert data["objects"][0]["point_count"] > 100
+    for name in ("before.png", "after.png"):
+        assert png_size(out / name) == (640, 480)
+    assert png_size(out / "trajectories.png")[0] > 500
+    assert summary["files"]["trajectories.png"].endswith("trajectories.png")
 
 
 def test_write_png_round_trips_through_matplotlib(tmp_path: Path) -> None:
@@ -58,7 +63,7 @@ def test_demo_with_a_bad_scene_exits_2_with_the_located_message(tmp_path: Path,
     err = capsys.readouterr().err
     assert f"{bad}:3:18: objects[0].shape: unknown value 'cube'" in err
     assert "Traceback" not in err
-    assert not (tmp_path / "perception.json").exists()
+    assert not (tmp_path / "result.json").exists()
 
 
 def test_console_exit_status_for_a_bad_scene(tmp_path: Path) -> None:
