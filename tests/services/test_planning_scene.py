@@ -177,11 +177,12 @@ def test_detach_at_new_pose(scene, robot):
     assert scene.object_pose("bar") == pose
     scene.valid(robot.home)  # moving the arm away leaves it there
     assert scene.object_pose("bar") == pose
-    # now an ordinary obstacle: the arm returning into it collides (no touch exemption when not held)
-    zero = CollisionContext(default_padding=0.0)
-    assert scene.valid(robot.home, zero)
-    q_into = q2.copy()
-    assert not scene.valid(q_into, CollisionContext(default_padding=0.02))
+    # now an ordinary obstacle: far from the arm at home; at q2 the open fingers (2.5 cm from
+    # its sides) are within the 2 cm padding, no longer exempt as touch links of a held object
+    assert scene.valid(robot.home)
+    assert not scene.valid(q2)
+    assert {c.b for c in scene.contacts(q2)} == {"bar"}
+    assert scene.valid(q2, CollisionContext(default_padding=0.0))
 
 
 def test_batched_equals_single_and_reference(scene, robot):
