@@ -2,7 +2,8 @@
 
 A goal file is YAML whose top-level keys are goal sections; each section becomes the tree input
 of the same name (``pickup`` -> a :class:`~bt_manip.msgs.PickupGoal`, ``place`` -> a
-:class:`PlaceGoalSpec`). Names of objects are resolved against what perception saw when the task
+:class:`PlaceGoalSpec`); an ``inputs:`` section gives more tree inputs as they are (checked against
+the tree's declared input types when the tree is built). Names of objects are resolved against what perception saw when the task
 starts (:func:`resolve_pickup`), so a goal naming an object that is not in the scene is reported
 with the goal file's line.
 
@@ -23,7 +24,7 @@ from bt_manip.errors import GoalError, InputError, choices_text, suggest
 from bt_manip.geometry import Pose, quat_from_axis_angle
 from bt_manip.yamlio import Checker, YamlDoc, load_yaml, parse_yaml
 
-SECTIONS = ("pickup", "place")
+SECTIONS = ("pickup", "place", "inputs")
 PICKUP_KEYS = tuple(f.name for f in msgs.PickupGoal.__dataclass_fields__.values())
 PLACE_KEYS = ("locations", "region", "approach", "desired_retreat_distance", "min_retreat_distance",
               "place_padding", "allow_gripper_support_collision", "collision_support_surface_name",
@@ -69,10 +70,11 @@ class GoalFile:
     doc: YamlDoc
     pickup: msgs.PickupGoal | None = None
     place: PlaceGoalSpec | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
 
     def inputs(self) -> dict[str, Any]:
-        """Tree inputs by section name."""
-        out: dict[str, Any] = {}
+        """Tree inputs by section name, then the ``inputs:`` section's entries as they are."""
+        out: dict[str, Any] = dict(self.extra)
         if self.pickup is not None:
             out["pickup"] = self.pickup
         if self.place is not None:
@@ -230,10 +232,14 @@ def goal_from_doc(doc: YamlDoc, robot_frame: str) -> GoalFile:
         c.raise_if_any(GoalError)
     pickup = _pickup(c, doc.data["pickup"], robot_frame) if "pickup" in doc.data else None
     place = _place(c, doc.data["place"], robot_frame) if "place" in doc.data else None
+    extra = doc.data.get("inputs") or {}
+    if not isinstance(extra, dict):
+        c.error(("inputs",), "expected a mapping of tree input names to values")
+        extra = {}
     if not doc.data:
         c.error((), f"no goal sections; expected {choices_text(SECTIONS)}")
     c.raise_if_any(GoalError)
-    return GoalFile(doc, pickup, place)
+    return GoalFile(doc, pickup, place, dict(extra))
 
 
 def load_goal(path: str | Path, robot_frame: str) -> GoalFile:

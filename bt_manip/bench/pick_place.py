@@ -1,0 +1,173 @@
+"""The pick-and-place benchmark: randomised scenes, success judged on the world's ground truth.
+
+A scene succeeds when the tree ends in SUCCESS, the target rests within 2 cm (horizontally) and
+0.1 rad (modulo its symmetry about z) of the place location the PlaceResult reports as used, and no
+other object moved more than 1 cm.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from bt_manip.bench.scenes import BenchScene, goal_for, random_scene
+from bt_manip.geometry import Pose, quat_to_matrix
+
+POSITION_TOLERANCE = 0.02
+ANGLE_TOLERANCE = 0.1
+DISTURBANCE_TOLERANCE = 0.01
+
+
+def orientation_error(target: Pose, final: Pose, symmetry: float) -> float:
+    """Angle (rad) between two orientations, modulo a rotational symmetry about the object's z.
+
+    ``symmetry`` 0 means any rotation about z is equivalent (only the tilt counts).
+    """
+    ra, rb = quat_to_matrix(target.q), quat_to_matrix(final.q)
+    if symmetry == 0.0:
+        return float(np.arccos(np.clip(ra[:, 2] @ rb[:, 2], -1.0, 1.0)))
+    best = math.inf
+    for k in range(max(1, round(2 * math.pi / symmetry))):
+        c, s = math.cos(k * symmetry), math.sin(k * symmetry)
+        rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        rel = (ra @ rz).T @ rb
+        best = min(best, float(np.arccos(np.clip((np.trace(rel) - 1) / 2, -1.0, 1.0))))
+    return best
+
+
+def run_scene(scene: BenchScene, seed: int, known: bool = False) -> dict[str, Any]:
+    """Run pick and place on one scene; the row of figures the report aggregates."""
+    from bt_manip.api import open_task
+
+    data = scene.data
+    if known:
+        data = {**data, "objects": [{**data["objects"][0], "known": True}, *data["objects"][1:]]}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"bench_{seed}.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        t0 = time.perf_counter()
+        with open_task("pick_and_place", path, goal_for(scene), seed=seed) as task:
+            start = task.session.object_poses()
+            out = task.run()
+        wall = time.perf_counter() - t0
+    row: dict[str, Any] = {"seed": seed, "shape": scene.shape, "status": out.status.name, "ticks": out.ticks,
+                           "wall_s": wall, "motion_s": out.sim_time_s, "planning_ms": 1e3 * out.planning_time_s,
+                           "stages": {}}
+    for stage, seconds in out.timings:
+        row["stages"].setdefault(stage, []).append(1e3 * seconds)
+    pick, place = out.results.get("pickup"), out.results.get("place")
+    row["pickup"] = pick.manipulation_result.name if pick else None
+    row["place"] = place.manipulation_result.name if place else None
+    row["attempts"] = len(pick.attempted_grasps) if pick else 0
+    failure = None
+    if pick is None or pick.manipulation_result.name != "SUCCESS":
+        failure = f"PICKUP_{pick.manipulation_result.name if pick else 'NONE'}"
+        if pick and pick.attempted_grasp_results:
+            failure += f"/{pick.attempted_grasp_results[-1].result_code.name}"
+    elif place is None or place.manipulation_result.name != "SUCCESS":
+        failure = f"PLACE_{place.manipulation_result.name if place else 'NONE'}"
+        if place and place.attempted_location_results:
+            failure += f"/{place.attempted_location_results[-1].result_code.name}"
+    else:
+        final = out.objects[scene.target]
+        assert place.place_location is not None
+        dxy = float(np.hypot(final.position[0] - place.place_location.position[0],
+                             final.position[1] - place.place_location.position[1]))
+        ang = orientation_error(place.place_location, final, scene.symmetry)
+        moved = max((float(np.linalg.norm(np.subtract(out.objects[n].position, start[n].position)))
+                     for n in start if n != scene.target), default=0.0)
+        row.update(place_error_m=dxy, place_angle_rad=ang, others_moved_m=moved)
+        if dxy > POSITION_TOLERANCE or ang > ANGLE_TOLERANCE:
+            failure = "PLACEMENT_OFF"
+        elif moved > DISTURBANCE_TOLERANCE:
+            failure = "DISTURBED_OTHERS"
+    row["success"] = failure is None
+    row["failure"] = failure
+    return row
+
+
+def _job(args: tuple[int, int, str, bool]) -> dict[str, Any]:
+    index, seed, kind, known = args
+    import logging
+
+    logging.disable(logging.WARNING)
+    scene = random_scene(np.random.default_rng([seed, index]), kind, index)
+    row = run_scene(scene, seed + index, known)
+    row["index"] = index
+    return row
+
+
+def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = False, workers: int = 1,
+              progress: Callable[[int, int, dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+    """Run ``scenes`` randomised scenes (scene i from seed ``[seed, i]``); rows in scene order."""
+    jobs = [(i, seed, kind, known) for i in range(scenes)]
+    rows: list[dict[str, Any]] = []
+    results: Iterable[dict[str, Any]]
+    if workers > 1:
+        import multiprocessing
+
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        results = pool.map(_job, jobs)
+    else:
+        pool = None
+        results = map(_job, jobs)
+    try:
+        for row in results:
+            rows.append(row)
+            if progress is not None:
+                progress(len(rows), scenes, row)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return sorted(rows, key=lambda r: r["index"])
+
+
+def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score 95% interval of a success rate."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The report's figures (the JSON schema of ``bt-manip bench pick-place``)."""
+    n = len(rows)
+    ok = sum(1 for r in rows if r["success"])
+    failures: dict[str, int] = {}
+    for r in rows:
+        if r["failure"]:
+            failures[r["failure"]] = failures.get(r["failure"], 0) + 1
+    stages: dict[str, list[float]] = {}
+    for r in rows:
+        for k, v in r["stages"].items():
+            stages.setdefault(k, []).extend(v)
+
+    def pct(values: list[float], q: float) -> float:
+        return float(np.percentile(values, q)) if values else float("nan")
+
+    lo, hi = wilson(ok, n)
+    return {
+        "scenes": n, "succeeded": ok, "success_rate": ok / n if n else 0.0, "ci95": [lo, hi],
+        "failures": dict(sorted(failures.items())),
+        "stages": {k: {"median_ms": pct(v, 50), "p95_ms": pct(v, 95), "count": len(v)} for k, v in sorted(stages.items())},
+        "planning_ms": {"median": pct([r["planning_ms"] for r in rows], 50),
+                        "p95": pct([r["planning_ms"] for r in rows], 95)},
+        "motion_s": {"median": pct([r["motion_s"] for r in rows], 50)},
+        "wall_s": {"median": pct([r["wall_s"] for r in rows], 50)},
+        "ticks": {"median": pct([r["ticks"] for r in rows], 50)},
+        "attempts": {"mean": float(np.mean([r["attempts"] for r in rows])) if rows else 0.0},
+        "place_error_m": {"median": pct([r["place_error_m"] for r in rows if "place_error_m" in r], 50),
+                          "max": max((r["place_error_m"] for r in rows if "place_error_m" in r), default=float("nan"))},
+    }
