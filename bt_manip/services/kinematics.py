@@ -10,7 +10,9 @@ batched IK of ~100 targets with 8 seeds take tens of milliseconds. The chain obj
 available as :attr:`TorchKinematics.chain` for torch users (autograd, GPU).
 
 IK is Levenberg-Marquardt (damping ``0.1 E + 1e-3``, after Sugihara 2011) on the geometric
-Jacobian, with joint-limit projection after every step, vectorised over every (target, seed)
+Jacobian, with joint-limit projection after every step (a joint at a limit that the step pushes
+further out is dropped from that step's Jacobian, so the other joints move instead of the clipped
+step stalling), vectorised over every (target, seed)
 problem; problems leave the batch as soon as they converge (or stall: unreachable targets). Seeds
 come in two rounds (a cheap first one, then the rest for the targets it left unsolved).
 Frames: every pose is ``hand_frame`` (or the given link) in ``robot_frame``; positions in metres,

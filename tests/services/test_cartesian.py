@@ -192,3 +192,69 @@ def test_with_the_pybullet_planning_scene(robot, kin):
         assert not scene.valid(nxt.solutions[0])
     finally:
         scene.close()
+
+
+# --------------------------------------------------------------------------- batched lines
+def assert_same(b, s):
+    assert b.reason is s.reason and b.message == s.message
+    assert b.distance == pytest.approx(s.distance, abs=1e-12) and b.requested == s.requested
+    assert b.path.shape == s.path.shape and np.allclose(b.path, s.path, atol=1e-9)
+    assert b.poses == s.poses
+
+
+def test_lines_equal_single_lines(robot, kin):
+    cart, scene = planner(robot, kin, z_min=0.1)
+    q2 = np.array([0.3, 0.2, -0.1, -2.0, 0.1, 2.2, 0.5])
+    anchors = np.stack([robot.home, q2, robot.home, q2, robot.home])
+    directions = np.array([[1.0, 0.0, 0.0], [-1.0, 1.0, 1.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    distances = np.array([0.1, 0.25, 0.5, 0.0, 1.0])  # complete, complete, collision, zero, beyond reach
+    scene.calls.clear()
+    batch = cart.lines(anchors, directions, distances, ctx=CollisionContext(), fingers=(0.04, 0.04))
+    assert len(scene.calls) == 1 and scene.calls[0][0] > sum(len(b.path) for b in batch)  # one query for all
+    single = [cart.line(q, d, float(x), ctx=CollisionContext(), fingers=(0.04, 0.04))
+              for q, d, x in zip(anchors, directions, distances, strict=True)]
+    assert [b.reason for b in batch] == [StopReason.COMPLETE, StopReason.COMPLETE, StopReason.COLLISION,
+                                         StopReason.COMPLETE, single[4].reason]
+    assert single[4].reason in (StopReason.UNFEASIBLE, StopReason.OUT_OF_REACH)
+    for b, s in zip(batch, single, strict=True):
+        assert_same(b, s)
+
+
+def test_lines_in_the_hand_frame_reversed(robot, kin):
+    cart, scene = planner(robot, kin)
+    q2 = np.array([0.3, 0.2, -0.1, -2.0, 0.1, 2.2, 0.5])
+    approach = np.array(robot.hand.hand_approach_direction)
+    batch = cart.lines(np.stack([robot.home, q2]), approach, 0.08, frame="hand", reverse=True)
+    for q, b in zip([robot.home, q2], batch, strict=True):
+        assert_same(b, cart.line(q, approach, 0.08, frame="hand", reverse=True))
+        assert np.array_equal(b.path[-1], q)
+        t0 = kin.fk(q)
+        assert np.allclose(b.poses[0].p, t0[:3, 3] + 0.08 * (t0[:3, :3] @ approach), atol=1e-3)
+
+
+def test_lines_stop_at_joint_limits_independently(robot):
+    tight = dataclasses.replace(robot, lower=robot.home - 0.05, upper=robot.home + 0.05)
+    tkin = TorchKinematics(tight)
+    cart = InterpolatedIK(tight, tkin, FloorScene(tkin, -10.0))
+    anchors = np.stack([tight.home, tight.home + 0.1, tight.home])
+    batch = cart.lines(anchors, np.array([[0, 0, -1.0], [0, 0, 1.0], [0, 0, 1.0]]), [0.3, 0.1, 0.02])
+    assert batch[0].reason is StopReason.OUT_OF_REACH and 0.0 < batch[0].distance < 0.3
+    assert batch[1].reason is StopReason.OUT_OF_REACH and len(batch[1].path) == 0
+    for b, q, d, x in zip(batch, anchors, [[0, 0, -1.0], [0, 0, 1.0], [0, 0, 1.0]], [0.3, 0.1, 0.02], strict=True):
+        assert_same(b, cart.line(q, d, x))
+
+
+def test_lines_bad_arguments(robot, kin):
+    cart, _ = planner(robot, kin)
+    two = np.stack([robot.home, robot.home])
+    assert cart.lines(np.zeros((0, 7)), [0, 0, 1], 0.1) == []
+    with pytest.raises(ServiceError, match=r"finite \(N, 7\) joint vectors"):
+        cart.lines(robot.home, [0, 0, 1], 0.1)
+    with pytest.raises(ServiceError, match="non-zero 3-vector or"):
+        cart.lines(two, [[0, 0, 1], [0, 0, 0]], 0.1)
+    with pytest.raises(ServiceError, match="non-zero 3-vector or"):
+        cart.lines(two, [[0, 0, 1]] * 3, 0.1)
+    with pytest.raises(ServiceError, match="distances must be a finite number >= 0"):
+        cart.lines(two, [0, 0, 1], [0.1, -0.1])
+    with pytest.raises(ServiceError, match="frame must be one of"):
+        cart.lines(two, [0, 0, 1], 0.1, frame="world")

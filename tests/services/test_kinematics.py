@@ -148,3 +148,22 @@ def test_chain_mismatch_is_a_service_error(robot):
     bad = dataclasses.replace(robot, hand=dataclasses.replace(robot.hand, hand_frame="no_such_link"))
     with pytest.raises(ServiceError, match="cannot build the kinematic chain panda_link0 -> no_such_link"):
         TorchKinematics(bad)
+
+
+def test_ik_from_a_seed_at_a_joint_limit_moves_the_other_joints(robot, kin):
+    """Seeds with one joint at a limit, targets 3 cm away: a joint the step pushes further out is
+    dropped from the step (active set) instead of stalling at the clip. Without that, 61% of
+    these converge with the one seed; with it 73% (the rest need another IK branch)."""
+    rng = np.random.default_rng(3)
+    n = 300
+    q = rng.uniform(robot.lower, robot.upper, size=(n, robot.dof))
+    j = rng.integers(0, robot.dof, n)
+    q[np.arange(n), j] = np.where(rng.integers(0, 2, n), robot.upper[j], robot.lower[j])
+    d = rng.normal(size=(n, 3))
+    t = kin.fk(q)
+    t[:, :3, 3] += 0.03 * d / np.linalg.norm(d, axis=1, keepdims=True)
+    res = kin.ik(t, q_near=q, num_seeds=1)
+    assert res.converged.mean() >= 0.68
+    assert robot.within_limits(res.solutions)
+    ok = res.converged
+    assert np.all(np.linalg.norm(kin.fk(res.solutions[ok])[:, :3, 3] - t[ok, :3, 3], axis=1) <= POSITION_TOLERANCE)

@@ -1,0 +1,195 @@
+"""FeasibilityTester.test_grasps with the real services on a small scene: codes in the original's order."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from bt_manip.geometry import Pose
+from bt_manip.msgs import (
+    CollisionObject,
+    Grasp,
+    GraspableObject,
+    GraspResultCode,
+    GripperTranslation,
+    PickupGoal,
+    Vector3Stamped,
+)
+from bt_manip.robot import load_robot
+from bt_manip.services.cartesian import InterpolatedIK
+from bt_manip.services.contexts import stage_context
+from bt_manip.services.feasibility import FeasibilityTester, hand_offset
+from bt_manip.services.kinematics import TorchKinematics, rotation_angle
+from bt_manip.services.planning_scene import PybulletPlanningScene
+
+C = GraspResultCode
+#: Overhead grasp of the box (hand z, the approach, pointing down), fingers across the box.
+TOP = Pose.of((0.5, 0.0, 0.067), (1.0, 0.0, 0.0, 0.0))
+#: Side grasp of the box: approach along +x (robot frame), fingers closing along y.
+SIDE = Pose.of((0.5, 0.0, 0.07), (0.0, np.sqrt(0.5), 0.0, np.sqrt(0.5)))
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot("panda")
+
+
+@pytest.fixture(scope="module")
+def kin(robot):
+    return TorchKinematics(robot)
+
+
+@pytest.fixture(scope="module")
+def scene(robot):
+    s = PybulletPlanningScene(robot)
+    s.add_object(CollisionObject("table", "box", (0.8, 1.2, 0.04), Pose.of((0.55, 0.0, -0.02)), is_support=True))
+    s.add_object(CollisionObject("box1", "box", (0.05, 0.05, 0.10), Pose.of((0.5, 0.0, 0.05))))
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def tester(robot, kin, scene):
+    return FeasibilityTester(robot, kin, scene, InterpolatedIK(robot, kin, scene))
+
+
+@contextlib.contextmanager
+def obstacles(scene: PybulletPlanningScene, *objs: CollisionObject) -> Iterator[None]:
+    for o in objs:
+        scene.add_object(o)
+    try:
+        yield
+    finally:
+        for o in objs:
+            scene.remove_object(o.name)
+
+
+def goal(robot, desired: float = 0.10, minimum: float = 0.05) -> PickupGoal:
+    return PickupGoal(target=GraspableObject(collision_name="box1"), collision_support_surface_name="table",
+                      allow_gripper_support_collision=True,
+                      lift=GripperTranslation(Vector3Stamped(robot.hand.robot_frame, (0.0, 0.0, 1.0)), desired, minimum))
+
+
+def grasp(pose: Pose, desired: float = 0.10, minimum: float = 0.05) -> Grasp:
+    return Grasp(grasp_pose=pose, desired_approach_distance=desired, min_approach_distance=minimum)
+
+
+def codes(tester, robot, grasps, g=None):
+    rep = tester.test_grasps(g or goal(robot), grasps, q_near=robot.home, rng=np.random.default_rng(0))
+    assert len(rep.results) == len(grasps)
+    assert all(r.continuation_possible for r in rep.results)
+    return [r.result_code for r in rep.results], rep
+
+
+def assert_pose(kin, q, pose: Pose, tol: float = 1.5e-3) -> None:
+    t = kin.fk(q)
+    assert np.linalg.norm(t[:3, 3] - pose.p) <= tol
+    assert float(rotation_angle(pose.matrix()[:3, :3], t[:3, :3])) <= 0.012
+
+
+def test_reachable_overhead_grasp_succeeds_with_a_consistent_plan(tester, robot, kin):
+    got, rep = codes(tester, robot, [grasp(TOP)])
+    assert got == [C.SUCCESS] and len(rep.plans) == 1
+    plan = rep.plans[0]
+    assert plan.grasp.grasp_pose == TOP
+    assert plan.approach_distance == pytest.approx(0.10) and plan.lift_distance == pytest.approx(0.10)
+    assert_pose(kin, plan.grasp_q, TOP)
+    # the pregrasp is the grasp backed off along the approach by the achieved distance
+    assert_pose(kin, plan.pregrasp_q, hand_offset(TOP, [0, 0, -1], plan.approach_distance))
+    assert kin.fk(plan.pregrasp_q)[2, 3] == pytest.approx(TOP.p[2] + 0.10, abs=1.5e-3)
+    assert_pose(kin, plan.lift_q, TOP.translated([0.0, 0.0, plan.lift_distance]))
+    assert robot.within_limits(np.stack([plan.grasp_q, plan.pregrasp_q, plan.lift_q]))
+    assert set(rep.timings) == {"floating_hand", "ik", "cartesian", "end_configurations"}
+
+
+def test_grasp_inside_an_obstacle(tester, robot, scene):
+    inside = Pose.of((0.45, 0.25, 0.067), (1.0, 0.0, 0.0, 0.0))
+    with obstacles(scene, CollisionObject("post", "box", (0.06, 0.06, 0.12), Pose.of((0.45, 0.25, 0.06)))):
+        assert not scene.hand_valid(inside, robot.hand_posture("open"), stage_context(robot, goal(robot), "grasp"))
+        got, rep = codes(tester, robot, [grasp(inside), grasp(TOP)])
+    assert got == [C.GRASP_IN_COLLISION, C.SUCCESS]
+    assert [p.grasp.grasp_pose for p in rep.plans] == [TOP]
+
+
+def test_grasp_far_out_of_reach(tester, robot):
+    got, rep = codes(tester, robot, [grasp(Pose.of((1.5, 0.0, 0.067), (1.0, 0.0, 0.0, 0.0)))])
+    assert got == [C.GRASP_OUT_OF_REACH] and rep.plans == []
+
+
+def test_lift_pose_inside_an_overhanging_box_is_lift_in_collision(tester, robot, scene):
+    g = goal(robot, 0.25, 0.10)
+    lift_pose = SIDE.translated([0.0, 0.0, 0.25])
+    with obstacles(scene, CollisionObject("overhang", "box", (0.12, 0.3, 0.04), Pose.of((0.5, 0.0, 0.32)))):
+        # the floating hand at the lift pose already collides: step 2, before any IK
+        assert not scene.hand_valid(lift_pose, robot.hand_posture("closed"), stage_context(robot, g, "lift"))
+        assert codes(tester, robot, [grasp(SIDE)], g)[0] == [C.LIFT_IN_COLLISION]
+    assert codes(tester, robot, [grasp(SIDE)], g)[0] == [C.SUCCESS]  # without it the lift is fine
+
+
+def test_lift_line_blocked_by_a_plate_is_lift_in_collision(tester, robot, scene):
+    g = goal(robot, 0.25, 0.10)
+    plate = CollisionObject("plate", "box", (0.14, 0.24, 0.01), Pose.of((0.49, 0.0, 0.155)))
+    with obstacles(scene, plate):
+        # every floating-hand check passes: the code comes from the interpolated lift (step 6)
+        assert scene.hand_valid(SIDE, robot.hand_posture("open"), stage_context(robot, g, "grasp"))
+        assert scene.hand_valid(SIDE.translated([0, 0, 0.25]), robot.hand_posture("closed"),
+                                stage_context(robot, g, "lift"))
+        assert scene.hand_valid(hand_offset(SIDE, [0, 0, -1], 0.10), robot.hand_posture("open"),
+                                stage_context(robot, g, "pregrasp"))
+        got, _ = codes(tester, robot, [grasp(SIDE)], g)
+    assert got == [C.LIFT_IN_COLLISION]
+
+
+def test_lift_beyond_the_workspace_is_lift_unfeasible(tester, robot):
+    got, _ = codes(tester, robot, [grasp(TOP)], goal(robot, 1.2, 1.0))
+    assert got[0] in (C.LIFT_UNFEASIBLE, C.LIFT_OUT_OF_REACH)
+
+
+def test_pregrasp_inside_a_box_above(tester, robot, scene):
+    g = goal(robot, 0.02, 0.01)  # a short lift, so only the pregrasp (0.2 m up) reaches the box
+    with obstacles(scene, CollisionObject("cap", "box", (0.1, 0.1, 0.1), Pose.of((0.5, 0.0, 0.33)))):
+        got, _ = codes(tester, robot, [grasp(TOP, 0.20, 0.05)], g)
+    assert got == [C.PREGRASP_IN_COLLISION]
+    assert codes(tester, robot, [grasp(TOP, 0.20, 0.05)], g)[0] == [C.SUCCESS]
+
+
+def test_codes_do_not_depend_on_the_batch(tester, robot, scene):
+    """Each candidate tested alone gets the code and plan it gets in a batch, in candidate order."""
+    g = goal(robot, 0.25, 0.10)
+    far = Pose.of((1.5, 0.0, 0.067), (1.0, 0.0, 0.0, 0.0))
+    turned = Pose.of((0.5, 0.0, 0.067), (np.cos(0.3), np.sin(0.3), 0.0, 0.0))
+    cands = [grasp(far), grasp(SIDE), grasp(TOP), grasp(turned), grasp(TOP.translated([0.0, 0.0, -0.2])),
+             grasp(SIDE.translated([0.0, 0.25, 0.0]))]
+    with obstacles(scene, CollisionObject("plate", "box", (0.14, 0.24, 0.01), Pose.of((0.49, 0.0, 0.155)))):
+        batch, rep = codes(tester, robot, cands, g)
+        alone = [codes(tester, robot, [c], g) for c in cands]
+    assert batch == [a[0][0] for a in alone]
+    # the arm above the overhead grasp crosses the plate (step 4); the second side grasp is clear of it
+    assert batch[:3] == [C.GRASP_OUT_OF_REACH, C.LIFT_IN_COLLISION, C.GRASP_IN_COLLISION]
+    # sunk 13 cm into the table (the hand may touch the support): its lift pose is in the plate
+    assert batch[4:] == [C.LIFT_IN_COLLISION, C.SUCCESS]
+    assert [p.grasp for p in rep.plans] == [c for c, code in zip(cands, batch, strict=True) if code is C.SUCCESS]
+    singles = [a[1].plans[0] for a in alone if a[1].plans]
+    for p, s in zip(rep.plans, singles, strict=True):
+        assert np.allclose(p.grasp_q, s.grasp_q) and np.allclose(p.lift_q, s.lift_q)
+
+
+def test_batched_lines_equal_single_lines_in_the_scene(robot, kin, scene):
+    cart = InterpolatedIK(robot, kin, scene)
+    anchors = kin.ik([TOP, SIDE, TOP.translated([0.0, 0.1, 0.1])], q_near=robot.home).solutions
+    anchors = np.vstack([anchors, robot.home])
+    dists = np.array([0.1, 0.25, 0.6, 0.0])
+    with obstacles(scene, CollisionObject("plate", "box", (0.14, 0.24, 0.01), Pose.of((0.49, 0.0, 0.155)))):
+        batch = cart.lines(anchors, [0.0, 0.0, 1.0], dists, ctx=stage_context(robot, goal(robot), "lift"),
+                           fingers=robot.hand_posture("closed"))
+        single = [cart.line(q, [0.0, 0.0, 1.0], float(d), ctx=stage_context(robot, goal(robot), "lift"),
+                            fingers=robot.hand_posture("closed")) for q, d in zip(anchors, dists, strict=True)]
+    assert len({b.reason for b in batch}) >= 2  # the batch mixes stop reasons
+    for b, s in zip(batch, single, strict=True):
+        assert b.reason is s.reason and b.message == s.message
+        assert b.distance == pytest.approx(s.distance) and b.requested == s.requested
+        assert b.path.shape == s.path.shape and np.allclose(b.path, s.path, atol=1e-9)
+        assert b.poses == s.poses
