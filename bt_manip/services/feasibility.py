@@ -21,6 +21,7 @@ candidate in one ``CartesianPlanner.lines`` call each, the end configurations in
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -45,21 +46,39 @@ from bt_manip.services.contexts import stage_context
 log = logging.getLogger(__name__)
 
 
+def _moved(pose: Pose, offset: Sequence[float], in_hand: bool) -> Pose:
+    """``pose`` translated by ``offset`` (3,): in the pose's own frame (``in_hand``, post-multiplied)
+    or in the parent frame; the orientation is kept. Pure Python (called per candidate)."""
+    ox, oy, oz = (float(c) for c in offset)
+    if in_hand:
+        x, y, z, w = pose.orientation
+        n = math.sqrt(x * x + y * y + z * z + w * w)
+        x, y, z, w = x / n, y / n, z / n, w / n
+        # v + w t + q x t with t = 2 q x v (q the vector part): v rotated by the unit quaternion
+        tx, ty, tz = 2.0 * (y * oz - z * oy), 2.0 * (z * ox - x * oz), 2.0 * (x * oy - y * ox)
+        ox, oy, oz = (ox + w * tx + y * tz - z * ty, oy + w * ty + z * tx - x * tz, oz + w * tz + x * ty - y * tx)
+    px, py, pz = pose.position
+    return Pose((px + ox, py + oy, pz + oz), pose.orientation)
+
+
+def _unit(vector: Sequence[float]) -> tuple[float, float, float]:
+    x, y, z = (float(c) for c in vector)
+    n = math.sqrt(x * x + y * y + z * z)
+    return x / n, y / n, z / n
+
+
 def hand_offset(pose: Pose, vector: Sequence[float], distance: float) -> Pose:
     """``pose`` moved by ``distance`` along ``vector`` given in the pose's own (hand) frame."""
-    v = np.asarray(vector, dtype=float)
-    v = v / np.linalg.norm(v)
-    return pose @ Pose.of(v * distance)
+    x, y, z = _unit(vector)
+    return _moved(pose, (x * distance, y * distance, z * distance), True)
 
 
 def translation_pose(robot: RobotModel, pose: Pose, translation: GripperTranslation, distance: float) -> Pose:
     """``pose`` moved along a GripperTranslation's direction: in the hand frame when its ``frame_id``
     is the hand frame (post-multiplied), else in the robot frame (pre-multiplied)."""
-    v = np.asarray(translation.direction.vector, dtype=float)
-    v = v / np.linalg.norm(v)
-    if translation.direction.frame_id == robot.hand.hand_frame:
-        return pose @ Pose.of(v * distance)
-    return pose.translated(v * distance)
+    x, y, z = _unit(translation.direction.vector)
+    return _moved(pose, (x * distance, y * distance, z * distance),
+                  translation.direction.frame_id == robot.hand.hand_frame)
 
 
 def translation_frame(robot: RobotModel, translation: GripperTranslation) -> str:
@@ -359,7 +378,10 @@ class FeasibilityTester:
         paths: dict[int, tuple[FloatArray, float, FloatArray, float]] = {}
         idx = alive()
         if idx:
-            descents = self.cartesian.lines(np.stack([place_q[i] for i in idx]), goal.approach.direction.vector,
+            # The descent preplace -> place, computed from the place back up (against the approach
+            # direction) and reversed: path[0] is the preplace.
+            descents = self.cartesian.lines(np.stack([place_q[i] for i in idx]),
+                                            -np.asarray(goal.approach.direction.vector, dtype=float),
                                             float(goal.approach.desired_distance),
                                             frame=translation_frame(r, goal.approach), reverse=True, ctx=place_ctx,
                                             fingers=held)

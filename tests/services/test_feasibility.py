@@ -16,6 +16,8 @@ from bt_manip.msgs import (
     GraspResultCode,
     GripperTranslation,
     PickupGoal,
+    PlaceGoal,
+    PlaceLocationResultCode,
     Vector3Stamped,
 )
 from bt_manip.robot import load_robot
@@ -193,3 +195,44 @@ def test_batched_lines_equal_single_lines_in_the_scene(robot, kin, scene):
         assert b.distance == pytest.approx(s.distance) and b.requested == s.requested
         assert b.path.shape == s.path.shape and np.allclose(b.path, s.path, atol=1e-9)
         assert b.poses == s.poses
+
+
+# --------------------------------------------------------------------------- place
+def place_goal(robot) -> PlaceGoal:
+    return PlaceGoal(collision_object_name="box1", collision_support_surface_name="table",
+                     approach=GripperTranslation(Vector3Stamped(robot.hand.robot_frame, (0.0, 0.0, -1.0)), 0.10, 0.05))
+
+
+@contextlib.contextmanager
+def holding_the_box(kin, robot, scene) -> Iterator[tuple[Pose, np.ndarray]]:
+    """box1 attached to the hand of an overhead grasp; yields (object in hand, grasp q); restores it."""
+    start = scene.object_pose("box1")
+    q = kin.ik([TOP], q_near=robot.home).solutions[0]
+    scene.attach("box1", q)
+    try:
+        yield TOP.inverse() @ start, q
+    finally:
+        scene.detach("box1", q)
+        scene.move_object("box1", start)
+
+
+def test_places_in_order_with_consistent_plans(tester, robot, kin, scene):
+    free = Pose.of((0.45, 0.25, 0.05))
+    far = Pose.of((1.5, 0.0, 0.05))
+    blocked = Pose.of((0.45, -0.25, 0.05))
+    with obstacles(scene, CollisionObject("post", "box", (0.06, 0.06, 0.12), Pose.of((0.45, -0.25, 0.06)))), \
+            holding_the_box(kin, robot, scene) as (in_hand, q):
+        rep = tester.test_places(place_goal(robot), [far, free, blocked], in_hand, robot.hand_posture("closed"),
+                                 q_near=q, rng=np.random.default_rng(0))
+    assert [r.result_code for r in rep.results] == [PlaceLocationResultCode.PLACE_OUT_OF_REACH,
+                                                    PlaceLocationResultCode.SUCCESS,
+                                                    PlaceLocationResultCode.PLACE_IN_COLLISION]
+    assert set(rep.timings) == {"floating_hand", "ik", "cartesian", "end_configurations"}
+    (plan,) = rep.plans
+    assert plan.location == free
+    hand = free @ in_hand.inverse()
+    assert_pose(kin, plan.place_q, hand)
+    # the preplace is above the place (the descent ends at it), the retreat backs off along the approach
+    assert plan.approach_distance == pytest.approx(0.10) and plan.retreat_distance == pytest.approx(0.10)
+    assert_pose(kin, plan.preplace_q, hand.translated([0.0, 0.0, plan.approach_distance]))
+    assert_pose(kin, plan.retreat_q, hand_offset(hand, [0, 0, -1], plan.retreat_distance))
