@@ -18,7 +18,12 @@ Two process-wide OMPL facilities need care:
   documented as "once per process", but it does reseed that generator when called again (and logs
   an error, which the bridge demotes to DEBUG). A seeded :meth:`OmplMotionPlanner.plan` reseeds it
   and then builds a fresh planner, so its samplers get the same seeds on every call: the same seed
-  gives the same path. This holds as long as no other thread creates OMPL objects concurrently.
+  gives the same path. This holds as long as no other thread creates OMPL objects concurrently,
+  and not for PRM, which grows its roadmap in a second thread.
+
+Speed: the scene's ``valid`` is the cost that matters. With RRT-Connect and RRT every motion is
+checked by :func:`motion_valid` in one or two batched ``valid(Q)`` calls (a coarse pass, then the
+rest), and the per-state validity callback is skipped (each motion checks both of its ends).
 """
 
 from __future__ import annotations
@@ -257,8 +262,8 @@ class OmplMotionPlanner:
             the planner's raw path.
         planner_range: RRT-style extension length (rad); ``None`` keeps OMPL's default (a fifth of
             the space's extent, 2.6 rad for the Panda). 1 rad halved the MotionBenchMaker median.
-        batched_motions: Check each motion with batched ``scene.valid(Q)`` calls (RRTConnect,
-            RRT, PRM); otherwise OMPL checks the states one by one through ``valid(q)``.
+        batched_motions: Check each motion with batched ``scene.valid(Q)`` calls (RRTConnect and
+            RRT); other planners, or with False, OMPL checks the states one by one via ``valid(q)``.
         shortcut_attempts: Random shortcut attempts of the simplification.
 
     Raises:
