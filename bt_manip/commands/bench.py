@@ -98,10 +98,13 @@ def _configure_planner(p: argparse.ArgumentParser) -> None:
 
 def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Figures of a group of problem outcomes. Times are over the valid problems (an unsolved one
-    counts with the time it used); path lengths over the solved ones."""
+    counts with the time it used); path lengths over the solved ones. ``median_ms`` and ``p95_ms``
+    are wall-clock planning + simplification; ``cpu_median_ms`` is the process CPU time of the
+    whole request (less sensitive to other load on the machine)."""
     valid = [r for r in rows if r["valid"]]
     solved = [r for r in valid if r["solved"]]
     times = np.array([r["time_ms"] for r in valid])
+    cpu = [r["cpu_ms"] for r in valid if r.get("cpu_ms") is not None]
     lengths = np.array([r["path_length"] for r in solved])
     return {
         "problems": len(rows),
@@ -111,6 +114,7 @@ def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "p95_ms": float(np.percentile(times, 95)) if len(times) else None,
         "max_ms": float(np.max(times)) if len(times) else None,
         "path_length_median": float(np.median(lengths)) if len(lengths) else None,
+        "cpu_median_ms": float(np.median(cpu)) if cpu else None,
         "validity_checks_median": float(np.median([r["checks"] for r in valid])) if valid else None,
     }
 
@@ -156,8 +160,10 @@ def run_planner_bench(args: argparse.Namespace) -> int:
                 scene.add_object(obj)
             current = [obj.name for obj in prob.objects]
             fingers = prob.fingers if args.fingers == "clip" else prob.request_fingers
+            cpu0 = time.process_time()
             result = planner.plan(prob.start, prob.goal, ctx, time_budget=args.timeout, seed=args.seed + i,
                                   fingers=fingers)
+            cpu = time.process_time() - cpu0
             valid = result.code not in (PlanCode.START_STATE_IN_COLLISION, PlanCode.GOAL_IN_COLLISION,
                                         PlanCode.INVALID_GOAL)
             rows.append({
@@ -165,7 +171,7 @@ def run_planner_bench(args: argparse.Namespace) -> int:
                 "message": result.message, "valid": valid, "solved": result.success,
                 "time_ms": 1e3 * (result.planning_time + result.simplification_time),
                 "path_length": path_length(result.path) if result.success else None,
-                "checks": result.validity_checks,
+                "checks": result.validity_checks, "cpu_ms": 1e3 * cpu,
             })
             last = i + 1 == len(problems) or problems[i + 1].scenario != prob.scenario
             if tty:
@@ -192,7 +198,7 @@ def run_planner_bench(args: argparse.Namespace) -> int:
                      "range_rad": planner.planner_range, "padding_m": 0.0, "fingers": args.fingers},
     }
     head = (f"{'scenario':<18} {'problems':>8} {'valid':>6} {'solved':>6} {'median ms':>10} {'p95 ms':>8} "
-            f"{'max ms':>8} {'length':>7} {'checks':>7}")
+            f"{'max ms':>8} {'length':>7} {'checks':>7} {'cpu ms':>7}")
     print(f"MotionBenchMaker: {planner.planner_name}, budget {args.timeout:g} s, resolution "
           f"{planner.resolution:g} rad, simplification <= {planner.simplify_time:g} s, padding 0, "
           f"fingers {'clipped to the URDF' if args.fingers == 'clip' else 'as requested'}")
@@ -203,9 +209,11 @@ def run_planner_bench(args: argparse.Namespace) -> int:
             print("-" * len(head))
         print(f"{name:<18} {st['problems']:>8} {st['valid']:>6} {st['solved']:>6} {_fmt(st['median_ms'], '.1f'):>10} "
               f"{_fmt(st['p95_ms'], '.1f'):>8} {_fmt(st['max_ms'], '.1f'):>8} "
-              f"{_fmt(st['path_length_median'], '.2f'):>7} {_fmt(st['validity_checks_median'], '.0f'):>7}")
-    print(f"(times: planning + simplification over the valid problems; length: joint-space L2 of the "
-          f"simplified path; wall time {wall:.1f} s)")
+              f"{_fmt(st['path_length_median'], '.2f'):>7} {_fmt(st['validity_checks_median'], '.0f'):>7} "
+              f"{_fmt(st['cpu_median_ms'], '.1f'):>7}")
+    print(f"(medians over the valid problems: planning + simplification wall-clock time, validity checks, "
+          f"process CPU time; length: joint-space L2 of the simplified path, over the solved ones; "
+          f"total {wall:.1f} s)")
     for title, key in (("invalid problems", "invalid"), ("valid but unsolved", "unsolved")):
         if report[key]:
             print(f"{title}:")

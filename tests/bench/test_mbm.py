@@ -174,6 +174,7 @@ def test_bench_planner_command(tmp_path, capsys):
     assert report["invalid"][0]["code"] == "GOAL_IN_COLLISION"
     assert overall["solved"] == 2
     assert 0 < overall["median_ms"] <= overall["p95_ms"]
+    assert overall["cpu_median_ms"] > 0
     assert overall["path_length_median"] > 0
     assert report["scenarios"]["cage"]["median_ms"] is None
     for name in ("box", "cage", "table_pick", "overall", "invalid problems", "cage/0001: GOAL_IN_COLLISION"):
