@@ -8,6 +8,7 @@ registered here.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -94,6 +95,9 @@ def _configure_planner(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fingers", choices=("clip", "request"), default="clip",
                    help="finger positions: the request's clipped to the URDF's limits (default), or the "
                         "request's as they are (MBM's Panda opens wider than the stock hand)")
+    p.add_argument("--peer", choices=("pybullet-planning",), default=None,
+                   help="also solve every problem with this peer planner in the same run (same geometry and "
+                        "budget; needs the 'bench' extra); figures under \"peer\" in --json")
 
 
 def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -106,6 +110,7 @@ def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
     times = np.array([r["time_ms"] for r in valid])
     cpu = [r["cpu_ms"] for r in valid if r.get("cpu_ms") is not None]
     lengths = np.array([r["path_length"] for r in solved])
+    checks = [r["checks"] for r in valid if r.get("checks") is not None]
     return {
         "problems": len(rows),
         "valid": len(valid),
@@ -115,7 +120,7 @@ def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "max_ms": float(np.max(times)) if len(times) else None,
         "path_length_median": float(np.median(lengths)) if len(lengths) else None,
         "cpu_median_ms": float(np.median(cpu)) if cpu else None,
-        "validity_checks_median": float(np.median([r["checks"] for r in valid])) if valid else None,
+        "validity_checks_median": float(np.median(checks)) if checks else None,
     }
 
 
@@ -148,8 +153,20 @@ def run_planner_bench(args: argparse.Namespace) -> int:
         options["planner_range"] = args.planner_range
     ctx = CollisionContext(default_padding=0.0)  # the MBM robot is unpadded
     rows: list[dict[str, Any]] = []
+    peer_rows: list[dict[str, Any]] = []
     tty = sys.stderr.isatty()
-    with PybulletPlanningScene(robot) as scene:
+    peer_name = getattr(args, "peer", None)
+    if peer_name is not None:
+        from bt_manip.bench.peer import peer_unavailable
+        why = peer_unavailable(peer_name)
+        if why:
+            raise BtManipError(f"--peer {peer_name}: {why}")
+    with contextlib.ExitStack() as stack:
+        scene = stack.enter_context(PybulletPlanningScene(robot))
+        peer = None
+        if peer_name is not None:
+            from bt_manip.bench.peer import PeerProcess, peer_setup
+            peer = stack.enter_context(PeerProcess(peer_setup(robot, scene.excluded_self_pairs)))
         planner = OmplMotionPlanner(robot, scene, planner=args.planner, **options)
         current: list[str] = []
         t_all = time.perf_counter()
@@ -173,6 +190,11 @@ def run_planner_bench(args: argparse.Namespace) -> int:
                 "path_length": path_length(result.path) if result.success else None,
                 "checks": result.validity_checks, "cpu_ms": 1e3 * cpu,
             })
+            if peer is not None:
+                pr = peer.solve(prob.objects, prob.start, prob.goal, fingers, args.timeout, args.seed + i)
+                peer_rows.append({"scenario": prob.scenario, "problem": prob.name, "code": pr.code, "message": "",
+                                  "valid": pr.valid, "solved": pr.solved, "time_ms": pr.time_ms,
+                                  "path_length": pr.path_length, "checks": None})
             last = i + 1 == len(problems) or problems[i + 1].scenario != prob.scenario
             if tty:
                 print(f"\r[{i + 1:4d}/{len(problems)}] {prob.name} {result.code.value:<24}", end="",
@@ -181,8 +203,12 @@ def run_planner_bench(args: argparse.Namespace) -> int:
                     print(file=sys.stderr)
             elif last:
                 done = [r for r in rows if r["scenario"] == prob.scenario]
+                also = ""
+                if peer is not None:
+                    pdone = [r for r in peer_rows if r["scenario"] == prob.scenario]
+                    also = f" (peer {sum(r['solved'] for r in pdone)})"
                 print(f"[{i + 1:4d}/{len(problems)}] {prob.scenario}: {sum(r['solved'] for r in done)} of "
-                      f"{len(done)} solved", file=sys.stderr, flush=True)
+                      f"{len(done)} solved{also}", file=sys.stderr, flush=True)
         wall = time.perf_counter() - t_all
 
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
@@ -196,7 +222,10 @@ def run_planner_bench(args: argparse.Namespace) -> int:
         "settings": {"planner": planner.planner_name, "timeout_s": args.timeout, "seed": args.seed,
                      "resolution_rad": planner.resolution, "simplify_time_s": planner.simplify_time,
                      "range_rad": planner.planner_range, "padding_m": 0.0, "fingers": args.fingers},
+        "times_ms": [r["time_ms"] for r in rows if r["valid"]],
     }
+    if peer_name is not None:
+        report["peer"] = _peer_report(peer_name, rows, peer_rows, scenarios)
     head = (f"{'scenario':<18} {'problems':>8} {'valid':>6} {'solved':>6} {'median ms':>10} {'p95 ms':>8} "
             f"{'max ms':>8} {'length':>7} {'checks':>7} {'cpu ms':>7}")
     print(f"MotionBenchMaker: {planner.planner_name}, budget {args.timeout:g} s, resolution "
@@ -219,6 +248,8 @@ def run_planner_bench(args: argparse.Namespace) -> int:
             print(f"{title}:")
             for r in report[key]:
                 print(f"  {r['problem']}: {r['code']}: {r['message']}")
+    if peer_name is not None:
+        _print_peer(report["peer"], head)
     if args.json:
         out = Path(args.json)
         try:
@@ -226,6 +257,58 @@ def run_planner_bench(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise BtManipError(f"cannot write {out}: {exc}") from None
     return 0
+
+
+def _peer_report(name: str, rows: list[dict[str, Any]], peer_rows: list[dict[str, Any]],
+                 scenarios: list[str]) -> dict[str, Any]:
+    """The peer's figures beside ours: each side's own statistics, the ratio of the medians (peer /
+    ours), and both sides over the problems valid for both."""
+    ours, theirs = _stats(rows), _stats(peer_rows)
+    both = [i for i, (a, b) in enumerate(zip(rows, peer_rows, strict=True)) if a["valid"] and b["valid"]]
+    common_ours = _stats([rows[i] for i in both])
+    common_peer = _stats([peer_rows[i] for i in both])
+
+    def ratio(a: float | None, b: float | None) -> float | None:
+        return a / b if a is not None and b is not None and b > 0 else None
+
+    return {
+        "name": name,
+        "settings": {"function": "pybullet_planning.plan_joint_motion", "max_time_s": "the --timeout budget",
+                     "max_iterations": "unbounded", "smoothing_iterations": 20, "resolution_rad_per_joint": 0.05,
+                     "padding_m": 0.0, "robot": "the same URDF at the origin, fixed base",
+                     "self_collision_exclusions": "the planning scene's excluded_self_pairs"},
+        "ours": ours,
+        "overall": theirs,
+        "scenarios": {s: _stats([r for r in peer_rows if r["scenario"] == s]) for s in scenarios},
+        "ratio_of_medians": ratio(theirs["median_ms"], ours["median_ms"]),
+        "common": {"problems": len(both), "ours": common_ours, "peer": common_peer,
+                   "ratio_of_medians": ratio(common_peer["median_ms"], common_ours["median_ms"]),
+                   "solved_by_both": sum(1 for i in both if rows[i]["solved"] and peer_rows[i]["solved"])},
+        "invalid": [{"problem": r["problem"], "code": r["code"]} for r in peer_rows if not r["valid"]],
+        "unsolved": [{"problem": r["problem"], "code": r["code"]} for r in peer_rows if r["valid"] and not r["solved"]],
+        "times_ms": [r["time_ms"] for r in peer_rows if r["valid"]],
+    }
+
+
+def _print_peer(peer: dict[str, Any], head: str) -> None:
+    print()
+    print(f"peer {peer['name']} (plan_joint_motion, same problems, geometry and budget):")
+    print(head.replace(" checks", "       "))
+    print("-" * len(head))
+    for name, st in [*peer["scenarios"].items(), ("overall", peer["overall"])]:
+        if name == "overall":
+            print("-" * len(head))
+        print(f"{name:<18} {st['problems']:>8} {st['valid']:>6} {st['solved']:>6} {_fmt(st['median_ms'], '.1f'):>10} "
+              f"{_fmt(st['p95_ms'], '.1f'):>8} {_fmt(st['max_ms'], '.1f'):>8} "
+              f"{_fmt(st['path_length_median'], '.2f'):>7}")
+    ours, theirs = peer["ours"], peer["overall"]
+    print(f"ours: {ours['solved']}/{ours['valid']} solved, median {_fmt(ours['median_ms'], '.1f')} ms, p95 "
+          f"{_fmt(ours['p95_ms'], '.1f')} ms, length {_fmt(ours['path_length_median'], '.2f')}; peer: "
+          f"{theirs['solved']}/{theirs['valid']} solved, median {_fmt(theirs['median_ms'], '.1f')} ms, p95 "
+          f"{_fmt(theirs['p95_ms'], '.1f')} ms, length {_fmt(theirs['path_length_median'], '.2f')}")
+    c = peer["common"]
+    print(f"ratio of medians (peer / ours): {_fmt(peer['ratio_of_medians'], '.1f')}x; over the {c['problems']} "
+          f"problems valid for both: {_fmt(c['ratio_of_medians'], '.1f')}x, solved by both {c['solved_by_both']}")
 
 
 add_bench("planner", "plan the MotionBenchMaker problems with the OMPL planner", _configure_planner,
