@@ -162,12 +162,12 @@ class InterpolatedIK:
         if len(retry) and self.retry_seeds > 1:
             s = self.retry_seeds
             seeds = np.empty((len(retry), s, dof))
-            for r, j in enumerate(retry):
-                noise = np.random.default_rng(lines[j].k).normal(0.0, 0.4, size=(s - 1, dof))
-                seeds[r, 0] = prev[j]
-                seeds[r, 1:] = np.clip(prev[j] + noise, robot.lower, robot.upper)
-            res2 = self.kinematics.ik([poses[j] for j in retry for _ in range(s)], q_near=seeds.reshape(-1, dof),
-                                      num_seeds=1)
+            for r, jr in enumerate(retry.tolist()):
+                noise = np.random.default_rng(lines[jr].k).normal(0.0, 0.4, size=(s - 1, dof))
+                seeds[r, 0] = prev[jr]
+                seeds[r, 1:] = np.clip(prev[jr] + noise, robot.lower, robot.upper)
+            res2 = self.kinematics.ik([poses[jr] for jr in retry.tolist() for _ in range(s)],
+                                      q_near=seeds.reshape(-1, dof), num_seeds=1)
             sol2 = np.asarray(res2.solutions, dtype=float).reshape(len(retry), s, dof)
             conv2 = np.asarray(res2.converged, dtype=bool).reshape(len(retry), s)
             pe2 = np.asarray(res2.position_error, dtype=float).reshape(len(retry), s)

@@ -46,10 +46,10 @@ from bt_manip.services.contexts import stage_context
 log = logging.getLogger(__name__)
 
 
-def _moved(pose: Pose, offset: Sequence[float], in_hand: bool) -> Pose:
+def _moved(pose: Pose, offset: Sequence[float] | FloatArray, in_hand: bool) -> Pose:
     """``pose`` translated by ``offset`` (3,): in the pose's own frame (``in_hand``, post-multiplied)
     or in the parent frame; the orientation is kept. Pure Python (called per candidate)."""
-    ox, oy, oz = (float(c) for c in offset)
+    ox, oy, oz = float(offset[0]), float(offset[1]), float(offset[2])
     if in_hand:
         x, y, z, w = pose.orientation
         n = math.sqrt(x * x + y * y + z * z + w * w)
@@ -61,13 +61,13 @@ def _moved(pose: Pose, offset: Sequence[float], in_hand: bool) -> Pose:
     return Pose((px + ox, py + oy, pz + oz), pose.orientation)
 
 
-def _unit(vector: Sequence[float]) -> tuple[float, float, float]:
-    x, y, z = (float(c) for c in vector)
+def _unit(vector: Sequence[float] | FloatArray) -> tuple[float, float, float]:
+    x, y, z = float(vector[0]), float(vector[1]), float(vector[2])
     n = math.sqrt(x * x + y * y + z * z)
     return x / n, y / n, z / n
 
 
-def hand_offset(pose: Pose, vector: Sequence[float], distance: float) -> Pose:
+def hand_offset(pose: Pose, vector: Sequence[float] | FloatArray, distance: float) -> Pose:
     """``pose`` moved by ``distance`` along ``vector`` given in the pose's own (hand) frame."""
     x, y, z = _unit(vector)
     return _moved(pose, (x * distance, y * distance, z * distance), True)

@@ -218,6 +218,9 @@ def test_lines_equal_single_lines(robot, kin):
     assert single[4].reason in (StopReason.UNFEASIBLE, StopReason.OUT_OF_REACH)
     for b, s in zip(batch, single, strict=True):
         assert_same(b, s)
+    for q, d, b in zip(anchors[:2], directions[:2], batch[:2], strict=True):  # the 5 mm line tolerance
+        d = d / np.linalg.norm(d)
+        assert line_deviation(kin, b.path, kin.fk(q)[:3, 3], d)[0] <= 0.005
 
 
 def test_lines_in_the_hand_frame_reversed(robot, kin):
