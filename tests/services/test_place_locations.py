@@ -1,0 +1,51 @@
+"""Place locations: resting poses from xy + yaw, and the region generator."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bt_manip.geometry import Pose, quat_from_axis_angle
+from bt_manip.msgs import CollisionObject
+from bt_manip.services.place_locations import region_locations, resting_location, top_z, yaw_of
+
+TABLE = CollisionObject("table", "box", (0.8, 1.2, 0.04), Pose.of([0.55, 0.0, -0.02]), is_support=True)
+BOX = CollisionObject("box1", "box", (0.05, 0.05, 0.1), Pose.of([0.5, 0.0, 0.05]))
+
+
+def test_top_of_a_support() -> None:
+    assert abs(top_z(TABLE)) < 1e-12
+    tray = CollisionObject("tray", "box", (0.2, 0.3, 0.01), Pose.of([0.4, -0.3, 0.005]))
+    assert abs(top_z(tray) - 0.01) < 1e-12
+
+
+def test_resting_location_keeps_the_height_and_sets_the_yaw() -> None:
+    start = Pose.of([0.5, 0.0, 0.05], quat_from_axis_angle([0, 0, 1], 0.4))
+    loc = resting_location((0.4, -0.2), 1.0, start, 0.0, 0.01, lift=0.002)
+    assert np.allclose(loc.position, (0.4, -0.2, 0.062))
+    assert abs(yaw_of(loc) - 1.0) < 1e-9
+    assert abs(loc.rotation[2, 2] - 1.0) < 1e-9, "stays upright"
+
+
+def test_region_spots_are_free_inside_and_ordered_from_the_centre() -> None:
+    others = [(0.5, 0.0, 0.04)]  # an object in the middle of the rectangle
+    locs = region_locations(TABLE, BOX, BOX.pose, 0.0, others, lo=(0.4, -0.1), hi=(0.6, 0.1), yaws=(0.0, math.pi / 2),
+                            spacing=0.02, max_locations=200)
+    assert locs, "there is room around the obstacle"
+    xy = np.array([p.position[:2] for p in locs])
+    assert np.all((xy[:, 0] >= 0.4 - 1e-9) & (xy[:, 0] <= 0.6 + 1e-9) & (xy[:, 1] >= -0.1 - 1e-9) & (xy[:, 1] <= 0.1 + 1e-9))
+    r = 0.5 * math.hypot(0.05, 0.05) + 0.01
+    assert np.all(np.linalg.norm(xy - [0.5, 0.0], axis=1) >= 0.04 + r - 1e-9), "footprint clear of the other object"
+    d = np.linalg.norm(xy[::2] - [0.5, 0.0], axis=1)
+    assert np.all(np.diff(d) >= -1e-9), "nearest to the centre first"
+    assert abs(yaw_of(locs[0])) < 1e-9 and abs(yaw_of(locs[1]) - math.pi / 2) < 1e-9, "every yaw at each spot, in order"
+    assert all(abs(p.position[2] - 0.05) < 1e-9 for p in locs)
+
+
+def test_region_limits_and_whole_surface() -> None:
+    assert len(region_locations(TABLE, BOX, BOX.pose, 0.0, [], spacing=0.05, max_locations=7)) == 7
+    xy = np.array([p.position[:2] for p in region_locations(TABLE, BOX, BOX.pose, 0.0, [], spacing=0.1,
+                                                            max_locations=1000, yaws=(0.0,))])
+    assert xy[:, 0].min() >= 0.15 - 1e-9 and xy[:, 0].max() <= 0.95 + 1e-9, "the table minus a 5 cm margin"
+    assert region_locations(TABLE, BOX, BOX.pose, 0.0, [], lo=(2.0, 2.0), hi=(2.5, 2.5)) == []
