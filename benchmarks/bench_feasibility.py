@@ -9,13 +9,15 @@ to ``--candidates`` candidates, each copy turned about the vertical through the 
 random yaw (+-0.5 rad) and shifted by a few millimetres (seeded), so most candidates reach the
 expensive stages (IK, approach and lift lines). The arm's current configuration is ``q_near``, as in
 the pickup tree. Printed: the wall time of ``test_grasps`` over ``--runs`` runs (median, p95, after
-one warm-up run), the median per-stage split (``report.timings``) and the result codes.
+one warm-up run), the median process CPU time (robust to other processes' load; the load average
+is printed beside it), the median per-stage split (``report.timings``) and the result codes.
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import os
 import pstats
 import time
 from collections import Counter
@@ -65,14 +67,16 @@ def main() -> None:
         tester.test_grasps(goal, grasps, q_near=q_near, rng=np.random.default_rng(args.seed))  # warm-up
         prof = cProfile.Profile() if args.profile else None
         walls: list[float] = []
+        cpus: list[float] = []
         stages: dict[str, list[float]] = {}
         report = None
         for _ in range(args.runs):
             if prof:
                 prof.enable()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             report = tester.test_grasps(goal, grasps, q_near=q_near, rng=np.random.default_rng(args.seed))
             walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
             if prof:
                 prof.disable()
             for k, v in report.timings.items():
@@ -82,6 +86,8 @@ def main() -> None:
         print(f"scene {args.scene}: {len(grasps)} candidates ({len(planned)} planned), {args.runs} runs")
         print(f"test_grasps: median {np.median(w):.1f} ms, p95 {np.percentile(w, 95):.1f} ms, "
               f"min {w.min():.1f} ms, max {w.max():.1f} ms (target <= 300 ms)")
+        print(f"process CPU time: median {1e3 * np.median(cpus):.1f} ms (less sensitive to other load; "
+              f"load average {os.getloadavg()[0]:.2f})")
         print("stages (median ms): " + ", ".join(f"{k} {1e3 * np.median(v):.1f}" for k, v in stages.items()))
         codes = Counter(r.result_code.name for r in report.results)
         print(f"feasible {len(report.plans)}; codes: " + ", ".join(f"{k} {v}" for k, v in codes.most_common()))
