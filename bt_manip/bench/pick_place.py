@@ -2,7 +2,9 @@
 
 A scene succeeds when the tree ends in SUCCESS, the target rests within 2 cm (horizontally) and
 0.1 rad (modulo its symmetry about z) of the place location the PlaceResult reports as used, and no
-other object moved more than 1 cm.
+other object moved more than 1 cm. The location is a pose of the object as perception framed it;
+it is compared with the ground truth by applying the same motion (perceived start pose to location)
+to the object's true start pose.
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False) -> dict[str, An
         with open_task("pick_and_place", path, goal_for(scene), seed=seed) as task:
             start = task.session.object_poses()
             out = task.run()
+            perceived_start = task.executive.get("object_pose")
         wall = time.perf_counter() - t0
     row: dict[str, Any] = {"seed": seed, "shape": scene.shape, "status": out.status.name, "ticks": out.ticks,
                            "wall_s": wall, "motion_s": out.sim_time_s, "planning_ms": 1e3 * out.planning_time_s,
@@ -78,10 +81,13 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False) -> dict[str, An
             failure += f"/{place.attempted_location_results[-1].result_code.name}"
     else:
         final = out.objects[scene.target]
-        assert place.place_location is not None
-        dxy = float(np.hypot(final.position[0] - place.place_location.position[0],
-                             final.position[1] - place.place_location.position[1]))
-        ang = orientation_error(place.place_location, final, scene.symmetry)
+        assert place.place_location is not None and perceived_start is not None
+        # The location is the object's pose in perception's frame of it (a fitted box's axes may be
+        # labelled differently from the scene file's); the same motion applied to the true start pose
+        # is where the object should be.
+        expected = place.place_location @ perceived_start.inverse() @ start[scene.target]
+        dxy = float(np.hypot(final.position[0] - expected.position[0], final.position[1] - expected.position[1]))
+        ang = orientation_error(expected, final, scene.symmetry)
         moved = max((float(np.linalg.norm(np.subtract(out.objects[n].position, start[n].position)))
                      for n in start if n != scene.target), default=0.0)
         row.update(place_error_m=dxy, place_angle_rad=ang, others_moved_m=moved)
