@@ -119,9 +119,9 @@ def scene_objects(doc: YamlDoc) -> list[CollisionObject]:
         if name is not None:
             seen.add(name)
         operation = obj.get("operation", 0)
-        if operation not in (0, "add", "ADD", b"\x00"):
+        if operation not in (0, "0", "\x00", b"\x00", "add", "ADD"):
             c.error(op + ("operation",), f"only ADD (0) objects are supported, got {operation!r}")
-        if any(k in obj for k in ("meshes", "planes")) and (obj.get("meshes") or obj.get("planes")):
+        if obj.get("meshes") or obj.get("planes"):
             c.error(op, "meshes and planes are not supported; only box, cylinder and sphere primitives")
         prims = obj.get("primitives", [])
         poses = obj.get("primitive_poses", [])
