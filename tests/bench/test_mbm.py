@@ -208,3 +208,16 @@ def test_bench_group_takes_more_benchmarks(capsys):
         assert "planner" in out and "dummy-test" in out
     finally:
         bench_cmd._benches.pop("dummy-test", None)
+
+
+def test_meshes_and_removals_are_refused(tmp_path):
+    f = tmp_path / "scene.yaml"
+    f.write_text("world:\n  collision_objects:\n    - id: mug\n      meshes: [{vertices: []}]\n"
+                 "      primitives: [{type: box, dimensions: [0.1, 0.1, 0.1]}]\n"
+                 "      primitive_poses: [{position: [0, 0, 0], orientation: [0, 0, 0, 1]}]\n"
+                 "      operation: 1\n")
+    with pytest.raises(InputError) as err:
+        scene_objects(load_yaml(f))
+    text = str(err.value)
+    assert "scene.yaml:7:7: world.collision_objects[0].operation: only ADD (0) objects are supported, got 1" in text
+    assert "scene.yaml:3:7: world.collision_objects[0]: meshes and planes are not supported" in text
