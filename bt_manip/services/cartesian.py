@@ -77,6 +77,9 @@ def _poses(t: FloatArray) -> list[Pose]:
     return [Pose((p[0], p[1], p[2]), (q[0], q[1], q[2], q[3])) for p, q in zip(t[:, :3, 3].tolist(), quats, strict=True)]
 
 
+#: Anchors this close (rad) outside a joint limit are taken as on it (measured states overshoot).
+ANCHOR_LIMIT_TOLERANCE = 0.005
+
 class _Line:
     """The state of one line of a batch while it is advanced."""
 
@@ -272,6 +275,11 @@ class InterpolatedIK:
         if q0s.ndim != 2 or q0s.shape[1] != dof or not np.all(np.isfinite(q0s)):
             raise ServiceError(f"anchor_qs must be finite (N, {dof}) joint vectors, got shape {np.shape(anchor_qs)}")
         n_lines = len(q0s)
+        # A measured configuration may overshoot a limit by a little (tracking at the limit): pull
+        # anchors within ANCHOR_LIMIT_TOLERANCE of the limits back onto them.
+        tol = ANCHOR_LIMIT_TOLERANCE
+        near = (q0s >= robot.lower - tol) & (q0s <= robot.upper + tol)
+        q0s = np.where(near, np.clip(q0s, robot.lower, robot.upper), q0s)
         d = np.asarray(directions, dtype=float)
         if d.shape == (3,):
             d = np.broadcast_to(d, (n_lines, 3))

@@ -261,3 +261,15 @@ def test_lines_bad_arguments(robot, kin):
         cart.lines(two, [0, 0, 1], [0.1, -0.1])
     with pytest.raises(ServiceError, match="frame must be one of"):
         cart.lines(two, [0, 0, 1], 0.1, frame="world")
+
+
+def test_anchor_a_hair_beyond_a_limit_is_taken_as_on_it(robot, kin):
+    """A measured configuration that overshoots a joint limit by a few mrad still anchors a line."""
+    cart, _ = planner(robot, kin)
+    q = robot.home.copy()
+    q[6] = robot.upper[6] + 0.003
+    res = cart.line(q, [0.0, 0.0, 1.0], 0.05)
+    assert res.reason is StopReason.COMPLETE and res.distance == pytest.approx(0.05)
+    assert robot.within_limits(res.path) and res.path[0][6] == pytest.approx(robot.upper[6])
+    q[6] = robot.upper[6] + 0.05
+    assert cart.line(q, [0.0, 0.0, 1.0], 0.05).reason is StopReason.OUT_OF_REACH
