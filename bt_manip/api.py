@@ -149,7 +149,7 @@ def open_task(tree: str | Path | TreeSpec, scene: str | Path,
               goal: str | Path | GoalFile | dict[str, Any] | None = None, *,
               seed: int = 0, gui: bool = False, log_path: str | Path | None = None, backend: str = "sim",
               options: dict[str, Any] | None = None, inputs: dict[str, Any] | None = None,
-              keep_log: bool = False) -> Task:
+              keep_log: bool = False, grasp_db: str | Path | None = None) -> Task:
     """Validate a tree, open the scene's world, resolve the goal, and build the executive.
 
     Args:
@@ -164,12 +164,16 @@ def open_task(tree: str | Path | TreeSpec, scene: str | Path,
         options: Backend options.
         inputs: More tree inputs (override the goal file's).
         keep_log: Keep tick log records in memory.
+        grasp_db: A grasp database file or ``sqlite:///`` URL for known objects (the backend option
+            ``grasp_db``; default the shipped database).
 
     Raises:
         TreeError, SceneError, GoalError: bad input, every problem located.
     """
     spec = tree if isinstance(tree, TreeSpec) else load_tree(str(tree_path(tree)))
     factory = load_backend(backend)
+    if grasp_db is not None:
+        options = {**(options or {}), "grasp_db": str(grasp_db)}
     session = factory(scene, seed=seed, gui=gui, options=options)
     try:
         robot_frame = session.services.robot.hand.robot_frame

@@ -33,6 +33,7 @@ OPTIONS: dict[str, Any] = {
     "box_padding": 0.005,         # m, fitted boxes of unknown objects
     "tracking_tolerance": 0.05,   # rad, arm controller
     "perceive": True,             # perceive once and fill the planning scene on opening
+    "grasp_db": "default",        # grasp database path or sqlite:/// URL; "default": the shipped one; None: none
 }
 
 #: The default service implementations: (Services field, module, class, constructor arguments).
@@ -130,6 +131,9 @@ class SimSession:
         scene = self.services.scene
         if not isinstance(scene, UnavailableService) and hasattr(scene, "close"):
             scene.close()
+        db_planner = self.services.database_planner
+        if db_planner is not None and hasattr(db_planner, "close"):
+            db_planner.close()
         self.world.close()
 
     def __enter__(self) -> SimSession:
@@ -168,6 +172,26 @@ def build_default_services(robot: RobotModel) -> dict[str, Any]:
         built[field] = getattr(module, cls_name)(*(built[a] for a in args))
     del built["robot"]
     return built
+
+
+def build_database_planner(robot: RobotModel, grasp_db: Any, seed: int = 0) -> Any:
+    """The database grasp planner of the ``grasp_db`` option, or None.
+
+    ``"default"`` is the shipped database (``bt_manip/data/grasps.sqlite``; a warning and no planner
+    when it is absent); ``None``, ``""`` or ``"none"`` means no database; anything else is a path or URL that
+    must open (a missing or corrupt file raises :class:`~bt_manip.services.grasp_database.GraspDatabaseError`
+    naming it).
+    """
+    if grasp_db is None or str(grasp_db) in ("", "none"):
+        return None
+    from bt_manip.services.grasp_database import DEFAULT_DB, DatabaseGraspPlanner
+
+    if grasp_db == "default":
+        if not DEFAULT_DB.exists():
+            log.warning("the shipped grasp database %s is missing: known objects use the cluster planner", DEFAULT_DB)
+            return None
+        grasp_db = DEFAULT_DB
+    return DatabaseGraspPlanner(robot, grasp_db, seed=seed)
 
 
 def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | None = None, seed: int = 0,
@@ -209,10 +233,11 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
         hand = SimHandController(world)
         clock = SimClock(world)
         planning = build_default_services(model)
+        database_planner = build_database_planner(model, opts["grasp_db"], seed)
         services = Services(robot=model, kinematics=planning["kinematics"], scene=planning["scene"],
                             motion_planner=planning["motion_planner"], cartesian=planning["cartesian"],
                             retimer=planning["retimer"], arm=arm, hand=hand, perception=perception, clock=clock,
-                            cluster_planner=planning["cluster_planner"], database_planner=None, rng=rng,
+                            cluster_planner=planning["cluster_planner"], database_planner=database_planner, rng=rng,
                             extras={"models": models})
         session = SimSession(sc, model, world, services, camera, models)
         if opts["perceive"]:

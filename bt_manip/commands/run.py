@@ -24,6 +24,8 @@ def register(sub: Any) -> None:
     p.add_argument("--log", metavar="LOG", help="write the tick log (JSON Lines) here, for bt-manip replay")
     p.add_argument("--max-ticks", type=int, default=None, help="stop after this many ticks")
     p.add_argument("--gui", action="store_true", help="open the pybullet window (needs a display)")
+    p.add_argument("--grasp-db", metavar="PATH", default=None,
+                   help="grasp database file or sqlite:/// URL for known objects (default: the shipped one)")
     p.set_defaults(func=run)
 
 
@@ -44,7 +46,9 @@ def summary(result: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     from bt_manip.api import open_task
 
-    with open_task(args.tree, args.scene, args.goal, seed=args.seed, gui=args.gui, log_path=args.log) as task:
+    options = {"grasp_db": args.grasp_db} if getattr(args, "grasp_db", None) is not None else None
+    with open_task(args.tree, args.scene, args.goal, seed=args.seed, gui=args.gui, log_path=args.log,
+                   options=options) as task:
         outcome = task.run(args.max_ticks)
     result = outcome.to_json()
     if args.json:

@@ -30,7 +30,8 @@ def test_the_entry_point_opens_a_session(session: SimSession) -> None:
     assert isinstance(session, Session)
     assert session.scene_name == "tabletop_mixed"
     s = session.services
-    assert s.robot.name == "panda" and s.perception is not None and s.database_planner is None
+    assert s.robot.name == "panda" and s.perception is not None
+    assert type(s.database_planner).__name__ == "DatabaseGraspPlanner"  # the shipped grasp database
 
 
 @pytest.mark.skipif(bool(MISSING), reason=f"service modules not landed yet: {', '.join(MISSING)}")

@@ -1,0 +1,244 @@
+"""The grasp database: schema and migrations, transactional writes, errors, the database planner."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import sqlite3
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+import pytest
+
+from bt_manip.behaviours.pickup import PlanGrasps
+from bt_manip.geometry import Pose, quat_from_axis_angle, quat_from_rpy
+from bt_manip.language.node import Bindings
+from bt_manip.msgs import Grasp, GraspableObject, ObjectModelPose, PickupGoal, PointCluster
+from bt_manip.robot import load_robot
+from bt_manip.services.grasp_database import (
+    DEFAULT_DB,
+    MIGRATIONS,
+    SCHEMA_VERSION,
+    DatabaseGraspPlanner,
+    GraspDatabase,
+    GraspDatabaseError,
+    GraspRecord,
+    ModelRecord,
+    build,
+    db_path,
+    hand_record,
+)
+
+ROBOT = load_robot("panda")
+CAN = ModelRecord(862996, "cylinder r=0.0300 h=0.1200", "can", "cylinder", (0.03, 0.12))
+BLOCK = ModelRecord(662722, "box 0.0600 0.0300 0.0500", "block", "box", (0.06, 0.03, 0.05))
+OPEN, CLOSED = (0.04, 0.04), (0.0, 0.0)
+
+
+def grasp(x: float, quality: float, rep: bool = True, yaw: float = 0.0) -> GraspRecord:
+    """A top-down grasp at (x, 0, 0.02) in the model frame."""
+    return GraspRecord(Pose.of([x, 0.0, 0.02], quat_from_rpy(math.pi, 0.0, yaw)), OPEN, CLOSED, quality, rep,
+                       {"method": "test", "slip_m": 0.0})
+
+
+@pytest.fixture
+def db(tmp_path: Path) -> GraspDatabase:
+    d = GraspDatabase.open(tmp_path / "g.sqlite", create=True)
+    d.replace_grasps(CAN, hand_record(ROBOT), [grasp(0.0, 0.9), grasp(0.005, 0.8, rep=False), grasp(0.01, 0.5),
+                                               grasp(-0.01, 0.2)])
+    yield d
+    d.close()
+
+
+def test_a_new_database_has_the_current_schema(tmp_path: Path) -> None:
+    with GraspDatabase.open(tmp_path / "new.sqlite", create=True) as d:
+        assert d.version == SCHEMA_VERSION == 2
+        tables = {r[0] for r in d.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        assert {"models", "hands", "grasps", "builds"} <= tables
+        assert d.models() == [] and d.hands() == []
+
+
+def test_a_version_1_file_is_migrated_with_its_grasps_kept(tmp_path: Path) -> None:
+    path = tmp_path / "v1.sqlite"
+    conn = sqlite3.connect(path)
+    for stmt in MIGRATIONS[0]:
+        conn.execute(stmt)
+    conn.execute("PRAGMA user_version = 1")
+    conn.execute("INSERT INTO models (id, key, name, shape, dimensions) VALUES (7, 'box 1', 'b', 'box', '[0.05, 0.05, 0.05]')")
+    conn.execute("INSERT INTO hands (name, joints, opening) VALUES ('franka_hand', ?, 0.08)",
+                 (json.dumps(list(ROBOT.hand.hand_joints)),))
+    conn.execute("INSERT INTO grasps (model_id, hand_id, px, py, pz, qx, qy, qz, qw, pre_grasp, grasp, quality, "
+                 "cluster_rep, method) VALUES (7, 1, 0, 0, 0.01, 1, 0, 0, 0, '[0.04, 0.04]', '[0.0, 0.0]', 0.7, 1, 'graspit')")
+    conn.commit()
+    conn.close()
+    with pytest.raises(GraspDatabaseError, match=r"v1\.sqlite' has schema version 1 .*migrate"):
+        GraspDatabase.open(path)  # read-only: not migrated behind the user's back
+    with GraspDatabase.open(path, writable=True) as d:
+        assert d.version == 2
+        assert d.model(7).resting == (0.0, 0.0)
+        (g,) = d.grasps(7, "franka_hand")
+        assert g.quality == 0.7 and g.evaluation == {"method": "graspit"} and g.pose.p[2] == pytest.approx(0.01)
+    with GraspDatabase.open(path) as d:  # now readable read-only
+        assert [m.model_id for m in d.models()] == [7]
+
+
+def test_a_newer_schema_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "future.sqlite"
+    GraspDatabase.open(path, create=True).close()
+    conn = sqlite3.connect(path)
+    conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
+    conn.close()
+    with pytest.raises(GraspDatabaseError, match="newer than this build"):
+        GraspDatabase.open(path)
+
+
+def test_missing_and_corrupt_files_are_errors_naming_the_file(tmp_path: Path) -> None:
+    missing = tmp_path / "nothing.sqlite"
+    with pytest.raises(GraspDatabaseError, match=r"nothing\.sqlite' does not exist"):
+        GraspDatabase.open(missing)
+    with pytest.raises(GraspDatabaseError, match=r"nothing\.sqlite' does not exist"):
+        DatabaseGraspPlanner(ROBOT, missing)
+    bad = tmp_path / "garbage.sqlite"
+    bad.write_bytes(b"this is not an sqlite file at all" * 100)
+    with pytest.raises(GraspDatabaseError, match=r"garbage\.sqlite' is not a readable SQLite database"):
+        DatabaseGraspPlanner(ROBOT, bad)
+    other = tmp_path / "other.sqlite"
+    conn = sqlite3.connect(other)
+    conn.execute("CREATE TABLE t (x)")
+    conn.close()
+    with pytest.raises(GraspDatabaseError, match=r"other\.sqlite' is an SQLite file without a grasp database"):
+        GraspDatabase.open(other)
+    with pytest.raises(GraspDatabaseError, match="scheme 'postgresql' is not supported"):
+        GraspDatabase.open("postgresql://host/db")
+    assert db_path("sqlite:///out/g.sqlite") == Path("out/g.sqlite")
+
+
+def test_an_interrupted_write_leaves_the_previous_grasps(db: GraspDatabase) -> None:
+    before = db.grasps(CAN.model_id, "franka_hand")
+
+    def records() -> Any:
+        yield grasp(0.02, 0.99)
+        raise KeyboardInterrupt  # the user hits ^C half-way through the writes
+
+    with pytest.raises(KeyboardInterrupt):
+        db.replace_grasps(CAN, hand_record(ROBOT), records())
+    assert db.grasps(CAN.model_id, "franka_hand") == before
+    with pytest.raises(GraspDatabaseError, match="postures"):  # a bad row aborts the whole model
+        db.replace_grasps(CAN, hand_record(ROBOT), [grasp(0.02, 0.99), GraspRecord(Pose(), (0.04,), (0.0,), 0.5)])
+    assert db.grasps(CAN.model_id, "franka_hand") == before
+
+
+class FakeEvaluator:
+    """Evaluates the can, then is interrupted on the block (``fail``) or not."""
+
+    def __init__(self, fail: bool) -> None:
+        self.fail = fail
+
+    def default_scenes(self) -> list[str]:
+        return []
+
+    def models_of_scene(self, scene: str) -> list[ModelRecord]:
+        return [CAN, BLOCK]
+
+    def model_from_text(self, text: str) -> ModelRecord:
+        return CAN
+
+    def evaluate(self, model: ModelRecord, robot: Any, samples: int, seed: int, progress: Any = None) -> list[GraspRecord]:
+        if model is BLOCK and self.fail:
+            raise KeyboardInterrupt
+        return [grasp(0.0, 0.6, yaw=seed)]
+
+
+def test_an_interrupted_build_leaves_the_database_intact(db: GraspDatabase) -> None:
+    before = db.grasps(CAN.model_id, "franka_hand")
+    with pytest.raises(KeyboardInterrupt):
+        build(db, [CAN, BLOCK], ROBOT, FakeEvaluator(fail=True), samples=5, seed=1)
+    assert db.grasps(CAN.model_id, "franka_hand") == before and not db.has_model(BLOCK.model_id)
+    assert db.conn.execute("SELECT COUNT(*) FROM builds").fetchone()[0] == 0
+    lines: list[str] = []
+    written = build(db, [CAN, BLOCK], ROBOT, FakeEvaluator(fail=False), samples=5, seed=1, progress=lines.append)
+    assert written == {CAN.model_id: 1, BLOCK.model_id: 1}
+    assert len(db.grasps(CAN.model_id, "franka_hand")) == 1 and db.model("block").key == BLOCK.key
+    assert any("block" in line for line in lines)
+    assert db.conn.execute("SELECT COUNT(*) FROM builds").fetchone()[0] == 1
+
+
+def target(pose: Pose, model_id: int = CAN.model_id, points: bool = False) -> GraspableObject:
+    cluster = PointCluster("panda_link0", ((0.5, 0.0, 0.05),) * 20 if points else ())
+    return GraspableObject("panda_link0", (ObjectModelPose(model_id, pose),), cluster, "can")
+
+
+def test_the_planner_transforms_by_the_model_pose_and_orders_by_quality(db: GraspDatabase) -> None:
+    planner = DatabaseGraspPlanner(ROBOT, db)
+    pose = Pose.of([0.5, -0.1, 0.06], quat_from_axis_angle([0, 0, 1], 0.7))
+    grasps = planner.plan(target(pose))
+    assert [g.success_probability for g in grasps] == [0.9, 0.5, 0.2]  # cluster representatives only
+    records = db.grasps(CAN.model_id, "franka_hand", cluster_reps_only=True)
+    for g, r in zip(grasps, records, strict=True):
+        expected = pose @ r.pose
+        np.testing.assert_allclose(g.grasp_pose.matrix(), expected.matrix(), atol=1e-12)
+        assert g.desired_approach_distance == 0.10 and g.min_approach_distance == 0.05
+        assert g.grasp_posture.name == ROBOT.hand.hand_joints and g.grasp_posture.effort == (70.0, 70.0)
+        assert g.pre_grasp_posture.position == OPEN and g.cluster_rep
+    # the grasp at x = 0.01 in the model frame is rotated by 0.7 rad about z into the robot frame
+    np.testing.assert_allclose(grasps[1].grasp_pose.p, [0.5 + 0.01 * math.cos(0.7), -0.1 + 0.01 * math.sin(0.7), 0.08])
+
+
+def test_the_planner_filters_and_shuffles_reproducibly(db: GraspDatabase) -> None:
+    t = target(Pose())
+    every = DatabaseGraspPlanner(ROBOT, db, cluster_reps_only=False).plan(t)
+    assert [g.success_probability for g in every] == [0.9, 0.8, 0.5, 0.2]
+    band = DatabaseGraspPlanner(ROBOT, db, min_quality=0.3, max_quality=0.85, cluster_reps_only=False).plan(t)
+    assert [g.success_probability for g in band] == [0.8, 0.5]
+    orders = [[g.success_probability for g in DatabaseGraspPlanner(ROBOT, db, order="shuffle", seed=s,
+                                                                   cluster_reps_only=False).plan(t)]
+              for s in (3, 3, 4)]
+    assert orders[0] == orders[1] and sorted(orders[0]) == sorted(orders[2]) == [0.2, 0.5, 0.8, 0.9]
+    assert DatabaseGraspPlanner(ROBOT, db, max_grasps=2).plan(t)[-1].success_probability == 0.5
+    assert DatabaseGraspPlanner(ROBOT, db).plan(target(Pose(), model_id=12345)) == []
+    with pytest.raises(GraspDatabaseError, match="unknown grasp order 'random'"):
+        DatabaseGraspPlanner(ROBOT, db, order="random")
+
+
+class StubPlanner:
+    def __init__(self, grasps: list[Grasp]) -> None:
+        self.grasps = grasps
+        self.calls = 0
+
+    def plan(self, target: GraspableObject) -> list[Grasp]:
+        self.calls += 1
+        return list(self.grasps)
+
+
+def plan_grasps(database: Any, cluster: StubPlanner, tgt: GraspableObject) -> tuple[Any, list[Grasp], str]:
+    services = SimpleNamespace(database_planner=database, cluster_planner=cluster, record=lambda *a: None)
+    bindings = Bindings.of(goal=PickupGoal(target=tgt), grasps="$grasps", error="$error")
+    node = PlanGrasps("plan", bindings, services)  # type: ignore[arg-type]
+    status = node.update()
+    return status, bindings.blackboard.data.get("grasps", []), node.feedback_message
+
+
+def test_a_model_without_grasps_falls_back_to_the_cluster_planner(db: GraspDatabase,
+                                                                  caplog: pytest.LogCaptureFixture) -> None:
+    fallback = Grasp(success_probability=0.42)
+    cluster = StubPlanner([fallback])
+    planner = DatabaseGraspPlanner(ROBOT, db)
+    with caplog.at_level(logging.INFO):
+        status, grasps, msg = plan_grasps(planner, cluster, target(Pose(), model_id=BLOCK.model_id, points=True))
+    assert status.name == "SUCCESS" and grasps == [fallback] and "(cluster)" in msg and cluster.calls == 1
+    assert f"model {BLOCK.model_id} has no grasps in the database; using the cluster planner" in caplog.text
+    status, grasps, msg = plan_grasps(planner, cluster, target(Pose(), points=True))
+    assert "(database)" in msg and len(grasps) == 3 and cluster.calls == 1
+
+
+def test_the_shipped_database_has_the_known_objects_of_the_shipped_scenes() -> None:
+    with GraspDatabase.open(DEFAULT_DB) as d:
+        assert d.version == SCHEMA_VERSION
+        ids = {m.model_id for m in d.models()}
+        assert {CAN.model_id, BLOCK.model_id} <= ids
+        for mid in (CAN.model_id, BLOCK.model_id):
+            reps = d.grasps(mid, ROBOT.hand.hand_database_name, cluster_reps_only=True)
+            assert len(reps) >= 5 and all(0 < g.quality <= 1 for g in reps)

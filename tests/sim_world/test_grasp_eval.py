@@ -1,0 +1,112 @@
+"""The grasp database builder's physics (sim_world.grasp_eval) and its grasps in the simulated world."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+from py_trees.common import Status
+
+from bt_manip.api import open_task
+from bt_manip.robot import load_robot
+from bt_manip.services.grasp_database import GraspDatabase, build, hand_record, load_evaluator
+from sim_world.grasp_eval import (
+    GraspEvalError,
+    SimGraspEvaluator,
+    evaluate,
+    hand_urdf,
+    model_from_text,
+    models_of_scene,
+)
+from sim_world.perception import ModelRegistry
+from sim_world.scene import load_scene
+
+ROBOT = load_robot("panda")
+LIFT = {"direction": [0, 0, 1], "desired_distance": 0.10, "min_distance": 0.05}
+
+
+def test_the_entry_point_finds_the_sim_evaluator() -> None:
+    assert isinstance(load_evaluator("sim"), SimGraspEvaluator)
+
+
+def test_the_hand_alone_is_the_urdf_below_the_attach_link(tmp_path: Path) -> None:
+    root = ET.parse(hand_urdf(ROBOT, tmp_path)).getroot()
+    links = {e.get("name") for e in root.findall("link")}
+    assert links == {"panda_hand", "panda_leftfinger", "panda_rightfinger", "panda_grasptarget"}
+    meshes = [m.get("filename", "") for m in root.iter("mesh")]
+    assert meshes and all(Path(m).is_absolute() and Path(m).is_file() for m in meshes)
+
+
+def test_model_ids_are_those_perception_reports() -> None:
+    scene = load_scene("clutter")
+    registry = ModelRegistry.from_scene(scene)
+    models = models_of_scene("clutter")
+    assert {m.name for m in models} == {"can", "block"}
+    assert {m.model_id for m in models} == set(registry.models)
+    assert model_from_text("cylinder:0.03x0.12").model_id == next(m.model_id for m in models if m.name == "can")
+    duck = model_from_text("urdf:duck_vhacd.urdf@0.7@1.5708,0")
+    assert duck.shape == "mesh" and duck.mesh == "duck_vhacd.urdf" and duck.resting == (1.5708, 0.0)
+    with pytest.raises(GraspEvalError, match="bad model 'cone:0.1'"):
+        model_from_text("cone:0.1")
+    with pytest.raises(GraspEvalError, match="box takes 3 positive dimensions"):
+        model_from_text("box:0.05x0.05")
+
+
+def test_an_object_wider_than_the_hand_gets_no_grasps() -> None:
+    assert evaluate(model_from_text("box:0.10x0.10x0.10"), ROBOT, 20, seed=0) == []
+
+
+@pytest.fixture(scope="module")
+def small_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The clutter scene's block, 12 samples, in a fresh database."""
+    path = tmp_path_factory.mktemp("gdb") / "small.sqlite"
+    block = next(m for m in models_of_scene("clutter") if m.name == "block")
+    with GraspDatabase.open(path, create=True) as db:
+        build(db, [block], ROBOT, SimGraspEvaluator(), samples=12, seed=5)
+    return path
+
+
+def test_a_small_build_is_reproducible_and_scored(small_db: Path) -> None:
+    with GraspDatabase.open(small_db) as db:
+        (block,) = db.models()
+        stored = db.grasps(block.model_id, ROBOT.hand.hand_database_name)
+    assert len(stored) >= 3, "12 samples of a 6 x 3 x 5 cm block should give a few grasps"
+    assert [g.quality for g in stored] == sorted((g.quality for g in stored), reverse=True)
+    assert any(g.cluster_rep for g in stored)
+    for g in stored:
+        assert 0 < g.quality <= 1 and g.evaluation["slip_m"] < 0.02 and g.pre_grasp == (0.04, 0.04)
+        approach = g.pose.rotation[:, 2]
+        assert approach[2] < 0.5, "nothing approaches from under the support"
+    again = evaluate(block, ROBOT, 12, seed=5 * 1000)  # build() seeds model i with seed * 1000 + i
+    assert [g.pose.p.tolist() for g in again] == [g.pose.p.tolist() for g in stored]
+    assert [g.quality for g in again] == pytest.approx([g.quality for g in stored])
+
+
+def test_the_built_grasps_pick_up_the_block_in_the_simulation(small_db: Path, tmp_path: Path) -> None:
+    scene = tmp_path / "block_alone.yaml"
+    scene.write_text("robot: panda\ntable: {center: [0.55, 0.0], size: [0.8, 1.2], top_z: 0.0}\nobjects:\n"
+                     "  - {name: block, shape: box, size: [0.06, 0.03, 0.05], xy: [0.5, 0.05], yaw: 0.4, mass: 0.08, "
+                     "known: true}\n")
+    goal = {"pickup": {"target": "block", "lift": LIFT, "allow_gripper_support_collision": True}}
+    with open_task("pickup", scene, goal, seed=0, grasp_db=small_db) as task:
+        start = task.session.object_poses()["block"]
+        out = task.run()
+        grasps = task.executive.blackboard.get("grasps")
+        target = task.executive.blackboard.get("pickup").target
+    assert out.status is Status.SUCCESS
+    with GraspDatabase.open(small_db) as db:
+        records = db.grasps(target.potential_models[0].model_id, ROBOT.hand.hand_database_name,
+                            cluster_reps_only=True)
+    model_pose = target.potential_models[0].pose
+    assert len(grasps) == len(records)
+    for g, r in zip(grasps, records, strict=True):  # the database's grasps, moved to the block
+        np.testing.assert_allclose(g.grasp_pose.matrix(), (model_pose @ r.pose).matrix(), atol=1e-9)
+    result = out.results["pickup"]
+    assert result.grasp in grasps
+    rise = out.objects["block"].position[2] - start.position[2]
+    assert rise >= LIFT["min_distance"] - 1e-3
+    assert math.isfinite(rise)
+    assert hand_record(ROBOT).name == "franka_hand"
