@@ -31,8 +31,11 @@ DISTURBANCE_TOLERANCE = 0.01
 def orientation_error(target: Pose, final: Pose, symmetry: float) -> float:
     """Angle (rad) between two orientations, modulo a rotational symmetry about the object's z.
 
-    ``symmetry`` 0 means any rotation about z is equivalent (only the tilt counts).
+    ``symmetry`` 0 means any rotation about z is equivalent (only the tilt counts); a negative
+    ``symmetry`` means every orientation is (a sphere).
     """
+    if symmetry < 0:
+        return 0.0
     ra, rb = quat_to_matrix(target.q), quat_to_matrix(final.q)
     if symmetry == 0.0:
         return float(np.arccos(np.clip(ra[:, 2] @ rb[:, 2], -1.0, 1.0)))

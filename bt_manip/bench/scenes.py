@@ -41,8 +41,10 @@ class BenchScene:
     @property
     def symmetry(self) -> float:
         """The target's rotational symmetry about z (rad): pi/2 for square boxes, pi for boxes,
-        0 (any angle) for cylinders and spheres, 2 pi for meshes."""
-        if self.shape in ("cylinder", "sphere"):
+        0 (any angle about z) for cylinders, 2 pi for meshes; -1 for spheres (any orientation)."""
+        if self.shape == "sphere":
+            return -1.0
+        if self.shape == "cylinder":
             return 0.0
         if self.shape == "box":
             obj = self.data["objects"][0]

@@ -1,0 +1,346 @@
+"""``bt-manip bench report``: docs/benchmarks.md from the benches' JSON outputs.
+
+Inputs (any subset, at least one) in one directory:
+
+* ``planner.json``: ``bt-manip bench planner --peer pybullet-planning --json ...``
+* ``pick_place.json``: ``bt-manip bench pick-place --json ...``
+* ``tick.json``: ``bt-manip bench tick --json ...``
+
+The report holds the machine (from the JSON when the bench recorded it, else the machine writing
+the report), the commands, the figures, a PNG of the time distributions and the published
+references beside ours. References are quoted only where a published figure exists; the text says
+so where none was found.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import platform
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from bt_manip.errors import BtManipError
+
+log = logging.getLogger(__name__)
+
+FILES = {"planner": "planner.json", "pick_place": "pick_place.json", "tick": "tick.json"}
+PACKAGES = ("bt_manip", "numpy", "py-trees", "pybullet", "ompl", "toppra", "torch", "pytorch-kinematics", "scipy",
+            "pybullet-planning", "matplotlib")
+
+#: Full-run commands (the ones that produced the committed results).
+COMMANDS = {
+    "planner": "bt-manip bench planner --problems PATH/problems.tar.bz2 --peer pybullet-planning "
+               "--json benchmarks/results/planner.json",
+    "pick_place": "bt-manip bench pick-place --scenes 50 --kind single --workers 2 "
+                  "--json benchmarks/results/pick_place.json",
+    "tick": "bt-manip bench tick --json benchmarks/results/tick.json",
+    "report": "bt-manip bench report --inputs benchmarks/results --out docs/benchmarks.md",
+}
+
+#: Published figures on the same MotionBenchMaker problems (the problem set's README).
+MBM_REFERENCES = [
+    {"system": "VAMP (RRT-Connect, SIMD collision checking, C++)",
+     "hardware": "one core of an AMD Ryzen 9 7950X",
+     "solved": "699 of 699 valid", "median_ms": 0.099, "p95_ms": 0.442, "max_ms": 1.2, "path_length_median": 4.90,
+     "source": "VAMP README (KavrakiLab/vamp), as quoted in the problem set's README"},
+    {"system": "cuRobo (GPU)", "hardware": "NVIDIA RTX 6000 Ada", "solved": "100% of the MBM set",
+     "median_ms": 31.0, "p95_ms": None, "max_ms": None, "path_length_median": None,
+     "source": "as quoted in the problem set's README"},
+]
+
+
+def machine_info() -> dict[str, Any]:
+    """The machine and software: cores, CPU model (``/proc/cpuinfo``), Python, package versions."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.lower().startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    versions: dict[str, str | None] = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {"cores": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
+            "platform": f"{platform.system()} {platform.machine()}", "packages": versions}
+
+
+def command_line(argv: list[str], path_options: tuple[str, ...] = ("--problems",)) -> str:
+    """``bt-manip ARGS`` for the record, an absolute path given to one of ``path_options``
+    written as ``PATH/<name>`` (no machine-specific paths in committed results)."""
+    out: list[str] = []
+    hide = False
+    for a in argv:
+        if hide and os.path.isabs(a):
+            a = f"PATH/{os.path.basename(a)}"
+        elif "=" in a and a.split("=", 1)[0] in path_options and os.path.isabs(a.split("=", 1)[1]):
+            a = f"{a.split('=', 1)[0]}=PATH/{os.path.basename(a.split('=', 1)[1])}"
+        hide = a in path_options
+        out.append(a)
+    return " ".join(["bt-manip", *out])
+
+
+def load_results(directory: Path) -> dict[str, dict[str, Any]]:
+    """The JSON outputs found in ``directory`` (keys ``planner``, ``pick_place``, ``tick``).
+
+    Raises:
+        BtManipError: the directory has none of them, or one is not valid JSON.
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for key, name in FILES.items():
+        path = directory / name
+        if not path.exists():
+            continue
+        try:
+            out[key] = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise BtManipError(f"cannot read {path}: {exc}") from None
+    if not out:
+        raise BtManipError(f"no benchmark results in {directory} (expected any of {', '.join(FILES.values())})")
+    return out
+
+
+def _f(x: Any, spec: str = ".1f", unit: str = "") -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{format(x, spec)}{unit}"
+
+
+def _table(head: list[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return lines
+
+
+# --------------------------------------------------------------------------- sections
+def _machine_section(results: dict[str, dict[str, Any]]) -> list[str]:
+    recorded = next((r["machine"] for r in results.values() if isinstance(r.get("machine"), dict)), None)
+    m = recorded or machine_info()
+    pk = ", ".join(f"{k} {v}" for k, v in m["packages"].items() if v)
+    return ["## Machine", "",
+            f"- {m['cores']} cores, {m['cpu']} ({m['platform']}); Python {m['python']}",
+            f"- packages: {pk}",
+            f"- {'recorded by the benches' if recorded else 'the machine that wrote this report'}; the machine "
+            "was shared with other jobs while the benches ran, so times are upper bounds of what an idle "
+            "machine gives", ""]
+
+
+def _commands_section(results: dict[str, dict[str, Any]]) -> list[str]:
+    lines = ["## Commands", "", "```"]
+    for key in ("planner", "pick_place", "tick"):
+        if key in results:
+            lines.append(results[key].get("command") or COMMANDS[key])
+    lines += [COMMANDS["report"], "```", "",
+              "`PATH` is where the MotionBenchMaker archive lives (see its README). `make bench-smoke` runs "
+              "each bench in a short form (a few problems, a few scenes) to keep them working.", ""]
+    return lines
+
+
+def _planner_section(p: dict[str, Any]) -> list[str]:
+    st = p.get("settings", {})
+    lines = ["## Motion planning: MotionBenchMaker (Panda, 7 scenarios x 100 problems)", "",
+             f"Ours: OMPL {st.get('planner', '?')} through `OmplMotionPlanner` with the pybullet planning scene, "
+             f"budget {_f(st.get('timeout_s'), 'g')} s per problem, motion checking step "
+             f"{_f(st.get('resolution_rad'), 'g')} rad (joint-space L2), simplification <= "
+             f"{_f(st.get('simplify_time_s'), 'g')} s, padding 0, fingers {st.get('fingers', 'clip')}ped to the "
+             "URDF's 0.04 m. Times are planning + simplification over the valid problems (start and goal "
+             "collision-free); an unsolved problem counts with the time it used. Lengths: joint-space L2 of the "
+             "returned path, over the solved problems.", ""]
+    peer = p.get("peer")
+    head = ["scenario", "problems", "valid", "solved", "median ms", "p95 ms", "max ms", "length"]
+    if peer:
+        head += ["peer valid", "peer solved", "peer median ms", "peer p95 ms", "peer length"]
+    rows = []
+    for name, s in [*p["scenarios"].items(), ("**overall**", p["overall"])]:
+        r = [name, str(s["problems"]), str(s["valid"]), str(s["solved"]), _f(s["median_ms"]), _f(s["p95_ms"]),
+             _f(s["max_ms"]), _f(s["path_length_median"], ".2f")]
+        if peer:
+            ps = peer["overall"] if name == "**overall**" else peer["scenarios"].get(name, {})
+            r += [str(ps.get("valid", "-")), str(ps.get("solved", "-")), _f(ps.get("median_ms")),
+                  _f(ps.get("p95_ms")), _f(ps.get("path_length_median"), ".2f")]
+        rows.append(r)
+    lines += _table(head, rows) + [""]
+    if peer:
+        c = peer["common"]
+        lines += ["**Peer: pybullet-planning** `plan_joint_motion` (bidirectional RRT, random restarts, 20 "
+                  "shortcut-smoothing iterations, Python; pip package `pybullet-planning`) on the same problems in "
+                  "the same run, against the same geometry: the same Panda URDF at the origin with a fixed base, the "
+                  "same primitives, the same joint limits and self-collision exclusions, zero padding, fingers at "
+                  "the same clipped positions, the same budget as `max_time` (iteration cap lifted). It runs in a "
+                  "process of its own (pybullet-planning uses pybullet client 0); its times are measured there. "
+                  "Remaining differences: it checks motions at a 0.05 rad per-joint step (max-norm) and only the "
+                  "moving links against obstacles.", "",
+                  f"- ours: {peer['ours']['solved']} of {peer['ours']['valid']} valid solved, median "
+                  f"{_f(peer['ours']['median_ms'])} ms, p95 {_f(peer['ours']['p95_ms'])} ms, path length median "
+                  f"{_f(peer['ours']['path_length_median'], '.2f')}",
+                  f"- pybullet-planning: {peer['overall']['solved']} of {peer['overall']['valid']} valid solved, "
+                  f"median {_f(peer['overall']['median_ms'])} ms, p95 {_f(peer['overall']['p95_ms'])} ms, path "
+                  f"length median {_f(peer['overall']['path_length_median'], '.2f')}",
+                  f"- ratio of medians (pybullet-planning / ours): **{_f(peer['ratio_of_medians'], '.1f')}x**; over "
+                  f"the {c['problems']} problems valid for both: {_f(c['ratio_of_medians'], '.1f')}x "
+                  f"(ours {_f(c['ours']['median_ms'])} ms, peer {_f(c['peer']['median_ms'])} ms), solved by both "
+                  f"{c['solved_by_both']}", ""]
+    invalid = p.get("invalid", [])
+    if invalid:
+        codes: dict[str, int] = {}
+        for r in invalid:
+            codes[r["code"]] = codes.get(r["code"], 0) + 1
+        lines += [f"{len(invalid)} problems are invalid for our planning scene ("
+                  + ", ".join(f"{k} {v}" for k, v in codes.items()) + "), e.g. "
+                  + "; ".join(f"{r['problem']}: {r['message']}" for r in invalid[:3]) + ".", ""]
+    lines += ["**Published references** on the same 700 problems (not measured here; other hardware and, for "
+              "VAMP, a vectorised C++ collision checker):", ""]
+    lines += _table(["system", "hardware", "solved", "median ms", "p95 ms", "max ms", "length", "source"],
+                    [[r["system"], r["hardware"], r["solved"], _f(r["median_ms"], "g"), _f(r["p95_ms"], "g"),
+                      _f(r["max_ms"], "g"), _f(r["path_length_median"], ".2f"), r["source"]] for r in MBM_REFERENCES])
+    lines.append("")
+    return lines
+
+
+def _pick_place_section(pp: dict[str, Any]) -> list[str]:
+    lo, hi = pp["ci95"]
+    lines = ["## Pick and place over randomised scenes", "",
+             f"{pp['scenes']} `{pp.get('kind', '?')}` scenes (seed {pp.get('seed', '?')}"
+             f"{', known objects' if pp.get('known') else ''}; the distribution is documented in "
+             "`bt_manip/bench/scenes.py`), the whole pick-and-place tree in the simulated world.", "",
+             f"- succeeded **{pp['succeeded']} / {pp['scenes']}** = {100 * pp['success_rate']:.1f}% "
+             f"(95% interval {100 * lo:.1f}-{100 * hi:.1f}%)"]
+    rows = pp.get("rows", [])
+    if rows:
+        picks = sum(1 for r in rows if r.get("pickup") == "SUCCESS")
+        lines.append(f"- pickups succeeded {picks} / {len(rows)}")
+    fails = pp.get("failures") or {}
+    lines.append("- failures (pickup/place code): " + (", ".join(f"`{k}` {v}" for k, v in fails.items()) or "none"))
+    lines += [f"- planning per task: median {_f(pp['planning_ms']['median'], '.0f')} ms, p95 "
+              f"{_f(pp['planning_ms']['p95'], '.0f')} ms; executed motion (simulated) median "
+              f"{_f(pp['motion_s']['median'], '.2f')} s; wall per task median {_f(pp['wall_s']['median'], '.2f')} s"
+              + (f"; ticks median {_f(pp['ticks']['median'], '.0f')}" if "ticks" in pp else ""), ""]
+    lines += _table(["stage", "median ms", "p95 ms", "count"],
+                    [[k, _f(v["median_ms"]), _f(v["p95_ms"]), str(v.get("count", "-"))]
+                     for k, v in pp["stages"].items()])
+    lines += ["", "**Reference: MoveIt Task Constructor's pick-and-place demo** (`moveit_task_constructor_demo`, "
+              "Görner, Haschke, Ritter and Zhang, \"MoveIt! Task Constructor for Task-Level Motion Planning\", ICRA "
+              "2019): a Panda picks up a single object from a table and places it, planned as a stage graph (grasp pose "
+              "generator, IK, connect stages through the MoveIt planning pipeline, Cartesian approach / lift / "
+              "place). It is the closest published counterpart of this tree, but it is *not measured here* (it "
+              "needs ROS and MoveIt), and we found no published success rate or planning time for it: the paper "
+              "and the demo's documentation illustrate the task qualitatively. No figure is therefore quoted "
+              "beside ours.", ""]
+    return lines
+
+
+def _tick_section(t: dict[str, Any]) -> list[str]:
+    from bt_manip.commands.bench_extra import LABELS
+
+    svc = (f"stub services replaying {t.get('recorded_calls', 0)} service answers recorded from one real run "
+           f"({t.get('scene')}, {t.get('goal')}, seed {t.get('seed')}), so only tree overhead is timed"
+           if t.get("services") == "recorded" else "no services (generic nodes)")
+    lines = ["## Executive tick overhead", "",
+             f"Tree `{t['tree']}` ({t.get('nodes', '?')} nodes), {t['ticks']} ticks per run to "
+             f"{t['status']}, {t['runs']} runs of each variant, interleaved; {svc}. Every run builds the root afresh "
+             "from the same spec and stub services (building is not timed); the bare py_trees variants tick that "
+             "root and step the clock as the executive does.", ""]
+    lines += _table(["variant", "us/tick (best run)", "us/tick (median run)", "ratio (best)", "ratio (median)"],
+                    [[LABELS.get(k, k), _f(v["us_per_tick_best"]), _f(v["us_per_tick_median"]),
+                      _f(v["ratio_best"], ".2f"), _f(v["ratio_median"], ".2f")] for k, v in t["variants"].items()])
+    lines += ["", "Ratios are to `BehaviourTree.tick()`, which also runs py_trees' pre/post-tick handlers and "
+              "visitors; `root.tick()` drained is the least a py_trees tick costs.", ""]
+    return lines
+
+
+# --------------------------------------------------------------------------- plot
+def plot_times(results: dict[str, dict[str, Any]], path: Path) -> bool:
+    """A PNG of the time distributions (planner per problem, ours and peer; pick-and-place planning per
+    task; executive per-tick time per run). Returns whether anything was plotted."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    panels: list[tuple[str, dict[str, list[float]], str]] = []
+    p = results.get("planner")
+    if p and p.get("times_ms"):
+        series = {"ours (OMPL)": p["times_ms"]}
+        if p.get("peer", {}).get("times_ms"):
+            series["pybullet-planning"] = p["peer"]["times_ms"]
+        panels.append(("MotionBenchMaker: time per valid problem", series, "ms (log)"))
+    pp = results.get("pick_place")
+    if pp and pp.get("rows"):
+        panels.append(("pick and place: planning per task", {"planning": [r["planning_ms"] for r in pp["rows"]]},
+                       "ms (log)"))
+    t = results.get("tick")
+    if t and t.get("variants"):
+        panels.append(("executive: time per tick, per run",
+                       {k: v.get("us_per_tick_runs", [v["us_per_tick_best"]]) for k, v in t["variants"].items()},
+                       "us"))
+    if not panels:
+        return False
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 3.8), squeeze=False)
+    for ax, (title, series, unit) in zip(axes[0], panels, strict=True):
+        if unit.endswith("(log)"):
+            for label, values in series.items():
+                v = np.sort(np.asarray([x for x in values if x and x > 0], dtype=float))
+                if len(v):
+                    ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=f"{label} (n={len(v)})")
+            ax.set_xscale("log")
+            ax.set_ylabel("fraction of problems / tasks")
+        else:
+            ax.boxplot(list(series.values()))
+            ax.set_xticks(range(1, len(series) + 1), list(series), rotation=20, fontsize=8)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel(unit if unit.endswith("(log)") else "")
+        if not unit.endswith("(log)"):
+            ax.set_ylabel(unit)
+        else:
+            ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+# --------------------------------------------------------------------------- report
+def render(results: dict[str, dict[str, Any]], plot_name: str | None) -> str:
+    """The Markdown text of the report."""
+    lines = ["# Benchmarks", "",
+             "Written by `bt-manip bench report` from the JSON outputs in `benchmarks/results/`; edit the generator "
+             "(`bt_manip/bench/report.py`), not this file.", ""]
+    lines += _machine_section(results) + _commands_section(results)
+    if plot_name:
+        lines += [f"![time distributions]({plot_name})", ""]
+    if "planner" in results:
+        lines += _planner_section(results["planner"])
+    if "pick_place" in results:
+        lines += _pick_place_section(results["pick_place"])
+    if "tick" in results:
+        lines += _tick_section(results["tick"])
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def write_report(inputs: Path, out: Path, plot: Path) -> list[str]:
+    """Write the report (and the plot) from the results in ``inputs``; the names of the results used.
+
+    Raises:
+        BtManipError: no results, unreadable results, or the report cannot be written.
+    """
+    results = load_results(inputs)
+    try:
+        plotted = plot_times(results, plot)
+        rel = os.path.relpath(plot, out.parent) if plotted else None
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(render(results, rel), encoding="utf-8")
+    except OSError as exc:
+        raise BtManipError(f"cannot write the report: {exc}") from None
+    return [FILES[k] for k in results]
