@@ -77,8 +77,9 @@ def _poses(t: FloatArray) -> list[Pose]:
     return [Pose((p[0], p[1], p[2]), (q[0], q[1], q[2], q[3])) for p, q in zip(t[:, :3, 3].tolist(), quats, strict=True)]
 
 
-#: Anchors this close (rad) outside a joint limit are taken as on it (measured states overshoot).
-ANCHOR_LIMIT_TOLERANCE = 0.005
+#: Anchors this close (rad) outside a joint limit are taken as on it: a measured state may overshoot
+#: a little (tracking at a limit, the wrist springing back when the hand lets go of a load).
+ANCHOR_LIMIT_TOLERANCE = 0.03
 
 class _Line:
     """The state of one line of a batch while it is advanced."""

@@ -11,7 +11,8 @@ pregrasp   the floating hand before the approach: the target may *not* touch the
 grasp      approach pregrasp -> grasp: the target may touch the touch links, fingertip padding
            0; the support surface too when ``allow_gripper_support_collision``
 lift       the target (attached) may touch the touch links and the support surface; the
-           support may touch the touch links when allowed
+           support may touch the touch links when allowed; fingertip padding 0 (the lift starts
+           where the approach ended, fingers beside the object)
 place      descent preplace -> place: as lift (the held object may touch the support)
 retreat    after release: the object may touch the touch links; fingertip padding 0
 ========== ============================================================================
@@ -59,7 +60,7 @@ def stage_context(robot: RobotModel, goal: Any, stage: str) -> CollisionContext:
         pairs.add((target, support))
     if stage in ("grasp", "lift", "place") and allow_support and support:
         pairs |= {(support, link) for link in hand.hand_touch_links}
-    if stage in ("grasp", "retreat", "place"):
+    if stage in ("grasp", "lift", "retreat", "place"):
         link_padding.update({link: 0.0 for link in hand.hand_fingertip_links})
     if stage == "pregrasp":
         # The floating hand's cheap pre-check: unpadded, nothing allowed.

@@ -271,5 +271,5 @@ def test_anchor_a_hair_beyond_a_limit_is_taken_as_on_it(robot, kin):
     res = cart.line(q, [0.0, 0.0, 1.0], 0.05)
     assert res.reason is StopReason.COMPLETE and res.distance == pytest.approx(0.05)
     assert robot.within_limits(res.path) and res.path[0][6] == pytest.approx(robot.upper[6])
-    q[6] = robot.upper[6] + 0.05
+    q[6] = robot.upper[6] + 0.06
     assert cart.line(q, [0.0, 0.0, 1.0], 0.05).reason is StopReason.OUT_OF_REACH
