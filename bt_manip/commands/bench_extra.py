@@ -33,8 +33,17 @@ def _configure_tick(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", metavar="OUT", help="also write the figures to this JSON file")
 
 
+def _relative(path: str) -> str:
+    """``path`` relative to the working directory when it lies below it (results carry no machine paths)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return Path(path).name
+
+
 def run_tick_bench(args: argparse.Namespace) -> int:
     """Record (unless ``--services none``), then time the three variants; print a table."""
+    from bt_manip.bench.report import command_line, machine_info
     from bt_manip.bench.tick import load, measure, record
 
     if args.runs < 1 or args.max_ticks < 1:
@@ -54,9 +63,10 @@ def run_tick_bench(args: argparse.Namespace) -> int:
 
     figures = measure(spec, recording, runs=args.runs, max_ticks=args.max_ticks, progress=progress)
     report: dict[str, Any] = {
-        "tree": spec.name, "file": spec.file, "services": args.services,
+        "tree": spec.name, "file": _relative(spec.file), "services": args.services,
         "scene": args.scene if recording else None, "goal": str(args.goal) if recording else None,
         "seed": args.seed, "recorded_calls": recording.calls() if recording else 0, **figures,
+        "command": command_line(sys.argv[1:], ("--tree", "--goal", "--scene")), "machine": machine_info(),
     }
     from bt_manip.language import build
 
