@@ -214,8 +214,9 @@ class Executive:
         return self.tree.find(name)
 
     def add_breakpoint(self, name: str, when: str = "before") -> list[NodeInfo]:
-        """Pause before every node named ``name`` is ticked (``when="before"``) or when its status
-        changes (``"change"``). Returns the nodes.
+        """Pause before every node named ``name`` is entered (``when="before"``: ticked while not
+        RUNNING, so a long-running node pauses once) or when its status changes (``"change"``).
+        Returns the nodes.
 
         Raises:
             ExecutiveError: no node of that name (with a suggestion), or a bad ``when``.
@@ -253,7 +254,8 @@ class Executive:
 
         def tick() -> Iterator[Any]:
             if when == "before":
-                yield Pause(info, "before")
+                if b.status != Status.RUNNING:  # entering the node, not each tick while it runs
+                    yield Pause(info, "before")
                 yield from original()
                 return
             old = b.status

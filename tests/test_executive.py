@@ -200,8 +200,9 @@ def test_cli_step_refuses_invalid_tree_and_scene(capsys: pytest.CaptureFixture[s
     bad = TREES.parent / "invalid" / "unknown_port.yaml"
     assert cli_run(["step", str(bad)]) == 2
     assert "unknown port 'tick' of Wait" in capsys.readouterr().err
-    assert cli_run(["step", str(PNP), "--scene", "table.yaml"]) == 2
-    assert "scene support" in capsys.readouterr().err
+    assert cli_run(["step", str(PNP), "--scene", "no_such_scene.yaml"]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_scene.yaml" in err and "Traceback" not in err
 
 
 def test_cli_nodes_show_replay(tmp_path: Path, capsys: pytest.CaptureFixture[str],

@@ -16,22 +16,33 @@ def make_executive(tree_path: str, scene: str | None = None, goal: str | None = 
 
     Args:
         tree_path: The tree file.
-        scene: A scene file for the simulated world (not supported here yet).
-        goal: A YAML file whose mapping fills the tree's goal input (see :func:`goal_input`), converted
-            by its declared type.
-        seed: Seed of the world's random generator (used with scenes).
+        scene: A scene file (or a shipped scene's name) of the simulated world; with it the goal file
+            is a goal file of :mod:`bt_manip.goals` (its sections fill the inputs of the same name),
+            and closing the executive closes the world.
+        goal: Without a scene: a YAML file whose mapping fills the tree's goal input (see
+            :func:`goal_input`), converted by its declared type.
+        seed: Seed of the world, perception and planners (with a scene).
         log_path: Where to write the tick log.
         keep_log: Keep log records in memory (for the stepping session's ``log`` command).
 
     Raises:
         TreeError: the tree is invalid (every problem, located).
-        BtManipError: a scene was asked for, or the goal file is bad.
+        BtManipError: the scene or the goal file is bad (located messages).
     """
-    del seed  # used once scenes are supported
     spec = load_tree(tree_path)
     if scene is not None:
-        raise BtManipError(f"scene support: this build cannot open scene '{scene}' yet; run trees of generic "
-                           f"nodes without --scene")
+        from bt_manip.api import open_task
+
+        task = open_task(spec, scene, goal, seed=seed, log_path=log_path, keep_log=keep_log)
+        executive = task.executive
+        close = executive.close
+
+        def close_all() -> None:  # closing the executive also closes the world it runs in
+            close()
+            task.session.close()
+
+        executive.close = close_all  # type: ignore[method-assign]
+        return executive
     inputs: dict[str, Any] = {}
     if goal is not None:
         inputs[goal_input(spec, tree_path)] = load_yaml(goal).data
