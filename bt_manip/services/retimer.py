@@ -51,11 +51,14 @@ class ToppraRetimer:
             waypoints' polyline.
         tolerance: Relative excess over a limit that triggers slowing down (0.01 = 1%).
         duplicate_tolerance: Consecutive waypoints closer than this (rad, max norm) are merged.
+        warm_up: Solve one small path at construction, so toppra's one-off start-up cost (~1 s) is
+            paid when the services are built, not in the first task's planning time.
     """
 
     def __init__(self, robot: RobotModel, gridpoints: int | None = None, max_grid_error: float = 2e-4,
                  min_gridpoints: int = 40, max_segment: float = 0.2, refinements: int = 4,
-                 max_deviation: float = 0.02, tolerance: float = 0.01, duplicate_tolerance: float = 1e-8) -> None:
+                 max_deviation: float = 0.02, tolerance: float = 0.01, duplicate_tolerance: float = 1e-8,
+                 warm_up: bool = True) -> None:
         self.robot = robot
         self.gridpoints = gridpoints
         self.max_grid_error = max_grid_error
@@ -65,6 +68,10 @@ class ToppraRetimer:
         self.max_deviation = max_deviation
         self.tolerance = tolerance
         self.duplicate_tolerance = duplicate_tolerance
+        if warm_up:
+            # toppra's first solve pays its lazy imports and set-up (~1 s); pay it here, at start-up,
+            # not inside the first task's planning time.
+            self.retime(np.stack([robot.home, robot.home + 0.1 * (robot.upper - robot.home)]))
 
     # ------------------------------------------------------------------ helpers
     def _clean(self, path: FloatArray) -> FloatArray:
