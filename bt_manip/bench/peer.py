@@ -178,8 +178,8 @@ class PybulletPlanningPeer:
             self.obstacles.append(pb.createMultiBody(0.0, shape, -1, list(obj.pose.position),
                                                      list(obj.pose.orientation), physicsClientId=cid))
 
-    def solve(self, start: Sequence[float], goal: Sequence[float], fingers: Sequence[float],
-              time_budget: float, seed: int) -> PeerResult:
+    def solve(self, start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
+              fingers: Sequence[float], time_budget: float, seed: int) -> PeerResult:
         """Plan from ``start`` to ``goal`` ((dof,) rad) among the current obstacles.
 
         Args:
@@ -281,8 +281,8 @@ class PeerProcess:
         except EOFError:
             raise PeerError("the pybullet-planning peer process died") from None
 
-    def solve(self, objects: Sequence[CollisionObject], start: Sequence[float], goal: Sequence[float],
-              fingers: Sequence[float], time_budget: float, seed: int) -> PeerResult:
+    def solve(self, objects: Sequence[CollisionObject], start: Sequence[float] | np.ndarray,
+              goal: Sequence[float] | np.ndarray, fingers: Sequence[float], time_budget: float, seed: int) -> PeerResult:
         """Solve one problem (see :meth:`PybulletPlanningPeer.solve`); ``objects`` replace the
         obstacles when they differ from the previous call's."""
         objs = tuple(objects)

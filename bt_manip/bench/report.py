@@ -42,7 +42,7 @@ COMMANDS = {
 }
 
 #: Published figures on the same MotionBenchMaker problems (the problem set's README).
-MBM_REFERENCES = [
+MBM_REFERENCES: list[dict[str, Any]] = [
     {"system": "VAMP (RRT-Connect, SIMD collision checking, C++)",
      "hardware": "one core of an AMD Ryzen 9 7950X",
      "solved": "699 of 699 valid", "median_ms": 0.099, "p95_ms": 0.442, "max_ms": 1.2, "path_length_median": 4.90,
@@ -87,6 +87,20 @@ def command_line(argv: list[str], path_options: tuple[str, ...] = ("--problems",
         hide = a in path_options
         out.append(a)
     return " ".join(["bt-manip", *out])
+
+
+def command_from_args(words: list[str], args: Any, options: dict[str, str],
+                      path_options: tuple[str, ...] = ("--problems",)) -> str:
+    """The command line of a parsed ``args`` namespace: ``words`` (``["bench", "planner"]``), then
+    ``options`` (dest -> option) that are set (flags for ``True``), absolute paths of
+    ``path_options`` hidden as in :func:`command_line`."""
+    argv = list(words)
+    for dest, option in options.items():
+        value = getattr(args, dest, None)
+        if value is None or value is False:
+            continue
+        argv += [option] if value is True else [option, str(value)]
+    return command_line(argv, path_options)
 
 
 def load_results(directory: Path) -> dict[str, dict[str, Any]]:

@@ -171,7 +171,7 @@ class Recording:
         from bt_manip.services.base import Services
 
         tape = copy.deepcopy(self.tape)
-        stubs = {f: Replayer(f, tape) if self.present.get(f, True) else None for f in SERVICE_FIELDS}
+        stubs: dict[str, Any] = {f: Replayer(f, tape) if self.present.get(f, True) else None for f in SERVICE_FIELDS}
         return Services(robot=self.robot, clock=StubClock(self.period, self.start_time),
                         rng=np.random.default_rng(self.seed),
                         extras={"feasibility_tester": Replayer("feasibility_tester", tape)}, **stubs)
@@ -199,8 +199,8 @@ def record(spec: TreeSpec, scene: str, goal: str | Path, seed: int = 0, backend:
         if "seed" in spec.inputs and "seed" not in inputs:
             inputs["seed"] = seed
         tape: Tape = {}
-        fields = {f: Recorder(f, getattr(real, f), tape) if getattr(real, f) is not None else None
-                  for f in SERVICE_FIELDS}
+        fields: dict[str, Any] = {f: Recorder(f, getattr(real, f), tape) if getattr(real, f) is not None else None
+                                  for f in SERVICE_FIELDS}
         tester = FeasibilityTester(real.robot, real.kinematics, real.scene, real.cartesian)
         extras = dict(real.extras)
         extras["feasibility_tester"] = Recorder("feasibility_tester", tester, tape)

@@ -131,7 +131,7 @@ def _fmt(x: float | None, spec: str) -> str:
 def run_planner_bench(args: argparse.Namespace) -> int:
     """Plan every MBM problem; print per-scenario and overall figures (stdout), progress (stderr)."""
     from bt_manip.bench.mbm import load_problems
-    from bt_manip.bench.report import command_line, machine_info
+    from bt_manip.bench.report import command_from_args, machine_info
     from bt_manip.robot import load_robot
     from bt_manip.services.base import CollisionContext, PlanCode
     from bt_manip.services.motion_planner import OmplMotionPlanner, path_length
@@ -224,7 +224,11 @@ def run_planner_bench(args: argparse.Namespace) -> int:
                      "resolution_rad": planner.resolution, "simplify_time_s": planner.simplify_time,
                      "range_rad": planner.planner_range, "padding_m": 0.0, "fingers": args.fingers},
         "times_ms": [r["time_ms"] for r in rows if r["valid"]],
-        "command": command_line(sys.argv[1:]),
+        "command": command_from_args(["bench", "planner"], args, {
+            "problems": "--problems", "scenario": "--scenario", "limit": "--limit", "timeout": "--timeout",
+            "seed": "--seed", "planner": "--planner", "robot": "--robot", "simplify_time": "--simplify-time",
+            "resolution": "--resolution", "planner_range": "--range", "fingers": "--fingers", "peer": "--peer",
+            "json": "--json"}),
         "machine": machine_info(),
     }
     if peer_name is not None:

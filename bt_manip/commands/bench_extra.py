@@ -43,7 +43,7 @@ def _relative(path: str) -> str:
 
 def run_tick_bench(args: argparse.Namespace) -> int:
     """Record (unless ``--services none``), then time the three variants; print a table."""
-    from bt_manip.bench.report import command_line, machine_info
+    from bt_manip.bench.report import command_from_args, machine_info
     from bt_manip.bench.tick import load, measure, record
 
     if args.runs < 1 or args.max_ticks < 1:
@@ -66,7 +66,10 @@ def run_tick_bench(args: argparse.Namespace) -> int:
         "tree": spec.name, "file": _relative(spec.file), "services": args.services,
         "scene": args.scene if recording else None, "goal": str(args.goal) if recording else None,
         "seed": args.seed, "recorded_calls": recording.calls() if recording else 0, **figures,
-        "command": command_line(sys.argv[1:], ("--tree", "--goal", "--scene")), "machine": machine_info(),
+        "command": command_from_args(["bench", "tick"], args, {
+            "tree": "--tree", "scene": "--scene", "goal": "--goal", "services": "--services", "seed": "--seed",
+            "runs": "--runs", "max_ticks": "--max-ticks", "json": "--json"}, ("--tree", "--goal", "--scene", "--json")),
+        "machine": machine_info(),
     }
     from bt_manip.language import build
 

@@ -1,0 +1,169 @@
+"""JSON outputs of ``bench planner --peer``, ``bench pick-place``, ``bench tick`` and ``bench report``; the
+record/replay stubs of the tick bench."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from collections import deque
+from pathlib import Path
+
+import pytest
+
+from bt_manip import cli
+from bt_manip.bench.report import MBM_REFERENCES, command_line, machine_info
+from bt_manip.bench.tick import Recorder, Replayer, ReplayError, StubClock
+
+ROOT = Path(__file__).resolve().parent.parent
+PROBLEMS = ROOT / "fixtures" / "mbm" / "problems"
+SMALL_TREE = ROOT / "fixtures" / "trees" / "valid" / "pick_and_place.yaml"
+STATS = {"problems": int, "valid": int, "solved": int, "median_ms": (float, type(None)), "p95_ms": (float, type(None)),
+         "max_ms": (float, type(None)), "path_length_median": (float, type(None))}
+needs_peer = pytest.mark.skipif(importlib.util.find_spec("pybullet_planning") is None,
+                                reason="pybullet-planning is not installed (pip install 'bt_manip[bench]')")
+
+
+def check_stats(st: dict) -> None:
+    for key, kind in STATS.items():
+        assert isinstance(st[key], kind), (key, st[key])
+    assert st["solved"] <= st["valid"] <= st["problems"]
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """planner (with the peer when installed) and tick outputs, shared by the schema and report tests."""
+    out = tmp_path_factory.mktemp("bench")
+    peer = ["--peer", "pybullet-planning"] if importlib.util.find_spec("pybullet_planning") else []
+    assert cli.run(["bench", "planner", "--problems", str(PROBLEMS), "--timeout", "0.5", *peer,
+                    "--json", str(out / "planner.json")]) == 0
+    assert cli.run(["bench", "tick", "--tree", str(SMALL_TREE), "--services", "none", "--runs", "2",
+                    "--json", str(out / "tick.json")]) == 0
+    return out
+
+
+def test_planner_json(results):
+    d = json.loads((results / "planner.json").read_text())
+    check_stats(d["overall"])
+    assert set(d["scenarios"]) == {"box", "cage", "table_pick"}
+    assert d["overall"]["problems"] == 3 and d["overall"]["valid"] == 2
+    assert len(d["times_ms"]) == d["overall"]["valid"]
+    assert d["command"].startswith("bt-manip bench planner --problems ") and "--timeout 0.5" in d["command"]
+    assert d["machine"]["cores"] >= 1 and d["machine"]["python"].startswith("3.")
+
+
+@needs_peer
+def test_planner_peer_json(results):
+    d = json.loads((results / "planner.json").read_text())
+    peer = d["peer"]
+    assert peer["name"] == "pybullet-planning"
+    check_stats(peer["overall"])
+    check_stats(peer["ours"])
+    assert peer["ours"] == d["overall"]
+    assert set(peer["scenarios"]) == set(d["scenarios"])
+    for st in peer["scenarios"].values():
+        check_stats(st)
+    assert peer["overall"]["valid"] == 2 and peer["overall"]["solved"] == 2  # the same valid problems
+    assert peer["ratio_of_medians"] == pytest.approx(peer["overall"]["median_ms"] / d["overall"]["median_ms"])
+    common = peer["common"]
+    assert common["problems"] == 2 and common["solved_by_both"] == 2
+    check_stats(common["ours"])
+    check_stats(common["peer"])
+    assert [r["problem"] for r in peer["invalid"]] == ["cage/0001"]
+    assert len(peer["times_ms"]) == 2
+
+
+def test_tick_json_small_tree(results):
+    d = json.loads((results / "tick.json").read_text())
+    assert d["tree"] == "pick_and_place" and d["services"] == "none" and d["recorded_calls"] == 0
+    assert d["ticks"] == 4 and d["status"] == "SUCCESS" and d["runs"] == 2 and d["nodes"] == 10
+    assert set(d["variants"]) == {"py_trees", "py_trees_root", "executive", "executive_log"}
+    for v in d["variants"].values():
+        assert v["us_per_tick_best"] > 0 and v["us_per_tick_median"] >= v["us_per_tick_best"]
+        assert len(v["us_per_tick_runs"]) == 2
+    assert d["variants"]["py_trees"]["ratio_best"] == 1.0
+    assert not Path(d["file"]).is_absolute()
+
+
+def test_pick_place_json_one_scene(tmp_path):
+    out = tmp_path / "pp.json"
+    assert cli.run(["bench", "pick-place", "--scenes", "1", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["scenes"] == 1 and d["succeeded"] in (0, 1) and d["success_rate"] == d["succeeded"]
+    lo, hi = d["ci95"]
+    assert 0 <= lo <= d["success_rate"] <= hi <= 1
+    assert isinstance(d["failures"], dict) and sum(d["failures"].values()) == 1 - d["succeeded"]
+    assert d["stages"] and all({"median_ms", "p95_ms"} <= set(v) for v in d["stages"].values())
+    assert {"grasp_planning", "feasibility"} <= set(d["stages"])
+    assert set(d["planning_ms"]) >= {"median", "p95"} and d["planning_ms"]["median"] > 0
+    assert d["motion_s"]["median"] >= 0 and d["wall_s"]["median"] > 0
+    assert len(d["rows"]) == 1
+
+
+def test_report(results, tmp_path):
+    (results / "pick_place.json").write_text(json.dumps({
+        "scenes": 2, "succeeded": 1, "success_rate": 0.5, "ci95": [0.09, 0.91], "failures": {"PLACE_UNFEASIBLE": 1},
+        "stages": {"feasibility": {"median_ms": 70.0, "p95_ms": 90.0, "count": 2}},
+        "planning_ms": {"median": 250.0, "p95": 300.0}, "motion_s": {"median": 2.0}, "wall_s": {"median": 2.5},
+        "place_error_m": {"median": math.nan}, "kind": "single", "seed": 0, "known": False,
+        "rows": [{"planning_ms": 200.0, "pickup": "SUCCESS"}, {"planning_ms": 300.0, "pickup": "SUCCESS"}]}))
+    md = tmp_path / "docs" / "benchmarks.md"
+    assert cli.run(["bench", "report", "--inputs", str(results), "--out", str(md)]) == 0
+    text = md.read_text()
+    png = md.with_name("benchmarks_times.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "![time distributions](benchmarks_times.png)" in text
+    for needle in ("## Machine", f"{machine_info()['cores']} cores", "## Commands", "bt-manip bench planner",
+                   "## Motion planning", "VAMP", "0.099", "cuRobo", "## Pick and place", "1 / 2", "50.0%",
+                   "MoveIt Task Constructor", "not measured here", "## Executive tick overhead"):
+        assert needle in text, needle
+    if importlib.util.find_spec("pybullet_planning"):
+        assert "ratio of medians (pybullet-planning / ours)" in text
+    assert "/tmp" not in text.split("## Commands")[0]
+    assert MBM_REFERENCES[0]["median_ms"] == 0.099  # the problem set's README: 99 us
+
+
+def test_report_without_inputs(tmp_path, capsys):
+    assert cli.run(["bench", "report", "--inputs", str(tmp_path), "--out", str(tmp_path / "b.md")]) == 2
+    assert "no benchmark results in" in capsys.readouterr().err
+
+
+def test_command_line_hides_absolute_paths():
+    line = command_line(["bench", "planner", "--problems", "/somewhere/mbm/problems.tar.bz2", "--json", "o.json"])
+    assert line == "bt-manip bench planner --problems PATH/problems.tar.bz2 --json o.json"
+    assert command_line(["bench", "planner", "--problems=/x/p.tar.bz2"]) == "bt-manip bench planner --problems=PATH/p.tar.bz2"
+
+
+class Service:
+    def __init__(self) -> None:
+        self.calls = 0
+        self.mode = "fast"
+
+    def plan(self, q: list[float]) -> list[float]:
+        self.calls += 1
+        if q == [0.0]:
+            raise ValueError("bad start")
+        return [x + self.calls for x in q]
+
+
+def test_recorder_and_replayer():
+    tape: dict[str, deque] = {}
+    rec = Recorder("planner", Service(), tape)
+    first, second = rec.plan([1.0]), rec.plan([1.0])
+    assert (first, second) == ([2.0], [3.0])
+    with pytest.raises(ValueError):
+        rec.plan([0.0])
+    assert rec.mode == "fast"
+    rep = Replayer("planner", tape)
+    assert rep.plan(["ignored"]) == [2.0] and rep.plan([]) == [3.0]  # in order, whatever the arguments
+    with pytest.raises(ValueError, match="bad start"):
+        rep.plan([1.0])
+    assert rep.mode == "fast"
+    with pytest.raises(ReplayError, match="planner.plan more often"):
+        rep.plan([1.0])
+    with pytest.raises(ReplayError, match="planner.other"):
+        rep.other()
+    clock = StubClock(0.5, 1.0)
+    clock.step()
+    clock.step()
+    assert clock.time == 2.0
