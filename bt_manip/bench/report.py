@@ -71,7 +71,23 @@ def machine_info() -> dict[str, Any]:
         except metadata.PackageNotFoundError:
             versions[name] = None
     return {"cores": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
-            "platform": f"{platform.system()} {platform.machine()}", "packages": versions}
+            "platform": f"{platform.system()} {platform.machine()}", "packages": versions, "commit": _commit()}
+
+
+def _commit() -> str | None:
+    """The source tree's git commit (short), with ``+changes`` when the working tree differs; None
+    outside a git checkout."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "bt_manip", "sim_world"],
+                               cwd=root, capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return f"{head}+changes" if dirty else head or None
 
 
 def command_line(argv: list[str], path_options: tuple[str, ...] = ("--problems",)) -> str:
@@ -140,9 +156,12 @@ def _machine_section(results: dict[str, dict[str, Any]]) -> list[str]:
     recorded = next((r["machine"] for r in results.values() if isinstance(r.get("machine"), dict)), None)
     m = recorded or machine_info()
     pk = ", ".join(f"{k} {v}" for k, v in m["packages"].items() if v)
+    commits = {k: (r.get("machine") or {}).get("commit") for k, r in results.items()}
+    measured = ", ".join(f"{k.replace('_', '-')} at {c or 'an unrecorded commit'}" for k, c in commits.items())
     return ["## Machine", "",
             f"- {m['cores']} cores, {m['cpu']} ({m['platform']}); Python {m['python']}",
             f"- packages: {pk}",
+            f"- source: {measured} (`+changes`: the working tree differed from that commit)",
             f"- {'recorded by the benches' if recorded else 'the machine that wrote this report'}; the machine "
             "was shared with other jobs while the benches ran, so times are upper bounds of what an idle "
             "machine gives", ""]
