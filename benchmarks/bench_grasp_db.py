@@ -2,7 +2,7 @@
 
 For each known object of the shipped scenes (``tabletop_mixed`` can, ``clutter`` can and block), the
 object is moved to random positions (x in [0.38, 0.62], y in [-0.22, 0.22] m) and yaws, clear of
-the scene's other objects, and the same scene is run twice: with the shipped grasp database (the
+the scene's other objects by :data:`GAP`, and the same scene is run twice: with the shipped grasp database (the
 database planner) and without one (the cluster planner on the same object). ``--task pickup`` runs
 trees/pickup.yaml (success: SUCCESS and the object rose at least 5 cm); ``--task pick_and_place``
 adds a place at a random free location (success as in ``bt-manip bench pick-place``: SUCCESS, the
@@ -31,6 +31,9 @@ import numpy as np
 import yaml
 
 TARGETS = (("tabletop_mixed", "can"), ("clutter", "can"), ("clutter", "block"))
+#: Clearance (m) between the moved object's bounding circle and its neighbours' (the Panda hand is
+#: 20 cm wide across its fingers: with less, many clutter poses have no feasible grasp at all).
+GAP = 0.03
 LIFT = {"direction": [0, 0, 1], "desired_distance": 0.10, "min_distance": 0.05}
 
 
@@ -53,7 +56,7 @@ def variant(scene: str, target: str, rng: np.random.Generator) -> tuple[dict[str
     r = _radius(me)
     for _ in range(2000):
         xy = (float(rng.uniform(0.38, 0.62)), float(rng.uniform(-0.22, 0.22)))
-        if all(math.hypot(xy[0] - x, xy[1] - y) >= r + rr + 0.015 for x, y, rr in others):
+        if all(math.hypot(xy[0] - x, xy[1] - y) >= r + rr + GAP for x, y, rr in others):
             break
     else:
         raise RuntimeError(f"no free pose for {target} in {scene}")

@@ -174,13 +174,19 @@ def build_default_services(robot: RobotModel) -> dict[str, Any]:
     return built
 
 
+#: The database planner returns at most this many grasps (the best cluster representatives): in the
+#: shipped scenes the first feasible database grasp is nearly always among them, and every further
+#: candidate that fails its feasibility test is one more entry in ``PickupResult.attempted_grasps``.
+DATABASE_MAX_GRASPS = 10
+
+
 def build_database_planner(robot: RobotModel, grasp_db: Any, seed: int = 0) -> Any:
     """The database grasp planner of the ``grasp_db`` option, or None.
 
     ``"default"`` is the shipped database (``bt_manip/data/grasps.sqlite``; a warning and no planner
     when it is absent); ``None``, ``""`` or ``"none"`` means no database; anything else is a path or URL that
     must open (a missing or corrupt file raises :class:`~bt_manip.services.grasp_database.GraspDatabaseError`
-    naming it).
+    naming it). The planner returns the best :data:`DATABASE_MAX_GRASPS` cluster representatives.
     """
     if grasp_db is None or str(grasp_db) in ("", "none"):
         return None
@@ -191,7 +197,7 @@ def build_database_planner(robot: RobotModel, grasp_db: Any, seed: int = 0) -> A
             log.warning("the shipped grasp database %s is missing: known objects use the cluster planner", DEFAULT_DB)
             return None
         grasp_db = DEFAULT_DB
-    return DatabaseGraspPlanner(robot, grasp_db, seed=seed)
+    return DatabaseGraspPlanner(robot, grasp_db, seed=seed, max_grasps=DATABASE_MAX_GRASPS)
 
 
 def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | None = None, seed: int = 0,

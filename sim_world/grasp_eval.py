@@ -24,9 +24,11 @@ For one model (:class:`~bt_manip.services.grasp_database.ModelRecord`):
    occupied, lift 10 cm, hold, then shake (2 cm at 2 Hz along two horizontal axes and vertically).
    The grasp holds when the object's pose in the hand moved less than :data:`MAX_SLIP` (m) and
    :data:`MAX_TWIST` (rad) and the fingers are still apart.
-4. **Score** in (0, 1]: 0.45 x (1 - slip / MAX_SLIP) + 0.15 x (1 - twist / MAX_TWIST) + 0.15 x
-   antipodality + 0.10 x (the object's centre near the closing line) + 0.15 x approach from above
-   (the models rest on tables; overhead grasps are the most often reachable).
+4. **Score** in (0, 1]: 0.40 x (1 - slip / MAX_SLIP) + 0.10 x (1 - twist / MAX_TWIST) + 0.10 x
+   antipodality + 0.10 x (the object's centre near the closing line) + 0.15 x the margin left in
+   the opening ((opening - width) / opening: tolerance to pose error, and the fingers stay close to
+   the object among neighbours) + 0.15 x approach from above (the models rest on tables; overhead
+   grasps are the most often reachable).
 5. **Clusters**: in order of quality, a grasp within :data:`CLUSTER_DISTANCE` and
    :data:`CLUSTER_ANGLE` of a better one is a near-duplicate; the others are cluster representatives.
 
@@ -79,6 +81,8 @@ MAX_SLIP = 0.02
 MAX_TWIST = 0.35
 CLUSTER_DISTANCE = 0.02
 CLUSTER_ANGLE = math.radians(25.0)
+#: Where the hand waits while the model is sampled (world frame, m).
+PARK = (0.0, 5.0, 5.0)
 #: Mass (kg) the models are evaluated with (the heaviest shipped known object).
 EVAL_MASS = 0.2
 
@@ -286,8 +290,14 @@ class HandWorld:
         st = c.getLinkState(self.hand, hf, computeForwardKinematics=True)
         self._base_hf = self._base_pose().inverse() @ Pose.of(st[4], st[5])
         pivot = self._hand_inertial.inverse()
-        self.cid = c.createConstraint(self.hand, -1, -1, -1, c.JOINT_FIXED, [0, 0, 0], list(pivot.p), [0, 2, 1],
+        self.cid = c.createConstraint(self.hand, -1, -1, -1, c.JOINT_FIXED, [0, 0, 0], list(pivot.p), list(PARK),
                                       list(pivot.q), [0, 0, 0, 1])
+        self._park()
+
+    def _park(self) -> None:
+        """Move the hand out of the way (rays and contacts see the model alone)."""
+        self._set_base(Pose.of(PARK))
+        self._drive(Pose.of(PARK) @ self._base_hf)
 
     # ------------------------------------------------------------------ poses
     def _set_model_pose(self, pose: Pose) -> None:
@@ -332,15 +342,25 @@ class HandWorld:
     # ------------------------------------------------------------------ sampling
     def sample(self, n: int, rng: np.random.Generator, max_rays: int | None = None) -> list[Candidate]:
         """Up to ``n`` antipodal candidates in the model frame (see the module docstring)."""
+        c = self.client
+        out: list[Candidate] = []
+        # the rays see the model alone: the hand parked, the support moved away meanwhile
+        self._park()
+        c.resetBasePositionAndOrientation(self.table, [0, 0, -10.0], [0, 0, 0, 1])
+        try:
+            self._sample(n, rng, max_rays or 60 * max(n, 1), out)
+        finally:
+            c.resetBasePositionAndOrientation(self.table, [0, 0, -0.05], [0, 0, 0, 1])
+        return out
+
+    def _sample(self, n: int, rng: np.random.Generator, max_rays: int, out: list[Candidate]) -> None:
         c, g = self.client, self.geometry
         rest = self.rest
-        centre = rest.p + rest.rotation @ np.zeros(3)
+        centre = rest.p
         R = self.radius
         limit = g.opening - FIT_MARGIN
         cos_tol = math.cos(ANTIPODAL_ANGLE)
-        out: list[Candidate] = []
         rays = 0
-        max_rays = max_rays or 60 * max(n, 1)
         batch = 256
         while len(out) < n and rays < max_rays:
             u = rng.normal(size=(batch, 3))
@@ -510,13 +530,15 @@ class HandWorld:
         self.close()
 
 
-def score(cand: Candidate, m: dict[str, Any], approach_up: float, size: float) -> float:
+def score(cand: Candidate, m: dict[str, Any], approach_up: float, size: float, opening: float) -> float:
     """Quality in (0, 1] of a held grasp (see the module docstring)."""
     hold = 1.0 - min(1.0, m["slip"] / MAX_SLIP)
     twist = 1.0 - min(1.0, m["twist"] / MAX_TWIST)
     centred = 1.0 - min(1.0, cand.offset / max(size, 1e-6))
+    margin = max(0.0, (opening - cand.width) / opening)
     overhead = max(0.0, approach_up)
-    q = 0.45 * hold + 0.15 * twist + 0.15 * cand.antipodal + 0.10 * centred + 0.15 * overhead
+    q = (0.40 * hold + 0.10 * twist + 0.10 * cand.antipodal + 0.10 * centred + 0.15 * margin
+         + 0.15 * overhead)
     return float(min(1.0, max(1e-3, q)))
 
 
@@ -556,7 +578,7 @@ def evaluate(model: ModelRecord, robot: RobotModel, samples: int, seed: int,
             m, cand = w.evaluate(cand)
             if m["held"]:
                 approach = cand.pose.rotation @ w.geometry.approach
-                held.append((cand, m, score(cand, m, float(-approach @ up_axis), size)))
+                held.append((cand, m, score(cand, m, float(-approach @ up_axis), size, w.geometry.opening)))
             else:
                 reasons[m["reason"]] = reasons.get(m["reason"], 0) + 1
             if progress is not None:
