@@ -544,6 +544,10 @@ class _Pairs:
     grid_flat: tuple[np.ndarray, ...] = ()
     # proofs of contact by inner spheres: (sphere, static object, threshold) and (sphere, sphere, threshold)
     sure: tuple[np.ndarray, ...] = ()  # per pair: kind (0-2 object shape, 3 self, -1 none), spheres, thresholds
+    # self pairs whose relative pose depends on the hand joints alone: their verdict is a function of
+    # the fingers, asked of pybullet once per finger vector (finger tuple -> in contact)
+    hand_only: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    hand_memo: dict[tuple[float, ...], bool] = field(default_factory=dict)
 
 
 @dataclass
@@ -667,12 +671,15 @@ class PybulletPlanningScene:
                 grand.add(frozenset((k, g2)))
         hand_joints = set(hd.hand_joints)
         by_hand = set()
+        hand_only: set[frozenset[int]] = set()  # relative pose set by the hand joints alone
         for i, ka in enumerate(self._link_keys):
             for kb in self._link_keys[i + 1:]:
                 ma, mb = set(moved_by(ka)), set(moved_by(kb))
                 diff = ma ^ mb
-                if diff and diff <= hand_joints and ma & hand_joints and mb & hand_joints:
-                    by_hand.add(frozenset((ka, kb)))
+                if diff and diff <= hand_joints:
+                    hand_only.add(frozenset((ka, kb)))
+                    if ma & hand_joints and mb & hand_joints:
+                        by_hand.add(frozenset((ka, kb)))
         by_hand -= adjacent
         always = self._always_touching(sorted(grand - adjacent, key=sorted), body)
         excluded = adjacent | always | by_hand
@@ -680,6 +687,7 @@ class PybulletPlanningScene:
             tuple(sorted(model.links[k].name for k in pr)) for pr in excluded)  # type: ignore[misc]
         self._self_pairs = [(ka, kb) for i, ka in enumerate(self._link_keys) for kb in self._link_keys[i + 1:]
                             if frozenset((ka, kb)) not in excluded]
+        self._hand_only_pairs = {(ka, kb) for ka, kb in self._self_pairs if frozenset((ka, kb)) in hand_only}
         log.debug("planning scene: %d self-collision pairs; excluded %s", len(self._self_pairs),
                   self.excluded_self_pairs)
         self._grids = self._self_grids(body, urdf, idx_to_key)
@@ -1193,16 +1201,20 @@ class PybulletPlanningScene:
                     continue
                 add(nl + i, li, pad, (o.body, body, pad, {"linkIndexB": lk.index}), (aname, lk.name), True)
         gridded: list[tuple[int, _Grid]] = []
+        hand_only: list[int] = []
         if kind == "arm":
             pos = {k: i for i, k in enumerate(fr.link_keys)}
             for ka, kb in self._self_pairs:
                 la, lb = model.links[ka], model.links[kb]
+                if (ka, kb) in self._hand_only_pairs and not ctx.allows(la.name, lb.name):
+                    hand_only.append(len(a))
                 if (ka, kb) in self._grids and not ctx.allows(la.name, lb.name):
                     gridded.append((len(a), self._grids[(ka, kb)]))
                 add(pos[ka], pos[kb], 0.0, (body, body, 0.0, {"linkIndexA": la.index, "linkIndexB": lb.index}),
                     (la.name, lb.name), False)
         pairs = _Pairs(np.array(a, dtype=int), np.array(b, dtype=int), np.array(thr, dtype=float), calls, names,
                        np.array(uses, dtype=bool))
+        pairs.hand_only = np.array(hand_only, dtype=int)
         # grids replace the boxes of some self pairs
         skip = {p for p, _ in gridded}
         pairs.grids = gridded
@@ -1547,6 +1559,22 @@ class PybulletPlanningScene:
             o = self._objects[name]
             self._set_base(o.body, o.inertial, att_T @ o.rel)  # type: ignore[operator]
 
+    def _hand_only_contact(self, pairs: _Pairs, q: FloatArray, f: FloatArray) -> bool:
+        """Whether a self pair set by the hand joints alone is in contact with fingers ``f``.
+
+        Exact (pybullet, at arm configuration ``q``: any gives the same answer), memoised per
+        finger vector on ``pairs``. Leaves the robot at ``(q, f)``.
+        """
+        key = tuple(float(v) for v in f)
+        hit = pairs.hand_memo.get(key)
+        if hit is None:
+            self._set_robot(q, f)
+            cand = np.zeros(len(pairs.a), dtype=bool)
+            cand[pairs.hand_only] = True
+            hit = self._first_contact(pairs, cand) >= 0
+            pairs.hand_memo[key] = hit
+        return hit
+
     def _first_contact(self, pairs: _Pairs, cand: np.ndarray) -> int:
         """Index of the first candidate pair in contact, or -1."""
         gcp = self._pb.getClosestPoints
@@ -1583,6 +1611,10 @@ class PybulletPlanningScene:
             return bool(out[0]) if single else out
         pairs = self._pairs("arm", ctx)
         fr = self._frame("arm")
+        ho = pairs.hand_only
+        if len(ho) and self._hand_only_contact(pairs, Q[0], f):
+            out[:] = False
+            return bool(out[0]) if single else out
         if single:
             return self._valid_one(qa, f, pairs, fr)
         kat = self._robot.by_name[self.robot.hand.attach_link]
@@ -1595,6 +1627,8 @@ class PybulletPlanningScene:
                 att_T[:, :3, :3], att_T[:, :3, 3], att_T[:, 3, 3] = rot[:, kat], pos[:, kat], 1.0
             qf = np.concatenate([Qc, np.broadcast_to(f, (len(Qc), len(f)))], axis=1)
             cand, surely = self._candidates(self._robot, fr, pairs, rot, pos, att_T, qf, prove=True)
+            if len(ho):  # decided above for these fingers: free
+                cand[:, ho] = False
             out[s:s + len(Qc)] &= ~surely
             need = np.flatnonzero(cand.any(axis=1) & ~surely)
             for i in need:
@@ -1639,6 +1673,8 @@ class PybulletPlanningScene:
         for p_, _ in pairs.grids:
             over[p_] = False
         cand |= over
+        if len(pairs.hand_only):  # decided by valid() for these fingers: free
+            cand[pairs.hand_only] = False
         return self._first_contact(pairs, cand) < 0
 
     def _static_aabbs(self, fr: _Frame) -> list[Any]:
