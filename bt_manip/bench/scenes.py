@@ -8,9 +8,10 @@ The distribution (all positions in the robot frame, metres; yaws uniform in [-pi
   equally likely.
 - target position: x in [0.38, 0.62], y in [-0.22, 0.22].
 - place location: x in [0.38, 0.62], y in [-0.25, 0.25], yaw uniform, at least 0.12 m from the
-  target (centre to centre) and clear of every other object.
+  target (centre to centre), and its footprint 6 cm clear of every other object's (room for the
+  open hand).
 - ``clutter``: 2 to 4 distractors (boxes and cylinders of the same sizes) anywhere in x in
-  [0.3, 0.7], y in [-0.32, 0.32], and with probability 0.5 a low wall (0.02 x 0.3 x 0.06 m) beyond
+  [0.3, 0.66], y in [-0.32, 0.32], and with probability 0.5 a low wall (0.02 x 0.3 x 0.06 m) beyond
   x = 0.72.
 - No two footprints (bounding circles + 1.5 cm) overlap. Every size fits the hand's 8 cm opening
   across at least one horizontal axis.
@@ -96,7 +97,7 @@ def random_scene(rng: np.random.Generator, kind: str = "single", index: int = 0)
         for k in range(int(rng.integers(2, 5))):
             other, rr = _object(rng, f"distractor{k}", str(rng.choice(("box", "cylinder"))))
             for _ in range(100):
-                p = np.array([rng.uniform(0.3, 0.7), rng.uniform(-0.32, 0.32)])
+                p = np.array([rng.uniform(0.3, 0.66), rng.uniform(-0.32, 0.32)])
                 if _free(p, rr, placed):
                     other.update(xy=[round(float(p[0]), 4), round(float(p[1]), 4)],
                                  yaw=round(float(rng.uniform(-math.pi, math.pi)), 4))
@@ -108,7 +109,7 @@ def random_scene(rng: np.random.Generator, kind: str = "single", index: int = 0)
                               "position": [0.74, round(float(rng.uniform(-0.2, 0.2)), 3), 0.03]})
     for _ in range(1000):
         p = np.array([rng.uniform(0.38, 0.62), rng.uniform(-0.25, 0.25)])
-        if math.hypot(*(p - xy)) >= 0.12 and _free(p, r, placed[1:]):
+        if math.hypot(*(p - xy)) >= 0.12 and _free(p, r, placed[1:], gap=0.06):
             break
     else:  # pragma: no cover - the distribution always leaves room
         raise RuntimeError("no free place location")
