@@ -313,7 +313,7 @@ def _convert(tp: Any, data: Any, path: str) -> Any:
             except ValueError:
                 pass
         raise MessageError(f"{path}: unknown {tp.__name__} {data!r}; valid: {', '.join(tp.__members__)}")
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(data, dict):
             raise MessageError(f"{path}: expected a mapping for {tp.__name__}, got {type(data).__name__}")
         hints = _hints(tp)
@@ -327,14 +327,14 @@ def _convert(tp: Any, data: Any, path: str) -> Any:
         except TypeError as exc:
             raise MessageError(f"{path}: {exc}") from None
     if origin is tuple:
-        args = typing.get_args(tp)
+        targs = typing.get_args(tp)
         if not isinstance(data, (list, tuple)):
             raise MessageError(f"{path}: expected a list, got {type(data).__name__}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(args[0], v, f"{path}[{i}]") for i, v in enumerate(data))
-        if len(args) != len(data):
-            raise MessageError(f"{path}: expected {len(args)} values, got {len(data)}")
-        return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, data, strict=True)))
+        if len(targs) == 2 and targs[1] is Ellipsis:
+            return tuple(_convert(targs[0], v, f"{path}[{i}]") for i, v in enumerate(data))
+        if len(targs) != len(data):
+            raise MessageError(f"{path}: expected {len(targs)} values, got {len(data)}")
+        return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(targs, data, strict=True)))
     if tp is float:
         if isinstance(data, bool) or not isinstance(data, (int, float)):
             raise MessageError(f"{path}: expected a number, got {data!r}")

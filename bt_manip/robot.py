@@ -252,7 +252,7 @@ def robot_from_doc(doc: YamlDoc, base_dir: Path) -> RobotModel:
         approach = c.vector(hand.get("hand_approach_direction"), hp + ("hand_approach_direction",), 3)
         if approach is not None and np.linalg.norm(approach) < 1e-9:
             c.error(hp + ("hand_approach_direction",), "must not be the zero vector")
-        if not c.problems:
+        if not c.problems and approach is not None:
             a = np.asarray(approach) / np.linalg.norm(approach)
             hand_desc = HandDescription(
                 hand["hand_frame"], hand["robot_frame"], hand["attached_objects_name"], hand["attach_link"],
@@ -271,19 +271,19 @@ def robot_from_doc(doc: YamlDoc, base_dir: Path) -> RobotModel:
             lim = limits[jn]
             if not c.mapping(lim, jp, LIMIT_KEYS, LIMIT_KEYS):
                 continue
-            vals = {}
+            lv: dict[str, float | None] = {}
             for k in LIMIT_KEYS:
-                vals[k] = c.number(lim.get(k), jp + (k,), positive=k in ("velocity", "acceleration", "effort"))
-            if vals["lower"] is not None and vals["upper"] is not None:
-                if not vals["lower"] < vals["upper"]:
-                    c.error(jp + ("upper",), f"upper ({vals['upper']}) must be greater than lower ({vals['lower']})")
+                lv[k] = c.number(lim.get(k), jp + (k,), positive=k in ("velocity", "acceleration", "effort"))
+            if lv["lower"] is not None and lv["upper"] is not None:
+                if not lv["lower"] < lv["upper"]:
+                    c.error(jp + ("upper",), f"upper ({lv['upper']}) must be greater than lower ({lv['lower']})")
                 u = ujoints.get(jn, {})
-                if u.get("lower") is not None and (vals["lower"] < u["lower"] - 1e-6 or vals["upper"] > u["upper"] + 1e-6):
-                    c.error(jp, f"limits [{vals['lower']}, {vals['upper']}] exceed the URDF's "
+                if u.get("lower") is not None and (lv["lower"] < u["lower"] - 1e-6 or lv["upper"] > u["upper"] + 1e-6):
+                    c.error(jp, f"limits [{lv['lower']}, {lv['upper']}] exceed the URDF's "
                                 f"[{u['lower']}, {u['upper']}]")
             for k in LIMIT_KEYS:
-                if vals[k] is not None:
-                    arrays[k].append(vals[k])
+                if (x := lv[k]) is not None:
+                    arrays[k].append(x)
     dof = len(arm_joints)
     home = c.vector(d.get("home"), ("home",), dof) if dof else None
     if home is not None and len(arrays["lower"]) == dof and not c.problems:

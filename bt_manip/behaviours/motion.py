@@ -15,7 +15,7 @@ from py_trees.common import Status
 from bt_manip.behaviours.outcome import CODE_NAMES, report_failure
 from bt_manip.geometry import Pose
 from bt_manip.language import BtNode, Port, register_node
-from bt_manip.msgs import GripperTranslation
+from bt_manip.msgs import GripperTranslation, from_dict
 from bt_manip.services.base import CollisionContext, ExecStatus, Services
 from bt_manip.services.contexts import STAGES, stage_context
 from bt_manip.services.feasibility import translation_frame
@@ -140,7 +140,7 @@ class InterpolatedMove(ArmMotion):
         s = _services(self)
         tr = self.read("translation")
         if isinstance(tr, dict):
-            tr = GripperTranslation.from_dict(tr)
+            tr = from_dict(GripperTranslation, tr, self.name)
         along = self.read("along")
         desired = float(self.read("distance"))
         minimum = float(self.read("min_distance"))

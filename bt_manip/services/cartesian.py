@@ -329,7 +329,7 @@ class InterpolatedIK:
             if chunked:
                 sizes = [min(self.batch, ln.n + 1 - ln.k) for ln in chunked]
                 targets = [p for ln, c in zip(chunked, sizes, strict=True) for p in ln.poses[ln.k:ln.k + c]]
-                near = np.repeat(np.stack([ln.qs[-1] for ln in chunked]), sizes, axis=0)
+                near = np.repeat(np.stack([ln.qs[-1] for ln in chunked]), sizes, axis=0).astype(float)
                 res = self.kinematics.ik(targets, q_near=near, num_seeds=1)
                 sol_all = np.asarray(res.solutions, dtype=float).reshape(len(targets), dof)
                 conv_all = np.asarray(res.converged, dtype=bool).reshape(len(targets))
