@@ -279,8 +279,8 @@ class InterpolatedIK:
         # A measured configuration may overshoot a limit by a little (tracking at the limit): pull
         # anchors within ANCHOR_LIMIT_TOLERANCE of the limits back onto them.
         tol = ANCHOR_LIMIT_TOLERANCE
-        near = (q0s >= robot.lower - tol) & (q0s <= robot.upper + tol)
-        q0s = np.where(near, np.clip(q0s, robot.lower, robot.upper), q0s)
+        close_to_limit = (q0s >= robot.lower - tol) & (q0s <= robot.upper + tol)
+        q0s = np.where(close_to_limit, np.clip(q0s, robot.lower, robot.upper), q0s)
         d = np.asarray(directions, dtype=float)
         if d.shape == (3,):
             d = np.broadcast_to(d, (n_lines, 3))
