@@ -46,6 +46,14 @@ def report_failure(node: py_trees.behaviour.Behaviour, code: str | None, continu
     return Status.FAILURE
 
 
+def code_counts(results: list[Any]) -> dict[str, int]:
+    """How many results carry each code name (for feedback messages)."""
+    counts: dict[str, int] = {}
+    for r in results:
+        counts[r.result_code.name] = counts.get(r.result_code.name, 0) + 1
+    return counts
+
+
 @register_node
 class Attempt(BtDecorator):
     """Records one candidate's attempt (its result code) in an attempts list; publishes continuation."""

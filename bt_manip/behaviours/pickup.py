@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
+from bt_manip.behaviours.outcome import code_counts
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, GraspResult, GraspResultCode, ManipulationResult, PickupGoal, PickupResult
 from bt_manip.services.base import Services
@@ -110,10 +111,7 @@ class TestGrasps(BtNode):
         s.record("feasibility", time.perf_counter() - t0)
         self.write("plans", report.plans)
         self.write("tested", list(zip(grasps, report.results, strict=True)))
-        counts: dict[str, int] = {}
-        for r in report.results:
-            counts[r.result_code.name] = counts.get(r.result_code.name, 0) + 1
-        self.feedback_message = f"{len(report.plans)} of {len(grasps)} feasible " + str(counts)
+        self.feedback_message = f"{len(report.plans)} of {len(grasps)} feasible " + str(code_counts(report.results))
         return Status.SUCCESS
 
 

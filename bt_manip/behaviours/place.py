@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
+from bt_manip.behaviours.outcome import code_counts
 from bt_manip.behaviours.pickup import feasibility_tester
 from bt_manip.goals import PlaceGoalSpec
 from bt_manip.language import BtNode, Port, register_node
@@ -109,10 +110,7 @@ class TestPlaceLocations(BtNode):
         s.record("feasibility", time.perf_counter() - t0)
         self.write("plans", report.plans)
         self.write("tested", list(zip(goal.place_locations, report.results, strict=True)))
-        counts: dict[str, int] = {}
-        for r in report.results:
-            counts[r.result_code.name] = counts.get(r.result_code.name, 0) + 1
-        self.feedback_message = f"{len(report.plans)} of {len(goal.place_locations)} feasible {counts}"
+        self.feedback_message = f"{len(report.plans)} of {len(goal.place_locations)} feasible {code_counts(report.results)}"
         return Status.SUCCESS
 
 

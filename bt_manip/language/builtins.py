@@ -279,18 +279,15 @@ class Scripted(BtNode):
         return status
 
 
-@register_node
-class TryEach(BtDecorator):
-    """Ticks its child once per item of a list, in order, until the child succeeds."""
+class _ListLoop(BtDecorator):
+    """Shared part of :class:`TryEach` and :class:`ForEach`: the child once per item of ``items``.
 
-    PORTS = (
-        Port.input("items", "list", required=True, description="the candidates, best first"),
-        Port.output("item", "any", description="the current candidate"),
-        Port.output("index", "int", description="1-based number of the current candidate"),
-        Port.output("count", "int", description="number of candidates"),
-        Port.input("continue_if", "bool", default=True,
-                   description="read after a child failure: false stops at once with FAILURE ($key written by the child)"),
-    )
+    Subclasses decide, in :meth:`update`, what the child's status means after each item.
+    """
+
+    #: Status when ``items`` is empty.
+    EMPTY_STATUS = Status.FAILURE
+    EMPTY_MESSAGE = ""
 
     def __init__(self, name: str, bindings: Bindings | None, services: Services | None, child: Behaviour) -> None:
         super().__init__(name, bindings, services, child)
@@ -302,21 +299,36 @@ class TryEach(BtDecorator):
         self.write("item", self._items[index])
         self.write("index", index + 1)
 
+    def _start(self) -> None:
+        """Hook for subclasses, called when a new run over the items begins."""
+
+    def _progress(self) -> str:
+        return f"item {self._index + 1}/{len(self._items)}"
+
     def initialise(self) -> None:
         self._items = list(self.read("items") or [])
         self.write("count", len(self._items))
         self._index = 0
+        self._start()
         if self._items:
             self._select(0)
-            self.feedback_message = f"trying candidate 1/{len(self._items)}"
+            self.feedback_message = self._progress()
         else:
-            self.feedback_message = "no candidates left"
+            self.feedback_message = self.EMPTY_MESSAGE
+
+    def _next(self) -> bool:
+        """Move to the next item; False when there is none."""
+        if self._index + 1 < len(self._items):
+            self._select(self._index + 1)
+            self.feedback_message = self._progress()
+            return True
+        return False
 
     def tick(self) -> Iterator[Behaviour]:
         if self.status != Status.RUNNING:
             self.initialise()
             if not self._items:
-                self.stop(Status.FAILURE)
+                self.stop(self.EMPTY_STATUS)
                 yield self
                 return
         yield from self.decorated.tick()
@@ -326,6 +338,24 @@ class TryEach(BtDecorator):
         self.status = new_status
         yield self
 
+
+@register_node
+class TryEach(_ListLoop):
+    """Ticks its child once per item of a list, in order, until the child succeeds."""
+
+    PORTS = (
+        Port.input("items", "list", required=True, description="the candidates, best first"),
+        Port.output("item", "any", description="the current candidate"),
+        Port.output("index", "int", description="1-based number of the current candidate"),
+        Port.output("count", "int", description="number of candidates"),
+        Port.input("continue_if", "bool", default=True,
+                   description="read after a child failure: false stops at once with FAILURE ($key written by the child)"),
+    )
+    EMPTY_MESSAGE = "no candidates left"
+
+    def _progress(self) -> str:
+        return f"trying candidate {self._index + 1}/{len(self._items)}"
+
     def update(self) -> Status:
         n = len(self._items)
         child = self.decorated.status
@@ -333,21 +363,19 @@ class TryEach(BtDecorator):
             self.feedback_message = f"candidate {self._index + 1}/{n} succeeded"
             return Status.SUCCESS
         if child == Status.RUNNING:
-            self.feedback_message = f"trying candidate {self._index + 1}/{n}"
+            self.feedback_message = self._progress()
             return Status.RUNNING
         if not self.read("continue_if"):
             self.feedback_message = f"candidate {self._index + 1}/{n} failed; not continuing"
             return Status.FAILURE
-        if self._index + 1 < n:
-            self._select(self._index + 1)
-            self.feedback_message = f"trying candidate {self._index + 1}/{n}"
+        if self._next():
             return Status.RUNNING
         self.feedback_message = "no candidates left"
         return Status.FAILURE
 
 
 @register_node
-class ForEach(BtDecorator):
+class ForEach(_ListLoop):
     """Ticks its child once per item of a list, in order, until every item is done."""
 
     PORTS = (
@@ -359,49 +387,18 @@ class ForEach(BtDecorator):
         Port.input("stop_on_failure", "bool", default=True,
                    description="a failed item ends the loop with FAILURE; false: go on, and fail at the end"),
     )
+    EMPTY_STATUS = Status.SUCCESS
+    EMPTY_MESSAGE = "no items"
 
-    def __init__(self, name: str, bindings: Bindings | None, services: Services | None, child: Behaviour) -> None:
-        super().__init__(name, bindings, services, child)
-        self._items: list[Any] = []
-        self._index = 0
+    def _start(self) -> None:
         self._failed: list[Any] = []
-
-    def _select(self, index: int) -> None:
-        self._index = index
-        self.write("item", self._items[index])
-        self.write("index", index + 1)
-
-    def initialise(self) -> None:
-        self._items = list(self.read("items") or [])
-        self._failed = []
-        self.write("count", len(self._items))
         self.write("failed", [])
-        self._index = 0
-        if self._items:
-            self._select(0)
-            self.feedback_message = f"item 1/{len(self._items)}"
-        else:
-            self.feedback_message = "no items"
-
-    def tick(self) -> Iterator[Behaviour]:
-        if self.status != Status.RUNNING:
-            self.initialise()
-            if not self._items:
-                self.stop(Status.SUCCESS)
-                yield self
-                return
-        yield from self.decorated.tick()
-        new_status = self.update()
-        if new_status != Status.RUNNING:
-            self.stop(new_status)
-        self.status = new_status
-        yield self
 
     def update(self) -> Status:
         n = len(self._items)
         child = self.decorated.status
         if child == Status.RUNNING:
-            self.feedback_message = f"item {self._index + 1}/{n}"
+            self.feedback_message = self._progress()
             return Status.RUNNING
         if child == Status.FAILURE:
             self._failed.append(self._items[self._index])
@@ -409,9 +406,7 @@ class ForEach(BtDecorator):
             if self.read("stop_on_failure"):
                 self.feedback_message = f"item {self._index + 1}/{n} failed"
                 return Status.FAILURE
-        if self._index + 1 < n:
-            self._select(self._index + 1)
-            self.feedback_message = f"item {self._index + 1}/{n}"
+        if self._next():
             return Status.RUNNING
         self.feedback_message = f"{n - len(self._failed)} of {n} items done"
         return Status.FAILURE if self._failed else Status.SUCCESS
