@@ -57,6 +57,10 @@ OVERHEAD, SIDE, HIGH_POINT = 0, 1, 2
 KIND_NAMES = ("overhead", "side", "high_point")
 
 
+#: Overhead closing directions tried on a round footprint (over half a turn: this many / 2).
+ROUND_YAWS = 12
+
+
 # --------------------------------------------------------------------------- bounding box
 @dataclass(frozen=True)
 class ClusterBox:
@@ -606,6 +610,17 @@ class ClusterGraspPlanner:
                 bal = 1.0 - min(1.0, abs(off) / max(half_o, 1e-6))
                 for sign in (1.0, -1.0):
                     add(sign * c_axis, down, o, OVERHEAD, bal)
+        if box.is_round:
+            # a round footprint can be closed across any direction: more yaws, so that one of them
+            # leaves the fingers clear of close neighbours
+            centre = np.array([box.center[0], box.center[1], z_low])
+            for k in range(1, ROUND_YAWS // 2):
+                if 2 * k == ROUND_YAWS // 2:
+                    continue  # that one is box.axes[1]
+                ang = k * math.pi / (ROUND_YAWS // 2)
+                c_axis = math.cos(ang) * box.axes[0] + math.sin(ang) * box.axes[1]
+                for sign in (1.0, -1.0):
+                    add(sign * c_axis, down, centre, OVERHEAD, 1.0)
 
         # side grasps, for tall objects
         if box.height >= self.side_min_height:

@@ -364,3 +364,20 @@ def test_no_duplicate_grasps(planner):
                 same_place = np.linalg.norm(g.grasp_pose.p - h.grasp_pose.p) < 0.003
                 same_turn = np.sum(g.grasp_pose.rotation * h.grasp_pose.rotation) > 3.0 - 1e-3
                 assert not (same_place and same_turn)
+
+
+def test_round_objects_get_overhead_grasps_at_many_yaws_boxes_only_across_faces(planner, robot):
+    rng = np.random.default_rng(9)
+
+    def closing_yaws(pts: np.ndarray) -> set[int]:
+        yaws = set()
+        for g in planner.plan(target(pts)):
+            if np.allclose(approach_world(robot, g.grasp_pose), [0, 0, -1], atol=1e-9):
+                c = closing_world(planner, g.grasp_pose)
+                yaws.add(int(round(np.degrees(np.arctan2(c[1], c[0])) % 180)) % 180)
+        return yaws
+
+    round_yaws = closing_yaws(cylinder_cluster(rng, (0.5, 0.0), 0.025, 0.04))
+    assert len(round_yaws) >= 6, round_yaws
+    box_yaws = closing_yaws(box_cluster(rng, (0.5, 0.0), (0.06, 0.04, 0.04), 0.3))
+    assert len(box_yaws) == 2 and all(yaw_diff_mod(np.radians(y), 0.3, np.pi / 2) < 0.05 for y in box_yaws)
