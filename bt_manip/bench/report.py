@@ -173,8 +173,9 @@ def _commands_section(results: dict[str, dict[str, Any]]) -> list[str]:
         if key in results:
             lines.append(results[key].get("command") or COMMANDS[key])
     lines += [COMMANDS["report"], "```", "",
-              "`PATH` is where the MotionBenchMaker archive lives (see its README). `make bench-smoke` runs "
-              "each bench in a short form (a few problems, a few scenes) to keep them working.", ""]
+              "`PATH` is where the MotionBenchMaker archive lives (see its README). The peer needs the `bench` "
+              "extra (`pip install -e '.[bench]'`). `make bench-smoke` installs it and runs each bench in a short "
+              "form (a few problems, a few scenes) to keep them working.", ""]
     return lines
 
 
@@ -221,7 +222,10 @@ def _planner_section(p: dict[str, Any]) -> list[str]:
                   f"- ratio of medians (pybullet-planning / ours): **{_f(peer['ratio_of_medians'], '.1f')}x**; over "
                   f"the {c['problems']} problems valid for both: {_f(c['ratio_of_medians'], '.1f')}x "
                   f"(ours {_f(c['ours']['median_ms'])} ms, peer {_f(c['peer']['median_ms'])} ms), solved by both "
-                  f"{c['solved_by_both']}", ""]
+                  f"{c['solved_by_both']}",
+                  f"- budgets: pybullet-planning checks its time budget between RRT iterations and smoothing "
+                  f"steps; its longest run took {_f(peer['overall']['max_ms'], '.0f')} ms for the "
+                  f"{_f(st.get('timeout_s'), 'g')} s budget (ours {_f(p['overall']['max_ms'], '.0f')} ms)", ""]
     invalid = p.get("invalid", [])
     if invalid:
         codes: dict[str, int] = {}
@@ -286,7 +290,14 @@ def _tick_section(t: dict[str, Any]) -> list[str]:
                     [[LABELS.get(k, k), _f(v["us_per_tick_best"]), _f(v["us_per_tick_median"]),
                       _f(v["ratio_best"], ".2f"), _f(v["ratio_median"], ".2f")] for k, v in t["variants"].items()])
     lines += ["", "Ratios are to `BehaviourTree.tick()`, which also runs py_trees' pre/post-tick handlers and "
-              "visitors; `root.tick()` drained is the least a py_trees tick costs.", ""]
+              "visitors; `root.tick()` drained is the least a py_trees tick costs."]
+    v = t["variants"]
+    if "py_trees_root" in v and "executive" in v:
+        root = v["py_trees_root"]["us_per_tick_median"]
+        lines.append(f"Against that least cost (median runs): the executive without the tick log "
+                     f"{v['executive']['us_per_tick_median'] / root:.2f}x, with the tick log "
+                     f"{v['executive_log']['us_per_tick_median'] / root:.2f}x.")
+    lines.append("")
     return lines
 
 

@@ -28,7 +28,7 @@ def _configure_tick(p: argparse.ArgumentParser) -> None:
                    help="recorded: stubs replaying one real run's service answers (default); none: a tree of "
                         "generic nodes, no services")
     p.add_argument("--seed", type=int, default=0, help="seed of the recorded run")
-    p.add_argument("--runs", type=int, default=10, help="timed runs of the whole task per variant (default 10)")
+    p.add_argument("--runs", type=int, default=30, help="timed runs of the whole task per variant (default 30)")
     p.add_argument("--max-ticks", type=int, default=2000, help="ticks per run for a tree that does not end")
     p.add_argument("--json", metavar="OUT", help="also write the figures to this JSON file")
 

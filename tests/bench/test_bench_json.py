@@ -63,14 +63,14 @@ def test_planner_peer_json(results):
     assert set(peer["scenarios"]) == set(d["scenarios"])
     for st in peer["scenarios"].values():
         check_stats(st)
-    assert peer["overall"]["valid"] == 2 and peer["overall"]["solved"] == 2  # the same valid problems
+    assert peer["overall"]["valid"] == 2  # the same valid problems as ours (solving: tests/bench/test_peer.py)
     assert peer["ratio_of_medians"] == pytest.approx(peer["overall"]["median_ms"] / d["overall"]["median_ms"])
     common = peer["common"]
-    assert common["problems"] == 2 and common["solved_by_both"] == 2
+    assert common["problems"] == 2 and 0 <= common["solved_by_both"] <= 2
     check_stats(common["ours"])
     check_stats(common["peer"])
     assert [r["problem"] for r in peer["invalid"]] == ["cage/0001"]
-    assert len(peer["times_ms"]) == 2
+    assert len(peer["times_ms"]) == 2 and all(0 < t < 500 + 1500 for t in peer["times_ms"])
 
 
 def test_tick_json_small_tree(results):

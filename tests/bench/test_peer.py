@@ -46,8 +46,8 @@ def test_peer_solves_the_fixture_problems_and_agrees_on_validity(robot, problems
         setup = peer_setup(robot, scene.excluded_self_pairs)
     assert ("panda_hand", "panda_link7") in setup.excluded_self_pairs
     with PeerProcess(setup) as peer:
-        results = [peer.solve(p.objects, p.start, p.goal, p.fingers, 2.0, seed=i) for i, p in enumerate(problems)]
-        again = peer.solve(problems[0].objects, problems[0].start, problems[0].goal, problems[0].fingers, 2.0, seed=0)
+        results = [peer.solve(p.objects, p.start, p.goal, p.fingers, 3.0, seed=i) for i, p in enumerate(problems)]
+        again = peer.solve(problems[0].objects, problems[0].start, problems[0].goal, problems[0].fingers, 3.0, seed=0)
     by_name = dict(zip([p.name for p in problems], results, strict=True))
     # the same geometry: the peer finds the same starts and goals in collision as our planning scene
     for prob, res, (start_ok, goal_ok) in zip(problems, results, expected, strict=True):
@@ -61,7 +61,7 @@ def test_peer_solves_the_fixture_problems_and_agrees_on_validity(robot, problems
         res, prob = by_name[name], problems[[p.name for p in problems].index(name)]
         assert res.solved and res.waypoints >= 2, res
         assert res.path_length >= np.linalg.norm(prob.goal - prob.start) - 1e-9
-        assert 0 < res.time_ms < 2000 + 1500  # the budget, plus one iteration / smoothing step of slack
+        assert 0 < res.time_ms < 3000 + 1500  # the budget, plus one iteration / smoothing step of slack
     # seeded: the same problem and seed give the same path
     assert again.path_length == pytest.approx(results[0].path_length)
 

@@ -87,9 +87,6 @@ def test_no_overlaps_and_a_clear_place(kind):
             assert math.dist(sc.place_xy, other["xy"]) >= footprint(target) + footprint(other)
 
 
-@pytest.mark.xfail(strict=True, reason="known generator bug (bt_manip/bench/scenes.py, reported): clutter "
-                   "distractors are drawn up to x = 0.7 plus their footprint while the wall starts at x = 0.73, "
-                   "so a distractor's footprint can reach into the wall (seed [0, 35])")
 def test_no_object_overlaps_the_wall():
     for sc in scenes("clutter"):
         for wall in sc.data["obstacles"]:
