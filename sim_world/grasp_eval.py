@@ -10,8 +10,9 @@ For one model (:class:`~bt_manip.services.grasp_database.ModelRecord`):
    ``p1`` (outward normal ``n1``); a second ray from beyond the far side back along ``n1`` finds the
    opposite contact ``p2``. The pair is antipodal when both normals lie within
    :data:`ANTIPODAL_ANGLE` of the line ``p1 p2`` and the width fits the hand's opening (with
-   :data:`FIT_MARGIN`). The hand's closing axis is that line; the approach direction is a random
-   angle about it; the contacts sit at a random depth between the finger pads
+   :data:`FIT_MARGIN`). The hand's closing axis is that line; the approach direction is, for
+   :data:`OVERHEAD_SHARE` of the candidates, the direction perpendicular to it nearest straight down
+   (in the resting orientation), else a random angle about it; the contacts sit at a random depth between the finger pads
    (:data:`DEPTH_RANGE`, measured behind the hand frame along the approach).
 2. **Screening** (no physics step): the candidate slides back along its approach (5 mm steps) until
    the open hand clears the model and the support plane it rests on (in its ``resting``
@@ -67,6 +68,8 @@ PHYSICS_DT = 1.0 / 240.0
 ANTIPODAL_ANGLE = math.radians(20.0)
 #: The object's width across the closing axis must be below the opening minus this (m).
 FIT_MARGIN = 0.008
+#: Share of candidates whose approach is the direction nearest straight down (the rest: random).
+OVERHEAD_SHARE = 0.5
 #: The contacts' depth behind the hand frame along the approach (m): from the fingertips inwards.
 DEPTH_RANGE = (-0.003, 0.035)
 #: Clearance required at screening (m): penetration deeper than this is a collision.
@@ -79,8 +82,8 @@ WRIST_LENGTH = 0.12
 WRIST_CLEARANCE = 0.03
 MAX_SLIP = 0.02
 MAX_TWIST = 0.35
-CLUSTER_DISTANCE = 0.02
-CLUSTER_ANGLE = math.radians(25.0)
+CLUSTER_DISTANCE = 0.03
+CLUSTER_ANGLE = math.radians(45.0)
 #: Where the hand waits while the model is sampled (world frame, m).
 PARK = (0.0, 5.0, 5.0)
 #: Mass (kg) the models are evaluated with (the heaviest shipped known object).
@@ -402,6 +405,9 @@ class HandWorld:
                 e2v = np.cross(axis, e1)
                 th = rng.uniform(0, 2 * math.pi)
                 a = math.cos(th) * e1 + math.sin(th) * e2v
+                down = np.array([0.0, 0.0, -1.0]) - (-axis[2]) * axis  # straight down, made perpendicular
+                if rng.random() < OVERHEAD_SHARE and float(np.linalg.norm(down)) > 0.3:
+                    a = down / np.linalg.norm(down)
                 depth = rng.uniform(*DEPTH_RANGE)
                 origin = mid + depth * a  # the contacts sit `depth` behind the hand frame along a
                 basis = g.basis  # columns (other, closing, approach) in hand_frame

@@ -6,6 +6,8 @@ import json
 import logging
 import math
 import sqlite3
+import subprocess
+import sys
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -129,6 +131,28 @@ def test_an_interrupted_write_leaves_the_previous_grasps(db: GraspDatabase) -> N
     with pytest.raises(GraspDatabaseError, match="postures"):  # a bad row aborts the whole model
         db.replace_grasps(CAN, hand_record(ROBOT), [grasp(0.02, 0.99), GraspRecord(Pose(), (0.04,), (0.0,), 0.5)])
     assert db.grasps(CAN.model_id, "franka_hand") == before
+
+
+def test_a_build_killed_mid_write_leaves_the_database_intact(db: GraspDatabase) -> None:
+    before = db.grasps(CAN.model_id, "franka_hand")
+    db.close()
+    script = (
+        "import os, sys\n"
+        "from bt_manip.geometry import Pose\n"
+        "from bt_manip.robot import load_robot\n"
+        "from bt_manip.services.grasp_database import GraspDatabase, GraspRecord, ModelRecord, hand_record\n"
+        "db = GraspDatabase.open(sys.argv[1], writable=True)\n"
+        "can = ModelRecord(862996, 'cylinder r=0.0300 h=0.1200', 'can', 'cylinder', (0.03, 0.12))\n"
+        "def rows():\n"
+        "    for i in range(50):\n"
+        "        yield GraspRecord(Pose(), (0.04, 0.04), (0.0, 0.0), 0.99)\n"
+        "    os._exit(3)  # the process dies half-way through the transaction\n"
+        "db.replace_grasps(can, hand_record(load_robot('panda')), rows())\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", script, str(db.path)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 3, proc.stderr
+    with GraspDatabase.open(db.path) as again:
+        assert again.grasps(CAN.model_id, "franka_hand") == before
 
 
 class FakeEvaluator:
