@@ -3,7 +3,8 @@
 Inputs (any subset, at least one) in one directory:
 
 * ``planner.json``: ``bt-manip bench planner --peer pybullet-planning --json ...``
-* ``pick_place.json``: ``bt-manip bench pick-place --json ...``
+* ``pick_place*.json``: ``bt-manip bench pick-place --json ...`` (one section each, e.g.
+  ``pick_place_single_50.json`` and ``pick_place_clutter_30.json``)
 * ``tick.json``: ``bt-manip bench tick --json ...``
 
 The report holds the machine (from the JSON when the bench recorded it, else the machine writing
@@ -27,7 +28,7 @@ from bt_manip.errors import BtManipError
 
 log = logging.getLogger(__name__)
 
-FILES = {"planner": "planner.json", "pick_place": "pick_place.json", "tick": "tick.json"}
+FILES = {"planner": "planner.json", "pick_place": "pick_place*.json", "tick": "tick.json"}
 PACKAGES = ("bt_manip", "numpy", "py-trees", "pybullet", "ompl", "toppra", "torch", "pytorch-kinematics", "scipy",
             "pybullet-planning", "matplotlib")
 
@@ -35,8 +36,6 @@ PACKAGES = ("bt_manip", "numpy", "py-trees", "pybullet", "ompl", "toppra", "torc
 COMMANDS = {
     "planner": "bt-manip bench planner --problems PATH/problems.tar.bz2 --peer pybullet-planning "
                "--json benchmarks/results/planner.json",
-    "pick_place": "bt-manip bench pick-place --scenes 50 --kind single --workers 2 "
-                  "--json benchmarks/results/pick_place.json",
     "tick": "bt-manip bench tick --json benchmarks/results/tick.json",
     "report": "bt-manip bench report --inputs benchmarks/results --out docs/benchmarks.md",
 }
@@ -72,6 +71,20 @@ def machine_info() -> dict[str, Any]:
             versions[name] = None
     return {"cores": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
             "platform": f"{platform.system()} {platform.machine()}", "packages": versions, "commit": _commit()}
+
+
+def _added_in(path: str | None) -> str | None:
+    """The commit that last changed a result file (short hash), or None."""
+    import subprocess
+
+    if not path:
+        return None
+    try:
+        out = subprocess.run(["git", "log", "-1", "--format=%h", "--", Path(path).name], cwd=Path(path).parent,
+                             capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out or None
 
 
 def _commit() -> str | None:
@@ -120,18 +133,22 @@ def command_from_args(words: list[str], args: Any, options: dict[str, str],
 
 
 def load_results(directory: Path) -> dict[str, dict[str, Any]]:
-    """The JSON outputs found in ``directory`` (keys ``planner``, ``pick_place``, ``tick``).
+    """The JSON outputs found in ``directory``, by file stem (``planner``, ``tick``, ``pick_place_*``).
 
     Raises:
         BtManipError: the directory has none of them, or one is not valid JSON.
     """
     out: dict[str, dict[str, Any]] = {}
-    for key, name in FILES.items():
-        path = directory / name
+    order = {"single": 0, "mixed": 1, "clutter": 2}
+    pick_place = sorted(directory.glob(FILES["pick_place"]),
+                        key=lambda f: (min((v for k, v in order.items() if k in f.stem), default=3), f.stem))
+    paths = [directory / FILES["planner"], *pick_place, directory / FILES["tick"]]
+    for path in paths:
         if not path.exists():
             continue
         try:
-            out[key] = json.loads(path.read_text(encoding="utf-8"))
+            out[path.stem] = json.loads(path.read_text(encoding="utf-8"))
+            out[path.stem]["_path"] = str(path)
         except (OSError, json.JSONDecodeError) as exc:
             raise BtManipError(f"cannot read {path}: {exc}") from None
     if not out:
@@ -156,8 +173,14 @@ def _machine_section(results: dict[str, dict[str, Any]]) -> list[str]:
     recorded = next((r["machine"] for r in results.values() if isinstance(r.get("machine"), dict)), None)
     m = recorded or machine_info()
     pk = ", ".join(f"{k} {v}" for k, v in m["packages"].items() if v)
-    commits = {k: (r.get("machine") or {}).get("commit") for k, r in results.items()}
-    measured = ", ".join(f"{k.replace('_', '-')} at {c or 'an unrecorded commit'}" for k, c in commits.items())
+    parts = []
+    for k, r in results.items():
+        commit = (r.get("machine") or {}).get("commit")
+        added = None if commit else _added_in(r.get("_path"))
+        parts.append(f"{k.replace('_', '-')} measured at {commit}" if commit else
+                     f"{k.replace('_', '-')} committed in {added} (measuring commit not recorded)" if added else
+                     f"{k.replace('_', '-')} at an unrecorded commit")
+    measured = ", ".join(parts)
     return ["## Machine", "",
             f"- {m['cores']} cores, {m['cpu']} ({m['platform']}); Python {m['python']}",
             f"- packages: {pk}",
@@ -169,9 +192,15 @@ def _machine_section(results: dict[str, dict[str, Any]]) -> list[str]:
 
 def _commands_section(results: dict[str, dict[str, Any]]) -> list[str]:
     lines = ["## Commands", "", "```"]
-    for key in ("planner", "pick_place", "tick"):
-        if key in results:
-            lines.append(results[key].get("command") or COMMANDS[key])
+    for key, r in results.items():
+        if r.get("command"):
+            lines.append(r["command"])
+        elif key.startswith("pick_place"):
+            lines.append(f"bt-manip bench pick-place --scenes {r['scenes']} --kind {r.get('kind', 'single')} --seed "
+                         f"{r.get('seed', 0)}{' --known' if r.get('known') else ''} "
+                         f"--json benchmarks/results/{key}.json")
+        else:
+            lines.append(COMMANDS[key])
     lines += [COMMANDS["report"], "```", "",
               "`PATH` is where the MotionBenchMaker archive lives (see its README). The peer needs the `bench` "
               "extra (`pip install -e '.[bench]'`). `make bench-smoke` installs it and runs each bench in a short "
@@ -233,7 +262,18 @@ def _planner_section(p: dict[str, Any]) -> list[str]:
             codes[r["code"]] = codes.get(r["code"], 0) + 1
         lines += [f"{len(invalid)} problems are invalid for our planning scene ("
                   + ", ".join(f"{k} {v}" for k, v in codes.items()) + "), e.g. "
-                  + "; ".join(f"{r['problem']}: {r['message']}" for r in invalid[:3]) + ".", ""]
+                  + "; ".join(f"{r['problem']}: {r['message']}" for r in invalid[:3]) + "."]
+        fingers = sum(1 for r in invalid if "finger" in r.get("message", ""))
+        if fingers:
+            lines.append(f"In {fingers} of them a finger is in contact: the fingers are clipped to the stock hand's "
+                         "0.04 m, where MBM's hand is open at 0.065 m around the object.")
+        if peer:
+            ours_bad = {r["problem"] for r in invalid}
+            peer_bad = {r["problem"] for r in peer.get("invalid", [])}
+            lines.append("pybullet-planning finds exactly the same problems invalid." if ours_bad == peer_bad else
+                         f"pybullet-planning's invalid problems differ: {len(ours_bad - peer_bad)} only ours, "
+                         f"{len(peer_bad - ours_bad)} only the peer's.")
+        lines.append("")
     lines += ["**Published references** on the same 700 problems (not measured here; other hardware and, for "
               "VAMP, a vectorised C++ collision checker):", ""]
     lines += _table(["system", "hardware", "solved", "median ms", "p95 ms", "max ms", "length", "source"],
@@ -243,9 +283,9 @@ def _planner_section(p: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _pick_place_section(pp: dict[str, Any]) -> list[str]:
+def _pick_place_section(pp: dict[str, Any], last: bool = True) -> list[str]:
     lo, hi = pp["ci95"]
-    lines = ["## Pick and place over randomised scenes", "",
+    lines = [f"## Pick and place over randomised scenes: {pp.get('kind', '?')}", "",
              f"{pp['scenes']} `{pp.get('kind', '?')}` scenes (seed {pp.get('seed', '?')}"
              f"{', known objects' if pp.get('known') else ''}; the distribution is documented in "
              "`bt_manip/bench/scenes.py`), the whole pick-and-place tree in the simulated world.", "",
@@ -264,6 +304,13 @@ def _pick_place_section(pp: dict[str, Any]) -> list[str]:
     lines += _table(["stage", "median ms", "p95 ms", "count"],
                     [[k, _f(v["median_ms"]), _f(v["p95_ms"]), str(v.get("count", "-"))]
                      for k, v in pp["stages"].items()])
+    pe = pp.get("place_error_m") or {}
+    if pe.get("median") is not None and not math.isnan(pe["median"]):
+        lines += ["", f"Placement error (object vs the place location): median {1e3 * pe['median']:.1f} mm, max "
+                      f"{1e3 * pe.get('max', math.nan):.1f} mm."]
+    if not last:
+        lines.append("")
+        return lines
     lines += ["", "**Reference: MoveIt Task Constructor's pick-and-place demo** (`moveit_task_constructor_demo`, "
               "Görner, Haschke, Ritter and Zhang, \"MoveIt! Task Constructor for Task-Level Motion Planning\", ICRA "
               "2019): a Panda picks up a single object from a table and places it, planned as a stage graph (grasp pose "
@@ -318,10 +365,10 @@ def plot_times(results: dict[str, dict[str, Any]], path: Path) -> bool:
         if p.get("peer", {}).get("times_ms"):
             series["pybullet-planning"] = p["peer"]["times_ms"]
         panels.append(("MotionBenchMaker: time per valid problem", series, "ms (log)"))
-    pp = results.get("pick_place")
-    if pp and pp.get("rows"):
-        panels.append(("pick and place: planning per task", {"planning": [r["planning_ms"] for r in pp["rows"]]},
-                       "ms (log)"))
+    pps = {f"{r.get('kind', k)} ({r['scenes']} scenes)": [row["planning_ms"] for row in r["rows"]]
+           for k, r in results.items() if k.startswith("pick_place") and r.get("rows")}
+    if pps:
+        panels.append(("pick and place: planning per task", pps, "ms (log)"))
     t = results.get("tick")
     if t and t.get("variants"):
         panels.append(("executive: time per tick, per run",
@@ -366,8 +413,9 @@ def render(results: dict[str, dict[str, Any]], plot_name: str | None) -> str:
         lines += [f"![time distributions]({plot_name})", ""]
     if "planner" in results:
         lines += _planner_section(results["planner"])
-    if "pick_place" in results:
-        lines += _pick_place_section(results["pick_place"])
+    pick_place = [k for k in results if k.startswith("pick_place")]
+    for key in pick_place:
+        lines += _pick_place_section(results[key], last=key == pick_place[-1])
     if "tick" in results:
         lines += _tick_section(results["tick"])
     return "\n".join(lines).rstrip() + "\n"
@@ -387,4 +435,4 @@ def write_report(inputs: Path, out: Path, plot: Path) -> list[str]:
         out.write_text(render(results, rel), encoding="utf-8")
     except OSError as exc:
         raise BtManipError(f"cannot write the report: {exc}") from None
-    return [FILES[k] for k in results]
+    return [f"{k}.json" for k in results]

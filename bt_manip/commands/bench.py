@@ -228,7 +228,7 @@ def run_planner_bench(args: argparse.Namespace) -> int:
             "problems": "--problems", "scenario": "--scenario", "limit": "--limit", "timeout": "--timeout",
             "seed": "--seed", "planner": "--planner", "robot": "--robot", "simplify_time": "--simplify-time",
             "resolution": "--resolution", "planner_range": "--range", "fingers": "--fingers", "peer": "--peer",
-            "json": "--json"}),
+            "json": "--json"}, ("--problems", "--json")),
         "machine": machine_info(),
     }
     if peer_name is not None:

@@ -57,8 +57,10 @@ def run_tick_bench(args: argparse.Namespace) -> int:
         print(f"recorded {recording.calls()} service answers over {recording.ticks} ticks "
               f"({recording.status.name}) in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 
+    tty = sys.stderr.isatty()
+
     def progress(k: int, n: int) -> None:
-        if k:
+        if k and (tty or k == n):
             print(f"\r[{k}/{n}] runs", end="" if k < n else "\n", file=sys.stderr, flush=True)
 
     figures = measure(spec, recording, runs=args.runs, max_ticks=args.max_ticks, progress=progress)
