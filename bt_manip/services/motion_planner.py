@@ -137,7 +137,7 @@ _COARSE: tuple[int, ...] = (8,)
 
 def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: CollisionContext | None,
                  fingers: Sequence[float] | None, counter: list[int] | None = None,
-                 check_first: bool = False) -> bool:
+                 check_first: bool = False, all_free: Any = None) -> bool:
     """Whether the straight joint-space motion ``a -> b`` (dof,) is collision-free.
 
     Discretised like OMPL's ``DiscreteMotionValidator``: steps of at most ``step`` rad (L2); ``b``
@@ -145,9 +145,25 @@ def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: Col
     over a few evenly spread states (:data:`_COARSE`) find most collisions with one batched
     ``valid(Q)`` call each; the remaining states take one more. Checked states are added to
     ``counter[0]``.
+
+    With ``all_free`` (a scene's ``motion_free(Q, ctx, fingers, coarse)``: every state free?,
+    stopping at the first contact) the states go in one call, the coarse ones first; every
+    state is then counted, checked or not.
     """
     n = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
     t = np.arange(0 if check_first else 1, n + 1, dtype=float) / n
+    if all_free is not None:
+        size = _COARSE[0]
+        if size < len(t):
+            first = np.unique(np.linspace(len(t) - 1, 0, size).round().astype(int))
+            rest = np.ones(len(t), dtype=bool)
+            rest[first] = False
+            order = np.concatenate([first[::-1], np.flatnonzero(rest)])
+            t = t[order]
+            size = len(first)
+        if counter is not None:
+            counter[0] += len(t)
+        return bool(all_free(a + t[:, None] * (b - a), ctx, fingers, size))
     left = np.ones(len(t), dtype=bool)
     for size in (*_COARSE, len(t)):
         if size >= left.sum():
@@ -177,17 +193,19 @@ class _BatchMotionValidator(ob.MotionValidator):
     """
 
     def __init__(self, si: ob.SpaceInformation, valid: Any, ctx: CollisionContext | None,
-                 fingers: Sequence[float] | None, step: float, dof: int, counter: list[int]) -> None:
+                 fingers: Sequence[float] | None, step: float, dof: int, counter: list[int],
+                 all_free: Any = None) -> None:
         super().__init__(si)
         self._args = (step, ctx, fingers, counter)
         self._valid = valid
         self._dof = dof
+        self._all_free = all_free
 
     def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
         dof = self._dof
         a = np.array([s1[i] for i in range(dof)])
         b = np.array([s2[i] for i in range(dof)])
-        return motion_valid(self._valid, a, b, *self._args, check_first=True)
+        return motion_valid(self._valid, a, b, *self._args, check_first=True, all_free=self._all_free)
 
 
 def _always_valid(state: Any) -> bool:
@@ -391,6 +409,7 @@ class OmplMotionPlanner:
         g = np.array([q for _, q in inside])
 
         valid = self.scene.valid
+        all_free = getattr(self.scene, "motion_free", None) if self.batched_motions else None
         ends_ok = np.asarray(valid(np.vstack([q0, g]), ctx, fingers), dtype=bool).reshape(-1)
         checks = 1 + len(g)
         if not ends_ok[0]:
@@ -406,7 +425,7 @@ class OmplMotionPlanner:
         t0 = time.perf_counter()
         direct = [0]
         for i in free:
-            if motion_valid(valid, q0, g[i], self.resolution, ctx, fingers, direct):
+            if motion_valid(valid, q0, g[i], self.resolution, ctx, fingers, direct, all_free=all_free):
                 planning_time = time.perf_counter() - t0
                 path = np.vstack([q0, g[i]])
                 message = f"straight line, length {path_length(path):.3f} rad, {planning_time * 1e3:.1f} ms"
@@ -432,7 +451,8 @@ class OmplMotionPlanner:
         if self.batched_motions and self.planner_name in _TWO_STATE_MOTION_PLANNERS:
             # Start and goals are checked above; every other state is checked with its motion.
             ss.setStateValidityChecker(_always_valid)
-            si.setMotionValidator(_BatchMotionValidator(si, valid, ctx, fingers, self.resolution, dof, counter))
+            si.setMotionValidator(_BatchMotionValidator(si, valid, ctx, fingers, self.resolution, dof, counter,
+                                                        all_free))
         else:
             ss.setStateValidityChecker(check)
         planner = getattr(og, self.planner_name)(si)
@@ -471,7 +491,7 @@ class OmplMotionPlanner:
             rng = np.random.default_rng(0 if seed is None else seed)
 
             def is_free(a: FloatArray, b: FloatArray) -> bool:
-                return motion_valid(valid, a, b, self.resolution, ctx, fingers, counter)
+                return motion_valid(valid, a, b, self.resolution, ctx, fingers, counter, all_free=all_free)
 
             path = shortcut_path(path, is_free, rng, t1 + self.simplify_time, self.shortcut_attempts)
         simplification_time = time.perf_counter() - t1

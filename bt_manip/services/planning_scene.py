@@ -548,6 +548,24 @@ class _Pairs:
     # the fingers, asked of pybullet once per finger vector (finger tuple -> in contact)
     hand_only: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     hand_memo: dict[tuple[float, ...], bool] = field(default_factory=dict)
+    proof: _Proof | None = None  # inner spheres vs primitive objects (arm only), see ``_contact_proof``
+
+
+@dataclass
+class _Proof:
+    """Tables of :meth:`PybulletPlanningScene._contact_proof`: the links' inner spheres against
+    the static box, cylinder and sphere objects.
+
+    ``owner`` (S,): link position in the body model of each sphere; ``cen`` (S, 3): centres in
+    their links' frames; ``coll_t2`` (1, S, O): a sphere whose squared distance to
+    object o is below this is a contact of a checked pair (-1: never, e.g. an allowed pair or a
+    mesh object); ``groups``: indices of the static objects that are boxes, cylinders, spheres.
+    """
+
+    owner: np.ndarray
+    cen: FloatArray
+    coll_t2: FloatArray
+    groups: tuple[np.ndarray, ...]
 
 
 @dataclass
@@ -712,6 +730,7 @@ class PybulletPlanningScene:
         self._static_cache: tuple[int, tuple[FloatArray, FloatArray, FloatArray, FloatArray]] | None = None
         self._shape_cache: tuple[Any, Any] | None = None
         self._aabb_cache: tuple[int, list[Any]] | None = None
+        self._qframe_cache: tuple[Any, ...] | None = None
         self._last_q = robot.home.copy()
         self._last_fingers = self._fingers
 
@@ -1292,8 +1311,77 @@ class PybulletPlanningScene:
             for w, (x, y, t) in enumerate(items):
                 sa[p, w], sb[p, w], st[p, w] = x, y, t
         pairs.sure = (sk, sa, sb, st)
+        if kind == "arm":
+            pairs.proof = self._proof_tables(fr, pairs)
         fr.cache[ctx] = pairs
         return pairs
+
+    def _proof_tables(self, fr: _Frame, pairs: _Pairs) -> _Proof | None:
+        """Tables of :meth:`_contact_proof`, or None without inner spheres or primitive objects."""
+        kinds, _, _, _ = self._static_shapes(fr)
+        if not len(fr.sph_owner) or not np.any(kinds <= 2):
+            return None
+        nv = len(fr.link_keys) + len(fr.attached)
+        thr = np.full((len(fr.link_keys), len(fr.static)), -1.0)  # link volume x object, -1: unchecked
+        for p in range(len(pairs.a)):
+            a_, b_ = int(pairs.a[p]), int(pairs.b[p])
+            if b_ >= nv and a_ < len(fr.link_keys):
+                thr[a_, b_ - nv] = pairs.thr[p]
+        thr[:, kinds > 2] = -1.0
+        t_in = thr[fr.sph_vol]  # (S, O)
+        t = np.where(t_in >= 0, fr.sph_rad[:, None] + t_in - SURE_MARGIN, -1.0)
+        t2 = np.where(t > 0, t * t, -1.0)[:, None, :]
+        if not np.any(t2 > 0):
+            return None
+        groups = tuple(np.flatnonzero(kinds == k) for k in (0, 1, 2))
+        return _Proof(fr.sph_owner.astype(int), fr.sph_cen.reshape(-1, 3).copy(), t2[:, 0][None], groups)
+
+    def _contact_proof(self, fr: _Frame, pairs: _Pairs, rot: FloatArray, pos: FloatArray) -> np.ndarray:
+        """(N,) bool: configurations (link frames ``rot``/``pos``) proven in contact, without
+        pybullet, by a link's inner sphere closer than the pair's padding to a static box,
+        cylinder or sphere (:data:`SURE_MARGIN` to spare: exact point-primitive distances).
+
+        Cheaper than the broad phase (it runs before it): it settles most colliding states of a
+        motion check at once.
+        """
+        pf = pairs.proof
+        assert pf is not None
+        n = rot.shape[0]
+        kinds, Rs, ps, dims = self._static_shapes(fr)
+        # world centres (N, S, 3) and centres in every object's frame (N, S, 3 n_obj): elementwise
+        # products (BLAS products of these shapes slow down badly on a loaded machine)
+        ro = rot[:, pf.owner]  # (N, S, 3, 3)
+        cen = pf.cen
+        c = pos[:, pf.owner] + ro[..., 0] * cen[:, 0:1] + ro[..., 1] * cen[:, 1:2] + ro[..., 2] * cen[:, 2:3]
+        key = id(ps)
+        cached = self._qframe_cache
+        if cached is None or cached[0] != key:
+            Rx = np.concatenate([Rs[:, :, 0], Rs[:, :, 1], Rs[:, :, 2]], axis=0).T  # (3, 3 n_obj)
+            off = np.concatenate([np.einsum("oi,oi->o", ps, Rs[:, :, k]) for k in range(3)])
+            cached = (key, Rx, off, ps)  # ps kept alive: its id stays unique
+            self._qframe_cache = cached
+        _, Rx, off = cached[:3]
+        n_obj = len(kinds)
+        S = len(pf.owner)
+        loc = c[..., 0:1] * Rx[0] + c[..., 1:2] * Rx[1] + c[..., 2:3] * Rx[2] - off
+        loc = loc.reshape(n, S, 3, n_obj)
+        d2 = np.full((n, S, n_obj), np.inf)
+        gb, gc, gs = pf.groups
+        if len(gb):
+            q = np.abs(loc[..., gb] if len(gb) < n_obj else loc)
+            q -= dims[gb].T  # half extents (3, B)
+            np.maximum(q, 0.0, out=q)
+            q *= q
+            d2[..., gb] = q[:, :, 0] + q[:, :, 1] + q[:, :, 2]
+        if len(gc):
+            lc = loc[..., gc]
+            radial = np.maximum(np.sqrt(lc[:, :, 0] ** 2 + lc[:, :, 1] ** 2) - dims[gc, 0], 0.0)
+            axial = np.maximum(np.abs(lc[:, :, 2]) - dims[gc, 2], 0.0)
+            d2[..., gc] = radial * radial + axial * axial
+        if len(gs):
+            ls = loc[..., gs]
+            d2[..., gs] = np.maximum(np.sqrt((ls * ls).sum(2)) - dims[gs, 0], 0.0) ** 2
+        return np.asarray((d2 < pf.coll_t2).any(axis=(1, 2)))
 
     def _sure_contact(self, fr: _Frame, pairs: _Pairs, rot: FloatArray, pos: FloatArray,
                       cand: np.ndarray) -> np.ndarray:
@@ -1617,27 +1705,85 @@ class PybulletPlanningScene:
             return bool(out[0]) if single else out
         if single:
             return self._valid_one(qa, f, pairs, fr)
-        kat = self._robot.by_name[self.robot.hand.attach_link]
         for s in range(0, len(Q), CHUNK):
             Qc = Q[s:s + CHUNK]
             rot, pos = self._robot_fk(Qc, f)
-            att_T = None
-            if fr.attached:
-                att_T = np.zeros((len(Qc), 4, 4))
-                att_T[:, :3, :3], att_T[:, :3, 3], att_T[:, 3, 3] = rot[:, kat], pos[:, kat], 1.0
-            qf = np.concatenate([Qc, np.broadcast_to(f, (len(Qc), len(f)))], axis=1)
-            cand, surely = self._candidates(self._robot, fr, pairs, rot, pos, att_T, qf, prove=True)
-            if len(ho):  # decided above for these fingers: free
-                cand[:, ho] = False
-            out[s:s + len(Qc)] &= ~surely
-            need = np.flatnonzero(cand.any(axis=1) & ~surely)
-            for i in need:
-                self._set_robot(Qc[i], f)
-                if att_T is not None and pairs.uses_attached[cand[i]].any():
-                    self._place_attached(att_T[i])
-                if self._first_contact(pairs, cand[i]) >= 0:
-                    out[s + i] = False
+            out[s:s + len(Qc)] = self._batch(Qc, rot, pos, f, pairs, fr, proof=True, stop=False)
         return bool(out[0]) if single else out
+
+    def motion_free(self, Q: FloatArray, ctx: CollisionContext | None = None,
+                    fingers: Sequence[float] | None = None, coarse: int = 8) -> bool:
+        """Whether every configuration of ``Q`` (N, dof) is collision-free: ``valid(Q).all()``.
+
+        For motion checks: stops at the first contact found. The first ``coarse`` rows are
+        checked first (with the inner-sphere proofs of :meth:`_contact_proof` before the broad
+        phase), then the rest; give ``Q`` in the order it should be tried (e.g. a few
+        configurations spread over the motion first).
+        """
+        qa = self._check_q(Q)
+        if qa.ndim != 2:
+            raise ServiceError(f"motion_free() takes configurations (N, {self._dof}), got {qa.shape}")
+        ctx = ctx or CollisionContext()
+        f = self._check_fingers(fingers)
+        if len(qa):
+            self._last_q = qa[-1].copy()
+        if ctx.ignore_all or len(qa) == 0:
+            return True
+        pairs = self._pairs("arm", ctx)
+        fr = self._frame("arm")
+        if len(pairs.hand_only) and self._hand_only_contact(pairs, qa[0], f):
+            return False
+        for s in range(0, len(qa), CHUNK):
+            Qc = qa[s:s + CHUNK]
+            rot, pos = self._robot_fk(Qc, f)
+            for part in (slice(0, coarse), slice(coarse, len(Qc))) if s == 0 else (slice(0, len(Qc)),):
+                if part.start >= len(Qc):
+                    continue
+                if not self._batch(Qc[part], rot[part], pos[part], f, pairs, fr, proof=part.start == 0,
+                                   stop=True).all():
+                    return False
+        return True
+
+    def _batch(self, Qc: FloatArray, rot: FloatArray, pos: FloatArray, f: FloatArray, pairs: _Pairs, fr: _Frame,
+               proof: bool, stop: bool) -> np.ndarray:
+        """(N,) validity of configurations ``Qc`` with link frames ``rot``/``pos`` (hand-only
+        pairs already decided free). ``proof``: try :meth:`_contact_proof` first; ``stop``: return
+        at the first contact (the rest of the answer is then meaningless)."""
+        out = np.ones(len(Qc), dtype=bool)
+        rows = np.arange(len(Qc))
+        qf = np.concatenate([Qc, np.broadcast_to(f, (len(Qc), len(f)))], axis=1)
+        if proof and pairs.proof is not None:
+            coll = self._contact_proof(fr, pairs, rot, pos)
+            if coll.any():
+                out[coll] = False
+                if stop:
+                    return out
+                rest = ~coll
+                if not rest.any():
+                    return out
+                Qc, rot, pos, qf, rows = Qc[rest], rot[rest], pos[rest], qf[rest], rows[rest]
+        att_T = None
+        if fr.attached:
+            kat = self._robot.by_name[self.robot.hand.attach_link]
+            att_T = np.zeros((len(Qc), 4, 4))
+            att_T[:, :3, :3], att_T[:, :3, 3], att_T[:, 3, 3] = rot[:, kat], pos[:, kat], 1.0
+        cand, surely = self._candidates(self._robot, fr, pairs, rot, pos, att_T, qf, prove=True)
+        ho = pairs.hand_only
+        if len(ho):  # decided by the caller for these fingers: free
+            cand[:, ho] = False
+        out[rows[surely]] = False
+        if stop and surely.any():
+            return out
+        need = np.flatnonzero(cand.any(axis=1) & ~surely)
+        for i in need:
+            self._set_robot(Qc[i], f)
+            if att_T is not None and pairs.uses_attached[cand[i]].any():
+                self._place_attached(att_T[i])
+            if self._first_contact(pairs, cand[i]) >= 0:
+                out[rows[i]] = False
+                if stop:
+                    return out
+        return out
 
     def _valid_one(self, q: FloatArray, f: FloatArray, pairs: _Pairs, fr: _Frame) -> bool:
         """One configuration, with pybullet doing the kinematics (numpy's per-call overhead

@@ -334,3 +334,51 @@ def test_wrist_self_pairs_match_reference(scene, robot):
     q = robot.home.copy()
     q[5] = robot.upper[5] + 0.3
     assert scene.valid(q) == scene.valid_reference(q)
+
+
+def test_fingers_beyond_the_grids_match_reference(scene, robot):
+    """Fingers outside the URDF's range (MBM's 0.065 m): the hand-only pairs are decided once per finger
+    vector (memoised), with the same answers as pybullet asked about every pair."""
+    clutter(scene)
+    rng = np.random.default_rng(31)
+    Q = rng.uniform(robot.lower, robot.upper, (120, robot.dof))
+    for fingers in ((0.065, 0.065), (0.0, 0.0), (0.04, 0.04)):
+        fast = scene.valid(Q, fingers=fingers)
+        ref = np.array([scene.valid_reference(q, fingers=fingers) for q in Q])
+        assert np.array_equal(fast, ref), fingers
+        assert scene.valid(Q[0], fingers=fingers) == ref[0]
+
+
+def test_contact_proofs_are_contacts(scene, robot):
+    """Every configuration the inner-sphere proofs call in contact is in contact for pybullet, and they
+    settle a good share of the colliding ones (boxes, cylinders and a sphere, zero and default padding)."""
+    clutter(scene)
+    scene.add_object(CollisionObject("ball", "sphere", (0.08,), Pose.of((0.3, 0.3, 0.4))))
+    rng = np.random.default_rng(32)
+    Q = rng.uniform(robot.lower, robot.upper, (400, robot.dof))
+    for ctx in (CollisionContext(), CollisionContext(default_padding=0.0)):
+        pairs = scene._pairs("arm", ctx)
+        assert pairs.proof is not None
+        rot, pos = scene._robot_fk(Q, np.asarray(scene.fingers))
+        proven = scene._contact_proof(scene._frame("arm"), pairs, rot, pos)
+        ref = np.array([scene.valid_reference(q, ctx) for q in Q])
+        assert not np.any(proven & ref)
+        assert proven.sum() > 0.3 * (~ref).sum()
+
+
+def test_motion_free_is_all_valid(scene, robot):
+    """motion_free(Q) == valid(Q).all() over straight motions, colliding and free, any coarse split."""
+    clutter(scene)
+    rng = np.random.default_rng(33)
+    t = np.linspace(0.0, 1.0, 30)[:, None]
+    outcomes = set()
+    for k in range(40):
+        a = rng.uniform(robot.lower, robot.upper) if k % 2 else robot.home
+        b = a + rng.normal(0.0, 0.4, robot.dof)
+        Q = a + t * (b - a)
+        expect = bool(scene.valid(Q).all())
+        assert scene.motion_free(Q, coarse=int(rng.integers(1, 31))) == expect
+        outcomes.add(expect)
+    assert outcomes == {True, False}
+    with pytest.raises(ServiceError):
+        scene.motion_free(robot.home)
