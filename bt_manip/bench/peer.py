@@ -91,12 +91,14 @@ class PeerResult:
         time_ms: Wall time of ``plan_joint_motion`` (ms), smoothing included.
         path_length: Joint-space length of the returned path (rad, sum of segment L2 norms), or None.
         waypoints: Number of configurations in the returned (dense) path.
+        cpu_ms: Process CPU time of ``plan_joint_motion`` (ms; less sensitive to other load).
     """
 
     code: str
     time_ms: float
     path_length: float | None
     waypoints: int
+    cpu_ms: float = 0.0
 
     @property
     def valid(self) -> bool:
@@ -203,14 +205,16 @@ class PybulletPlanningPeer:
         pp.set_joint_positions(self.body, self.arm, list(start))
         random.seed(seed)
         np.random.seed(seed % (2**32))  # pybullet-planning samples from numpy's global generator
+        cpu0 = time.process_time()
         t0 = time.perf_counter()
         path = pp.plan_joint_motion(self.body, self.arm, list(goal), obstacles=self.obstacles,
                                     self_collisions=True, disabled_collisions=self.disabled,
                                     custom_limits=self.limits, max_time=time_budget, max_iterations=math.inf)
         elapsed = 1e3 * (time.perf_counter() - t0)
+        cpu = 1e3 * (time.process_time() - cpu0)
         if path is None:
-            return PeerResult("TIMED_OUT", elapsed, None, 0)
-        return PeerResult("SUCCESS", elapsed, _length([list(start), *path]), len(path))
+            return PeerResult("TIMED_OUT", elapsed, None, 0, cpu)
+        return PeerResult("SUCCESS", elapsed, _length([list(start), *path]), len(path), cpu)
 
     def close(self) -> None:
         """Disconnect the pybullet client."""

@@ -248,7 +248,10 @@ def _planner_section(p: dict[str, Any]) -> list[str]:
                   f"- pybullet-planning: {peer['overall']['solved']} of {peer['overall']['valid']} valid solved, "
                   f"median {_f(peer['overall']['median_ms'])} ms, p95 {_f(peer['overall']['p95_ms'])} ms, path "
                   f"length median {_f(peer['overall']['path_length_median'], '.2f')}",
-                  f"- ratio of medians (pybullet-planning / ours): **{_f(peer['ratio_of_medians'], '.1f')}x**; over "
+                  f"- ratio of medians (pybullet-planning / ours): **{_f(peer['ratio_of_medians'], '.1f')}x**"
+                  + (f" (process CPU time: {_f(peer['ratio_of_cpu_medians'], '.1f')}x, medians "
+                     f"{_f(peer['overall'].get('cpu_median_ms'))} ms and {_f(peer['ours'].get('cpu_median_ms'))} ms)"
+                     if peer.get("ratio_of_cpu_medians") else "") + "; over "
                   f"the {c['problems']} problems valid for both: {_f(c['ratio_of_medians'], '.1f')}x "
                   f"(ours {_f(c['ours']['median_ms'])} ms, peer {_f(c['peer']['median_ms'])} ms), solved by both "
                   f"{c['solved_by_both']}",

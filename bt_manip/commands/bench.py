@@ -195,7 +195,7 @@ def run_planner_bench(args: argparse.Namespace) -> int:
                 pr = peer.solve(prob.objects, prob.start, prob.goal, fingers, args.timeout, args.seed + i)
                 peer_rows.append({"scenario": prob.scenario, "problem": prob.name, "code": pr.code, "message": "",
                                   "valid": pr.valid, "solved": pr.solved, "time_ms": pr.time_ms,
-                                  "path_length": pr.path_length, "checks": None})
+                                  "path_length": pr.path_length, "checks": None, "cpu_ms": pr.cpu_ms})
             last = i + 1 == len(problems) or problems[i + 1].scenario != prob.scenario
             if tty:
                 print(f"\r[{i + 1:4d}/{len(problems)}] {prob.name} {result.code.value:<24}", end="",
@@ -288,6 +288,7 @@ def _peer_report(name: str, rows: list[dict[str, Any]], peer_rows: list[dict[str
         "overall": theirs,
         "scenarios": {s: _stats([r for r in peer_rows if r["scenario"] == s]) for s in scenarios},
         "ratio_of_medians": ratio(theirs["median_ms"], ours["median_ms"]),
+        "ratio_of_cpu_medians": ratio(theirs.get("cpu_median_ms"), ours.get("cpu_median_ms")),
         "common": {"problems": len(both), "ours": common_ours, "peer": common_peer,
                    "ratio_of_medians": ratio(common_peer["median_ms"], common_ours["median_ms"]),
                    "solved_by_both": sum(1 for i in both if rows[i]["solved"] and peer_rows[i]["solved"])},
@@ -307,15 +308,16 @@ def _print_peer(peer: dict[str, Any], head: str) -> None:
             print("-" * len(head))
         print(f"{name:<18} {st['problems']:>8} {st['valid']:>6} {st['solved']:>6} {_fmt(st['median_ms'], '.1f'):>10} "
               f"{_fmt(st['p95_ms'], '.1f'):>8} {_fmt(st['max_ms'], '.1f'):>8} "
-              f"{_fmt(st['path_length_median'], '.2f'):>7}")
+              f"{_fmt(st['path_length_median'], '.2f'):>7} {'':>7} {_fmt(st.get('cpu_median_ms'), '.1f'):>7}")
     ours, theirs = peer["ours"], peer["overall"]
     print(f"ours: {ours['solved']}/{ours['valid']} solved, median {_fmt(ours['median_ms'], '.1f')} ms, p95 "
           f"{_fmt(ours['p95_ms'], '.1f')} ms, length {_fmt(ours['path_length_median'], '.2f')}; peer: "
           f"{theirs['solved']}/{theirs['valid']} solved, median {_fmt(theirs['median_ms'], '.1f')} ms, p95 "
           f"{_fmt(theirs['p95_ms'], '.1f')} ms, length {_fmt(theirs['path_length_median'], '.2f')}")
     c = peer["common"]
-    print(f"ratio of medians (peer / ours): {_fmt(peer['ratio_of_medians'], '.1f')}x; over the {c['problems']} "
-          f"problems valid for both: {_fmt(c['ratio_of_medians'], '.1f')}x, solved by both {c['solved_by_both']}")
+    print(f"ratio of medians (peer / ours): {_fmt(peer['ratio_of_medians'], '.1f')}x (process CPU time: "
+          f"{_fmt(peer['ratio_of_cpu_medians'], '.1f')}x); over the {c['problems']} problems valid for both: "
+          f"{_fmt(c['ratio_of_medians'], '.1f')}x, solved by both {c['solved_by_both']}")
 
 
 add_bench("planner", "plan the MotionBenchMaker problems with the OMPL planner", _configure_planner,

@@ -65,6 +65,7 @@ def test_planner_peer_json(results):
         check_stats(st)
     assert peer["overall"]["valid"] == 2  # the same valid problems as ours (solving: tests/bench/test_peer.py)
     assert peer["ratio_of_medians"] == pytest.approx(peer["overall"]["median_ms"] / d["overall"]["median_ms"])
+    assert peer["ratio_of_cpu_medians"] == pytest.approx(peer["overall"]["cpu_median_ms"] / d["overall"]["cpu_median_ms"])
     common = peer["common"]
     assert common["problems"] == 2 and 0 <= common["solved_by_both"] <= 2
     check_stats(common["ours"])

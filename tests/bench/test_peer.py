@@ -60,6 +60,7 @@ def test_peer_solves_the_fixture_problems_and_agrees_on_validity(robot, problems
     for name in ("box/0002", "table_pick/0001"):
         res, prob = by_name[name], problems[[p.name for p in problems].index(name)]
         assert res.solved and res.waypoints >= 2, res
+        assert 0 < res.cpu_ms <= res.time_ms + 50  # one thread: CPU time cannot much exceed wall time
         assert res.path_length >= np.linalg.norm(prob.goal - prob.start) - 1e-9
         assert 0 < res.time_ms < 3000 + 1500  # the budget, plus one iteration / smoothing step of slack
     # seeded: the same problem and seed give the same path
