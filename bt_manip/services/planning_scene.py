@@ -224,6 +224,17 @@ def _slab_boxes(points: FloatArray, slab: float = SLAB_LENGTH, max_slabs: int = 
     return boxes
 
 
+def _mv(M: FloatArray, v: FloatArray) -> FloatArray:
+    """``M @ v`` for stacks of 3x3 matrices (..., 3, 3) and vectors (..., 3), elementwise (numpy's
+    stacked matmul is slow for 3x3 blocks)."""
+    return M[..., 0] * v[..., 0:1] + M[..., 1] * v[..., 1:2] + M[..., 2] * v[..., 2:3]
+
+
+def _mtv(M: FloatArray, v: FloatArray) -> FloatArray:
+    """``M.T @ v`` for stacks of 3x3 matrices (..., 3, 3) and vectors (..., 3), elementwise."""
+    return M[..., 0, :] * v[..., 0:1] + M[..., 1, :] * v[..., 1:2] + M[..., 2, :] * v[..., 2:3]
+
+
 # --------------------------------------------------------------------------- URDF kinematics
 @dataclass
 class _Link:
@@ -1398,7 +1409,7 @@ class PybulletPlanningScene:
         if len(ni) == 0:
             return sure
         lr = rot[:, fr.sph_owner]
-        c = pos[:, fr.sph_owner] + (lr @ fr.sph_cen[:, :, None])[..., 0]  # (N, S, 3) world centres
+        c = pos[:, fr.sph_owner] + _mv(lr, fr.sph_cen)  # (N, S, 3) world centres
         kinds = sk[pi]
         hit = np.zeros(len(ni), dtype=bool)
         m = kinds == 3
@@ -1530,7 +1541,7 @@ class PybulletPlanningScene:
         nb = fr.n_link_boxes
         lr = rot[:, fr.box_owner]  # (N, B, 3, 3); link boxes are axis-aligned in their link frame
         R = lr
-        C = pos[:, fr.box_owner] + (lr @ fr.box_cen[:nb, :, None])[..., 0]
+        C = pos[:, fr.box_owner] + _mv(lr, fr.box_cen[:nb])
         H = np.broadcast_to(fr.box_half[:nb], (n, nb, 3))
         if fr.attached and att_T is not None:
             Rs, Cs, Hs = [R], [C], [H]
@@ -1550,11 +1561,11 @@ class PybulletPlanningScene:
         """Separating-axis test on the 6 face axes of box pairs (K, ...); True = may overlap."""
         Rab = np.swapaxes(Ra, -1, -2) @ Rb  # b's axes in a's frame (K, 3, 3)
         A = np.abs(Rab) + 1e-9
-        d = (Cb - Ca)[..., None]
-        t = (np.swapaxes(Ra, -1, -2) @ d)[..., 0]
-        sep_a = np.abs(t) > Ha + (A @ Hb[..., None])[..., 0]
-        tb = (np.swapaxes(Rb, -1, -2) @ d)[..., 0]
-        sep_b = np.abs(tb) > Hb + (np.swapaxes(A, -1, -2) @ Ha[..., None])[..., 0]
+        d = Cb - Ca
+        t = _mtv(Ra, d)
+        sep_a = np.abs(t) > Ha + _mv(A, Hb)
+        tb = _mtv(Rb, d)
+        sep_b = np.abs(tb) > Hb + _mtv(A, Ha)
         return np.asarray(~(sep_a.any(-1) | sep_b.any(-1)))
 
     def _candidates(self, model: _BodyModel, fr: _Frame, pairs: _Pairs, rot: FloatArray, pos: FloatArray,
@@ -1575,11 +1586,11 @@ class PybulletPlanningScene:
         if pairs.grids:
             sure = self._apply_grids(pairs, q, cand)
         R, C, H = self._moving_boxes(model, fr, rot, pos, att_T)
-        E = (np.abs(R) @ H[..., None])[..., 0]  # boxes' world AABB half extents (N, B, 3)
+        E = _mv(np.abs(R), H)  # boxes' world AABB half extents (N, B, 3)
         # level 1: the volumes' world AABBs (links: their overall box; attached objects: their box)
         lr = rot[:, fr.vol_owner]
-        Cv = pos[:, fr.vol_owner] + (lr @ fr.vol_cen[:, :, None])[..., 0]
-        Ev = (np.abs(lr) @ fr.vol_half[:, :, None])[..., 0]
+        Cv = pos[:, fr.vol_owner] + _mv(lr, fr.vol_cen)
+        Ev = _mv(np.abs(lr), fr.vol_half)
         nb = fr.n_link_boxes
         if fr.attached:
             Cv = np.concatenate([Cv, C[:, nb:]], 1)
@@ -1767,7 +1778,8 @@ class PybulletPlanningScene:
             kat = self._robot.by_name[self.robot.hand.attach_link]
             att_T = np.zeros((len(Qc), 4, 4))
             att_T[:, :3, :3], att_T[:, :3, 3], att_T[:, 3, 3] = rot[:, kat], pos[:, kat], 1.0
-        cand, surely = self._candidates(self._robot, fr, pairs, rot, pos, att_T, qf, prove=True)
+        # with ``stop`` the first contact ends the query: proving contacts of the other rows is wasted
+        cand, surely = self._candidates(self._robot, fr, pairs, rot, pos, att_T, qf, prove=not stop)
         ho = pairs.hand_only
         if len(ho):  # decided by the caller for these fingers: free
             cand[:, ho] = False
