@@ -5,8 +5,8 @@ object is moved to random positions (x in [0.38, 0.62], y in [-0.22, 0.22] m) an
 the scene's other objects by :data:`GAP`, and the same scene is run twice: with the shipped grasp database (the
 database planner) and without one (the cluster planner on the same object). ``--task pickup`` runs
 trees/pickup.yaml (success: SUCCESS and the object rose at least 5 cm); ``--task pick_and_place``
-adds a place at a random free location (success as in ``bt-manip bench pick-place``: SUCCESS, the
-object within 2 cm of the place location).
+adds a place at a random free location (at least 12 cm from the object, clear of the others by
+:data:`GAP`; success: SUCCESS, the object within 2 cm of the place location).
 
 Figures: success rate, mean attempts (``len(PickupResult.attempted_grasps)``: every candidate that
 failed feasibility plus the executed attempts, as the bench reports it) and mean executed attempts
@@ -66,7 +66,7 @@ def variant(scene: str, target: str, rng: np.random.Generator) -> tuple[dict[str
     for _ in range(2000):
         p = (float(rng.uniform(0.38, 0.62)), float(rng.uniform(-0.25, 0.25)))
         if math.hypot(p[0] - xy[0], p[1] - xy[1]) >= 0.12 and all(
-                math.hypot(p[0] - x, p[1] - y) >= r + rr + 0.015 for x, y, rr in others[:-1]):
+                math.hypot(p[0] - x, p[1] - y) >= r + rr + GAP for x, y, rr in others[:-1]):
             break
     else:
         raise RuntimeError("no free place location")
@@ -117,6 +117,59 @@ def run_one(job: tuple[int, str, str, int, str, str]) -> dict[str, Any]:
             "planning_ms": 1e3 * out.planning_time_s, "wall_s": wall}
 
 
+def run_bench_scene(job: tuple[int, int, str, str, str]) -> dict[str, Any]:
+    """One ``bt-manip bench pick-place`` scene with its target known: (index, seed, kind, planner, db)."""
+    import logging
+
+    logging.disable(logging.WARNING)
+    from bt_manip.api import open_task
+    from bt_manip.bench.scenes import goal_for, random_scene
+    from bt_manip.msgs import GraspResultCode
+
+    index, seed, kind, planner, db = job
+    scene = random_scene(np.random.default_rng([seed, index]), kind, index)
+    data = {**scene.data, "objects": [{**scene.data["objects"][0], "known": True}, *scene.data["objects"][1:]]}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"bench_{index}.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        with open_task("pick_and_place", path, goal_for(scene), seed=seed + index,
+                       options={"grasp_db": db if planner == "database" else None}) as task:
+            out = task.run()
+    pick, place = out.results.get("pickup"), out.results.get("place")
+    feas = {c for c in GraspResultCode if 1 < c.value <= GraspResultCode.LIFT_UNFEASIBLE.value}
+    codes = [r.result_code for r in pick.attempted_grasp_results] if pick else []
+    ok = out.status.name == "SUCCESS" and place is not None and place.place_location is not None
+    if ok:
+        final, loc = out.objects[scene.target], place.place_location
+        ok = math.hypot(final.position[0] - loc.position[0], final.position[1] - loc.position[1]) <= 0.02
+    return {"index": index, "scene": f"bench_{kind}", "target": scene.shape, "planner": planner,
+            "task": "pick_and_place", "success": bool(ok), "pickup": pick.manipulation_result.name if pick else None,
+            "place": place.manipulation_result.name if place else None, "attempts": len(codes),
+            "executed": sum(1 for c in codes if c not in feas), "candidates": 0,
+            "last_code": codes[-1].name if codes else None, "planning_ms": 1e3 * out.planning_time_s, "wall_s": 0.0}
+
+
+def build_bench_db(path: Path, scenes: int, seed: int, kind: str, samples: int) -> None:
+    """A database of the targets of bench scenes 0..scenes-1 (the builder, run on demand)."""
+    from bt_manip.bench.scenes import random_scene
+    from bt_manip.robot import load_robot
+    from bt_manip.services.grasp_database import GraspDatabase, build, load_evaluator
+
+    ev = load_evaluator()
+    models = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(scenes):
+            sc = random_scene(np.random.default_rng([seed, i]), kind, i)
+            data = {**sc.data, "objects": [{**sc.data["objects"][0], "known": True}, *sc.data["objects"][1:]]}
+            f = Path(tmp) / f"s{i}.yaml"
+            f.write_text(yaml.safe_dump(data, sort_keys=False))
+            for m in ev.models_of_scene(str(f)):
+                models.setdefault(m.model_id, m)
+    with GraspDatabase.open(path, create=True, writable=True) as db:
+        build(db, list(models.values()), load_robot("panda"), ev, samples, seed,
+              lambda line: print(line, file=sys.stderr, flush=True) if "held" in line else None)
+
+
 def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for planner in ("database", "cluster"):
@@ -152,11 +205,26 @@ def main() -> int:
     ap.add_argument("--planners", default="database,cluster", help="comma-separated: database, cluster")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--json", metavar="OUT")
+    ap.add_argument("--bench-scenes", type=int, default=0, metavar="N",
+                    help="instead: the first N scenes of `bt-manip bench pick-place --known` (random sizes), with a "
+                         "database built on demand for their targets (pick and place)")
+    ap.add_argument("--bench-kind", default="single", help="scene kind for --bench-scenes (default single)")
+    ap.add_argument("--samples", type=int, default=150, help="builder samples per model for --bench-scenes")
     args = ap.parse_args()
     planners = [p for p in args.planners.split(",") if p]
-    jobs = []
+    jobs: list[Any] = []
+    worker: Any = run_one
+    tmpdir = tempfile.TemporaryDirectory()
+    if args.bench_scenes:
+        db = Path(tmpdir.name) / "bench.sqlite"
+        t0 = time.perf_counter()
+        build_bench_db(db, args.bench_scenes, args.seed, args.bench_kind, args.samples)
+        print(f"built {db.name} in {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+        jobs = [(i, args.seed, args.bench_kind, planner, str(db)) for i in range(args.bench_scenes) for planner in planners]
+        worker = run_bench_scene
+        args.task = "pick_and_place"
     k = 0
-    for scene, target in TARGETS:
+    for scene, target in TARGETS if not args.bench_scenes else ():
         for _ in range(args.variants):
             for planner in planners:
                 jobs.append((k, scene, target, args.seed, planner, args.task))
@@ -166,14 +234,14 @@ def main() -> int:
         import multiprocessing
 
         with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            for row in pool.map(run_one, jobs):
+            for row in pool.map(worker, jobs):
                 rows.append(row)
                 print(f"[{len(rows)}/{len(jobs)}] {row['scene']}/{row['target']} #{row['index']} {row['planner']}: "
                       f"{'ok' if row['success'] else 'FAIL ' + str(row['last_code'])} attempts {row['attempts']} "
                       f"executed {row['executed']}", file=sys.stderr, flush=True)
     else:
         for job in jobs:
-            row = run_one(job)
+            row = worker(job)
             rows.append(row)
             print(f"[{len(rows)}/{len(jobs)}] {row['scene']}/{row['target']} #{row['index']} {row['planner']}: "
                   f"{'ok' if row['success'] else 'FAIL ' + str(row['last_code'])} attempts {row['attempts']} "
