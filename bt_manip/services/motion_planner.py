@@ -137,7 +137,7 @@ _COARSE: tuple[int, ...] = (8,)
 
 def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: CollisionContext | None,
                  fingers: Sequence[float] | None, counter: list[int] | None = None,
-                 check_first: bool = False, all_free: Any = None) -> bool:
+                 check_first: bool = False, all_free: Any = None, only_coarse: bool = False) -> bool:
     """Whether the straight joint-space motion ``a -> b`` (dof,) is collision-free.
 
     Discretised like OMPL's ``DiscreteMotionValidator``: steps of at most ``step`` rad (L2); ``b``
@@ -148,7 +148,8 @@ def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: Col
 
     With ``all_free`` (a scene's ``motion_free(Q, ctx, fingers, coarse)``: every state free?,
     stopping at the first contact) the states go in one call, the coarse ones first; every
-    state is then counted, checked or not.
+    state is then counted, checked or not. ``only_coarse`` checks the coarse states alone (both
+    ends among them): a lazy check, for planners whose result is checked in full afterwards.
     """
     n = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
     t = np.arange(0 if check_first else 1, n + 1, dtype=float) / n
@@ -158,7 +159,7 @@ def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: Col
             first = np.unique(np.linspace(len(t) - 1, 0, size).round().astype(int))
             rest = np.ones(len(t), dtype=bool)
             rest[first] = False
-            order = np.concatenate([first[::-1], np.flatnonzero(rest)])
+            order = first[::-1] if only_coarse else np.concatenate([first[::-1], np.flatnonzero(rest)])
             t = t[order]
             size = len(first)
         if counter is not None:
@@ -194,18 +195,20 @@ class _BatchMotionValidator(ob.MotionValidator):
 
     def __init__(self, si: ob.SpaceInformation, valid: Any, ctx: CollisionContext | None,
                  fingers: Sequence[float] | None, step: float, dof: int, counter: list[int],
-                 all_free: Any = None) -> None:
+                 all_free: Any = None, lazy: bool = False) -> None:
         super().__init__(si)
         self._args = (step, ctx, fingers, counter)
         self._valid = valid
         self._dof = dof
         self._all_free = all_free
+        self._lazy = lazy and all_free is not None
 
     def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
         dof = self._dof
         a = np.array([s1[i] for i in range(dof)])
         b = np.array([s2[i] for i in range(dof)])
-        return motion_valid(self._valid, a, b, *self._args, check_first=True, all_free=self._all_free)
+        return motion_valid(self._valid, a, b, *self._args, check_first=True, all_free=self._all_free,
+                            only_coarse=self._lazy)
 
 
 def _always_valid(state: Any) -> bool:
@@ -283,6 +286,11 @@ class OmplMotionPlanner:
         batched_motions: Check each motion with batched ``scene.valid(Q)`` calls (RRTConnect and
             RRT); other planners, or with False, OMPL checks the states one by one via ``valid(q)``.
         shortcut_attempts: Random shortcut attempts of the simplification.
+        lazy_motions: With a scene that has ``motion_free`` (batched RRTConnect and RRT): while
+            planning, check only a motion's coarse states (its ends and a few between); the found
+            path's motions are then checked in full, and if one collides the request is planned
+            again with full checks in the remaining budget. The returned path is always checked in
+            full at ``resolution``.
 
     Raises:
         ServiceError: an unknown planner name (listing the valid ones) or a non-positive figure.
@@ -291,7 +299,7 @@ class OmplMotionPlanner:
     def __init__(self, robot: RobotModel, scene: PlanningScene, planner: str = "RRTConnect",
                  resolution: float = 0.03, simplify_time: float = 0.1,
                  planner_range: float | None = 1.0, batched_motions: bool = True,
-                 shortcut_attempts: int = 10) -> None:
+                 shortcut_attempts: int = 10, lazy_motions: bool = True) -> None:
         names = available_planners()
         if planner not in names:
             raise ServiceError(f"unknown motion planner '{planner}'{suggest(planner, names)}; "
@@ -310,6 +318,7 @@ class OmplMotionPlanner:
         self.planner_range = planner_range
         self.batched_motions = batched_motions
         self.shortcut_attempts = int(shortcut_attempts)
+        self.lazy_motions = lazy_motions
         self._dof = robot.dof
         self._lower = np.asarray(robot.lower, dtype=float)
         self._upper = np.asarray(robot.upper, dtype=float)
@@ -435,11 +444,6 @@ class OmplMotionPlanner:
 
         bridge = self._bridge
         bridge.sync_level()
-        if seed is not None:
-            ou.RNG.setSeed(int(seed) % 4294967295 + 1)  # OMPL refuses 0
-        space = self._space()
-        ss = og.SimpleSetup(space)
-        si = ss.getSpaceInformation()
         dof = self._dof
         counter = [0]
 
@@ -447,34 +451,62 @@ class OmplMotionPlanner:
             counter[0] += 1
             return bool(valid(np.array([state[i] for i in range(dof)]), ctx, fingers))
 
-        si.setStateValidityCheckingResolution(min(1.0, self.resolution / space.getMaximumExtent()))
-        if self.batched_motions and self.planner_name in _TWO_STATE_MOTION_PLANNERS:
-            # Start and goals are checked above; every other state is checked with its motion.
-            ss.setStateValidityChecker(_always_valid)
-            si.setMotionValidator(_BatchMotionValidator(si, valid, ctx, fingers, self.resolution, dof, counter,
-                                                        all_free))
-        else:
-            ss.setStateValidityChecker(check)
-        planner = getattr(og, self.planner_name)(si)
-        if self.planner_range is not None and hasattr(planner, "setRange"):
-            planner.setRange(float(self.planner_range))
-        ss.setPlanner(planner)
-        ss.setStartState(self._state(space, q0))
-        if len(free) == 1:
-            ss.setGoalState(self._state(space, g[free[0]]))
-        else:
-            region = ob.GoalStates(si)
-            for i in free:
-                region.addState(self._state(space, g[i]))
-            ss.setGoal(region)
+        def solve(lazy: bool) -> tuple[Any, Any]:
+            if seed is not None:
+                ou.RNG.setSeed(int(seed) % 4294967295 + 1)  # OMPL refuses 0
+            space = self._space()
+            ss = og.SimpleSetup(space)
+            si = ss.getSpaceInformation()
+            si.setStateValidityCheckingResolution(min(1.0, self.resolution / space.getMaximumExtent()))
+            if self.batched_motions and self.planner_name in _TWO_STATE_MOTION_PLANNERS:
+                # Start and goals are checked above; every other state is checked with its motion.
+                ss.setStateValidityChecker(_always_valid)
+                si.setMotionValidator(_BatchMotionValidator(si, valid, ctx, fingers, self.resolution, dof, counter,
+                                                            all_free, lazy))
+            else:
+                ss.setStateValidityChecker(check)
+            planner = getattr(og, self.planner_name)(si)
+            if self.planner_range is not None and hasattr(planner, "setRange"):
+                planner.setRange(float(self.planner_range))
+            ss.setPlanner(planner)
+            ss.setStartState(self._state(space, q0))
+            if len(free) == 1:
+                ss.setGoalState(self._state(space, g[free[0]]))
+            else:
+                region = ob.GoalStates(si)
+                for i in free:
+                    region.addState(self._state(space, g[i]))
+                ss.setGoal(region)
+            try:
+                status = ss.solve(max(1e-3, float(time_budget) - (time.perf_counter() - t0)))
+            finally:
+                bridge.drain()
+            return status, ss
 
-        try:
-            status = ss.solve(max(1e-3, float(time_budget) - (time.perf_counter() - t0)))
-        finally:
-            bridge.drain()
-        planning_time = time.perf_counter() - t0
+        def raw_path(ss: Any) -> FloatArray:
+            sol = ss.getSolutionPath()
+            return np.array([[sol.getState(k)[i] for i in range(dof)] for k in range(sol.getStateCount())])
+
+        lazy = (self.lazy_motions and all_free is not None and self.batched_motions
+                and self.planner_name in _TWO_STATE_MOTION_PLANNERS)
+        status, ss = solve(lazy)
+        path = np.zeros((0, dof))
         kind = status.getStatus()
         exact = kind == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
+        if exact:
+            path = raw_path(ss)
+            if lazy and not all(motion_valid(valid, p, q, self.resolution, ctx, fingers, counter, all_free=all_free)
+                                for p, q in zip(path[:-1], path[1:], strict=True)):
+                logger.debug("plan: the lazily checked path collides; planning again with full motion checks")
+                if time.perf_counter() - t0 < time_budget:
+                    status, ss = solve(False)
+                    kind = status.getStatus()
+                    exact = kind == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
+                    path = raw_path(ss) if exact else path
+                else:
+                    exact = False
+                    kind = ob.PlannerStatus.TIMEOUT
+        planning_time = time.perf_counter() - t0
         if not exact:
             checks += counter[0]
             if kind in (ob.PlannerStatus.TIMEOUT, ob.PlannerStatus.APPROXIMATE_SOLUTION) \
@@ -485,8 +517,6 @@ class OmplMotionPlanner:
                               checks, planning_time)
 
         t1 = time.perf_counter()
-        sol = ss.getSolutionPath()
-        path = np.array([[sol.getState(k)[i] for i in range(dof)] for k in range(sol.getStateCount())])
         if self.simplify_time > 0 and len(path) > 2:
             rng = np.random.default_rng(0 if seed is None else seed)
 

@@ -352,3 +352,38 @@ def test_free_straight_line_is_returned_directly(robot):
     np.testing.assert_array_equal(result.path, np.vstack([start, goal]))
     assert result.simplification_time == 0.0
     assert result.validity_checks == 2 + math.ceil(np.linalg.norm(goal - start) / 0.03)
+
+
+class BatchJointBoxScene(JointBoxScene):
+    """JointBoxScene with ``motion_free`` (what the planner's lazy motion checks need)."""
+
+    def motion_free(self, Q, ctx=None, fingers=None, coarse=8):
+        return bool(np.all(self.valid(np.asarray(Q, dtype=float), ctx, fingers)))
+
+
+def test_lazy_motion_checks_return_fully_checked_paths(robot, caplog):
+    """A wall thinner than the lazy checks' spacing: lazily found paths through it are caught by the full
+    check of the found path and planned again; every returned path passes the full check at the planner's
+    resolution."""
+    from bt_manip.services.motion_planner import motion_valid
+
+    lo = robot.lower.copy() - 1.0
+    hi = robot.upper.copy() + 1.0
+    lo[0], hi[0] = -0.02, 0.02  # 0.04 rad thick: coarse states 0.1 rad apart step over it
+    lo[1] = -1.2
+    scene = BatchJointBoxScene([(lo, hi)])
+    start, goal = _start_goal(robot)
+    replanned = 0
+    with caplog.at_level(logging.DEBUG, logger="bt_manip.services.motion_planner"):
+        for seed in range(6):
+            caplog.clear()
+            result = OmplMotionPlanner(robot, scene, simplify_time=0.0).plan(start, goal, time_budget=3.0, seed=seed)
+            assert result.success, result.message
+            assert all(motion_valid(scene.valid, a, b, 0.03, None, None) for a, b in zip(result.path[:-1],
+                                                                                  result.path[1:], strict=True))
+            replanned += any("lazily checked path collides" in r.getMessage() for r in caplog.records)
+    assert replanned >= 1
+    eager = OmplMotionPlanner(robot, scene, lazy_motions=False).plan(start, goal, time_budget=3.0, seed=0)
+    assert eager.success
+    assert all(motion_valid(scene.valid, a, b, 0.03, None, None) for a, b in zip(eager.path[:-1], eager.path[1:],
+                                                                          strict=True))
