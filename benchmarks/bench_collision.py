@@ -5,7 +5,8 @@ The scene (built here from primitives): a table top (top face at z = 0, centred 
 them. Random configurations within the joint limits (seeded) are classified once, then each class
 (free, colliding) is timed separately: batched ``valid(Q)`` and one-at-a-time ``valid(q)``, with
 the default context (2 cm padding, self-collision on). Also timed: the arm against the
-environment only (every self pair allowed), and the floating hand.
+environment only (every self pair allowed), straight 1-rad motions (``valid(Q).all()`` against
+``motion_free(Q)``), and the floating hand.
 
 Run: ``python benchmarks/bench_collision.py [--n 20000] [--seed 0] [--profile]``.
 """
@@ -83,6 +84,21 @@ def main() -> None:
         print(f"{'class':<20}{'configs':>9}{'batched /s':>14}{'single /s':>12}")
         for label, n, b, s in rows:
             print(f"{label:<20}{n:>9}{b:>14,.0f}{s:>12,.0f}")
+        # straight motions of 1 rad (34 states at the planner's 0.03 rad), from random free states
+        starts = free[:400]
+        steps = rng.normal(size=starts.shape)
+        ends = starts + steps / np.linalg.norm(steps, axis=1, keepdims=True)
+        t = np.linspace(0.0, 1.0, 34)[:, None]
+        motions = [a + t * (b - a) for a, b in zip(starts, ends, strict=True)]
+        order = np.concatenate([np.unique(np.linspace(33, 0, 8).round().astype(int))[::-1], np.arange(34)])
+        order = order[np.sort(np.unique(order, return_index=True)[1])]
+        motions = [m[order] for m in motions]  # coarse states first, as the planner gives them
+        verdict = [bool(scene.valid(m, ctx).all()) for m in motions]
+        assert verdict == [scene.motion_free(m, ctx) for m in motions]
+        mv = rate(lambda: [scene.valid(m, ctx).all() for m in motions], len(motions))
+        mf = rate(lambda: [scene.motion_free(m, ctx) for m in motions], len(motions))
+        print(f"1-rad motions ({sum(verdict)} of {len(motions)} free): valid(Q).all() {mv:,.0f}/s, "
+              f"motion_free(Q) {mf:,.0f}/s (stops at the first contact)")
         poses = [Pose.of(rng.uniform((0.3, -0.4, 0.0), (0.8, 0.4, 0.4)), (1.0, 0.0, 0.0, 0.0)) for _ in range(2000)]
         opened = robot.hand_posture("open")
         hv = [scene.hand_valid(p, opened) for p in poses]
