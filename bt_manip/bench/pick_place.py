@@ -105,9 +105,6 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False) -> dict[str, An
 
 def _job(args: tuple[int, int, str, bool]) -> dict[str, Any]:
     index, seed, kind, known = args
-    import logging
-
-    logging.disable(logging.WARNING)
     scene = random_scene(np.random.default_rng([seed, index]), kind, index)
     row = run_scene(scene, seed + index, known)
     row["index"] = index
