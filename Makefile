@@ -52,6 +52,7 @@ bench-smoke: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/bench_retime.py --paths 3
 	$(BIN)/python benchmarks/bench_feasibility.py --candidates 10 --runs 1
 	$(BIN)/python benchmarks/bench_grasp_planning.py --repeats 5
+	$(BIN)/python benchmarks/bench_pick_place.py --runs 1
 
 clean:
 	rm -rf out build *.egg-info

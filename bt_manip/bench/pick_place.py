@@ -160,8 +160,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         for k, v in r["stages"].items():
             stages.setdefault(k, []).extend(v)
 
-    def pct(values: list[float], q: float) -> float:
-        return float(np.percentile(values, q)) if values else float("nan")
+    def pct(values: list[float], q: float) -> float | None:
+        return float(np.percentile(values, q)) if values else None  # None: JSON null, no value
 
     lo, hi = wilson(ok, n)
     return {
@@ -175,5 +175,5 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "ticks": {"median": pct([r["ticks"] for r in rows], 50)},
         "attempts": {"mean": float(np.mean([r["attempts"] for r in rows])) if rows else 0.0},
         "place_error_m": {"median": pct([r["place_error_m"] for r in rows if "place_error_m" in r], 50),
-                          "max": max((r["place_error_m"] for r in rows if "place_error_m" in r), default=float("nan"))},
+                          "max": max((r["place_error_m"] for r in rows if "place_error_m" in r), default=None)},
     }

@@ -45,8 +45,9 @@ def _run(args: argparse.Namespace) -> int:
     print(f"  simulated time per task: median {figures['motion_s']['median']:.2f} s; wall per task: median "
           f"{figures['wall_s']['median']:.2f} s; ticks median {figures['ticks']['median']:.0f}; "
           f"grasp attempts mean {figures['attempts']['mean']:.2f}")
-    print(f"  placement error: median {1e3 * figures['place_error_m']['median']:.1f} mm, "
-          f"max {1e3 * figures['place_error_m']['max']:.1f} mm")
+    err = figures["place_error_m"]
+    if err["median"] is not None:
+        print(f"  placement error: median {1e3 * err['median']:.1f} mm, max {1e3 * err['max']:.1f} mm")
     for name, st in figures["stages"].items():
         print(f"  stage {name:<16} median {st['median_ms']:7.1f} ms  p95 {st['p95_ms']:7.1f} ms  (n={st['count']})")
     if args.json:
