@@ -15,8 +15,8 @@ For one model (:class:`~bt_manip.services.grasp_database.ModelRecord`):
    (in the resting orientation), else a random angle about it; the contacts sit at a random depth between the finger pads
    (:data:`DEPTH_RANGE`, measured behind the hand frame along the approach).
 2. **Screening** (no physics step): the candidate slides back along its approach (5 mm steps) until
-   the open hand clears the model and the support plane it rests on (in its ``resting``
-   orientation); backed off by up to the desired approach distance (10 cm) it must stay clear, and
+   the open hand keeps :data:`CLEARANCE` from the model and clears the support plane it rests on (in
+   its ``resting`` orientation); backed off by up to the desired approach distance (10 cm) it must stay clear, and
    the wrist behind the palm (:data:`WRIST_LENGTH`) must stay :data:`WRIST_CLEARANCE` above the
    support.
 3. **Physics**: the hand (the robot URDF's links from ``attach_link`` down, with the fingers
@@ -72,7 +72,10 @@ FIT_MARGIN = 0.008
 OVERHEAD_SHARE = 0.5
 #: The contacts' depth behind the hand frame along the approach (m): from the fingertips inwards.
 DEPTH_RANGE = (-0.003, 0.035)
-#: Clearance required at screening (m): penetration deeper than this is a collision.
+#: Clearance (m) of the open hand from the model at screening: the approach must end without contact
+#: (a touching finger stops the arm before the grasp).
+CLEARANCE = 0.002
+#: Penetration (m) of the support tolerated at screening.
 SCREEN_TOLERANCE = 0.001
 #: Back-off checked at screening (m): the desired approach distance.
 SCREEN_APPROACH = 0.10
@@ -422,12 +425,11 @@ class HandWorld:
 
     # ------------------------------------------------------------------ screening
     def _touches(self, hand_world: Pose) -> bool:
+        """Whether the hand at ``hand_world`` comes within :data:`CLEARANCE` of the model or touches the support."""
         self._set_base(hand_world @ self._base_hf.inverse())
-        for other in (self.body, self.table):
-            for cp in self.client.getClosestPoints(self.hand, other, distance=0.0):
-                if cp[8] < -SCREEN_TOLERANCE:
-                    return True
-        return False
+        if self.client.getClosestPoints(self.hand, self.body, distance=CLEARANCE):
+            return True
+        return any(cp[8] < -SCREEN_TOLERANCE for cp in self.client.getClosestPoints(self.hand, self.table, distance=0.0))
 
     def screen(self, cand: Candidate) -> tuple[str, Candidate]:
         """Slide the candidate back along its approach (5 mm steps, contacts no shallower than
