@@ -11,6 +11,7 @@ import pytest
 from py_trees.common import Status
 
 from bt_manip.api import open_task
+from bt_manip.geometry import quat_from_rpy, quat_to_matrix
 from bt_manip.robot import load_robot
 from bt_manip.services.grasp_database import GraspDatabase, build, hand_record, load_evaluator
 from sim_world.grasp_eval import (
@@ -110,3 +111,13 @@ def test_the_built_grasps_pick_up_the_block_in_the_simulation(small_db: Path, tm
     assert rise >= LIFT["min_distance"] - 1e-3
     assert math.isfinite(rise)
     assert hand_record(ROBOT).name == "franka_hand"
+
+
+def test_a_mesh_model_resting_on_its_side_gets_grasps() -> None:
+    duck = model_from_text("urdf:duck_vhacd.urdf@0.7@1.5708,0")
+    grasps = evaluate(duck, ROBOT, 16, seed=0)
+    assert len(grasps) >= 3
+    rest = quat_to_matrix(quat_from_rpy(1.5708, 0.0, 0.0))  # the model frame as it rests on the table
+    for g in grasps:
+        assert g.evaluation["slip_m"] < 0.02
+        assert (rest @ g.pose.rotation[:, 2])[2] < 0.5, "nothing approaches from under the support"
