@@ -46,14 +46,17 @@ class PlanGrasps(BtNode):
         Port.output("error", "str", description="set when the goal cannot be served (the result is ERROR)"),
     )
 
+    def _error(self, message: str) -> Status:
+        self.write("error", message)
+        self.feedback_message = message
+        return Status.FAILURE
+
     def update(self) -> Status:
         s = self.services
         goal: PickupGoal = self.read("goal")
         why = unsupported_options(goal)
         if why:
-            self.write("error", why)
-            self.feedback_message = why
-            return Status.FAILURE
+            return self._error(why)
         if goal.desired_grasps:
             grasps = list(goal.desired_grasps)
             source = "desired_grasps"
@@ -69,19 +72,13 @@ class PlanGrasps(BtNode):
                         log.info("model %d has no grasps in the database; using the cluster planner",
                                  target.potential_models[0].model_id)
                 elif not target.cluster.points:
-                    msg = "the target is a recognised model but no database planner is configured"
-                    self.write("error", msg)
-                    self.feedback_message = msg
-                    return Status.FAILURE
+                    return self._error("the target is a recognised model but no database planner is configured")
                 else:
                     log.info("no database planner configured; using the cluster planner for '%s'",
                              target.collision_name)
             if not grasps and target.cluster.points:
                 if s.cluster_planner is None:
-                    msg = "no cluster grasp planner is configured"
-                    self.write("error", msg)
-                    self.feedback_message = msg
-                    return Status.FAILURE
+                    return self._error("no cluster grasp planner is configured")
                 grasps, source = s.cluster_planner.plan(target), "cluster"
             s.record("grasp_planning", time.perf_counter() - t0)
         self.write("grasps", grasps)
