@@ -421,7 +421,7 @@ class HandWorld:
                 offset = float(np.linalg.norm(np.cross(centre - mid, axis)))
                 out.append(Candidate(to_model @ hand_world, w, float((min(a1, a2) - cos_tol) / (1 - cos_tol)), offset,
                                      depth))
-        return out
+        return
 
     # ------------------------------------------------------------------ screening
     def _touches(self, hand_world: Pose) -> bool:
