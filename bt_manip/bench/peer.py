@@ -129,8 +129,11 @@ class PybulletPlanningPeer:
         why = peer_unavailable()
         if why:
             raise PeerError(why)
-        import pybullet as pb
-        import pybullet_planning as pp
+        from bt_manip.services.native import pybullet_module, quiet
+
+        pb = pybullet_module()
+        with quiet(stderr=True):
+            import pybullet_planning as pp
         from pybullet_planning.utils import CLIENT
 
         self._pb, self._pp = pb, pp

@@ -614,8 +614,9 @@ class PybulletPlanningScene:
     """
 
     def __init__(self, robot: RobotModel, fingers: Sequence[float] | None = None) -> None:
-        import pybullet as pb
+        from bt_manip.services.native import pybullet_module
 
+        pb = pybullet_module()
         self._pb = pb
         self.robot = robot
         self._cid: int | None = pb.connect(pb.DIRECT)
