@@ -1,7 +1,7 @@
 """The ``bt-manip`` command line.
 
-Sub-commands live in :mod:`bt_manip.commands`: each module there defines
-``register(subparsers)`` which adds its parsers and sets ``func`` (``args -> exit status``).
+Sub-commands live in :mod:`bt_manip.commands`: each module there (but the ``_``-prefixed helpers)
+defines ``register(subparsers)`` which adds its parsers and sets ``func`` (``args -> exit status``).
 Bad input (any :class:`~bt_manip.errors.BtManipError`) is printed without a traceback and
 exits with status 2.
 """
@@ -29,6 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):  # helpers shared by the commands, not commands
+            continue
         module = importlib.import_module(f"bt_manip.commands.{info.name}")
         module.register(sub)
     return parser

@@ -122,6 +122,7 @@ class Executive:
         self.breakpoints: dict[int, str] = {}
         self.records: list[dict[str, Any]] = []
         self._keep = keep_log
+        self._closers: list[Callable[[], None]] = []
         self._gen: Iterator[Any] | None = None
         self._tick_time: float | None = None
         self._file: IO[str] | None = None
@@ -303,11 +304,17 @@ class Executive:
             self._file.write(json.dumps(record, default=str) + "\n")
             self._file.flush()
 
+    def also_close(self, closer: Callable[[], None]) -> None:
+        """Call ``closer`` when the executive closes (e.g. the world a stepping session opened)."""
+        self._closers.append(closer)
+
     def close(self) -> None:
-        """Close the log file."""
+        """Close the log file, then whatever :meth:`also_close` was given (last given first)."""
         if self._file is not None:
             self._file.close()
             self._file = None
+        while self._closers:
+            self._closers.pop()()
 
     def __enter__(self) -> Executive:
         return self

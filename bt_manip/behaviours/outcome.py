@@ -46,6 +46,40 @@ def report_failure(node: py_trees.behaviour.Behaviour, code: str | None, continu
     return Status.FAILURE
 
 
+@dataclass(frozen=True)
+class AttemptHistory:
+    """What a pickup or place result reports, from the feasibility test and the executed attempts.
+
+    Attributes:
+        candidates, results: In the order tried: the candidates that failed feasibility (candidate
+            order), then the executed attempts (the successful one, if any, last); with
+            ``feasibility_only``, every tested candidate.
+        last: The last executed (candidate, result), or None.
+        first_feasible: The first candidate that passed feasibility, or None.
+    """
+
+    candidates: tuple[Any, ...]
+    results: tuple[Any, ...]
+    last: tuple[Any, Any] | None
+    first_feasible: Any
+
+
+def attempt_history(tested: list[tuple[Any, Any]], attempts: list[tuple[Any, Any]], feasibility_only: bool,
+                    unwrap: str) -> AttemptHistory:
+    """Combine ``tested`` ((candidate, result) from a feasibility node) and ``attempts`` ((plan, result)
+    from :class:`Attempt`; the candidate is the plan's ``unwrap`` attribute)."""
+    feasible = [c for c, r in tested if r.result_code.name == "SUCCESS"]
+    if feasibility_only:
+        tried = list(tested)
+        last = None
+    else:
+        executed = [(getattr(item, unwrap, item), r) for item, r in attempts]
+        tried = [(c, r) for c, r in tested if r.result_code.name != "SUCCESS"] + executed
+        last = executed[-1] if executed else None
+    return AttemptHistory(tuple(c for c, _ in tried), tuple(r for _, r in tried), last,
+                          feasible[0] if feasible else None)
+
+
 def code_counts(results: list[Any]) -> dict[str, int]:
     """How many results carry each code name (for feedback messages)."""
     counts: dict[str, int] = {}

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.behaviours.outcome import code_counts
+from bt_manip.behaviours.outcome import attempt_history, code_counts
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, GraspResult, GraspResultCode, ManipulationResult, PickupGoal, PickupResult
 from bt_manip.services.base import Services
@@ -122,22 +122,18 @@ def pickup_result(goal: PickupGoal, tested: list[tuple[Grasp, GraspResult]],
     """
     if error:
         return PickupResult(ManipulationResult.ERROR)
+    h = attempt_history(tested, attempts, goal.only_perform_feasibility_test, "grasp")
     if goal.only_perform_feasibility_test:
-        feasible = [g for g, r in tested if r.result_code is GraspResultCode.SUCCESS]
-        return PickupResult(ManipulationResult.SUCCESS if feasible else ManipulationResult.UNFEASIBLE,
-                            feasible[0] if feasible else None,
-                            tuple(g for g, _ in tested), tuple(r for _, r in tested))
-    infeasible = [(g, r) for g, r in tested if r.result_code is not GraspResultCode.SUCCESS]
-    executed = [(getattr(item, "grasp", item), r) for item, r in attempts]
-    tried = infeasible + executed
-    grasps, results = tuple(g for g, _ in tried), tuple(r for _, r in tried)
-    if executed and executed[-1][1].result_code is GraspResultCode.SUCCESS:
-        return PickupResult(ManipulationResult.SUCCESS, executed[-1][0], grasps, results)
-    if executed and not executed[-1][1].continuation_possible:
-        code = executed[-1][1].result_code
-        final = ManipulationResult.LIFT_FAILED if code is GraspResultCode.LIFT_FAILED else ManipulationResult.FAILED
-        return PickupResult(final, None, grasps, results)
-    return PickupResult(ManipulationResult.UNFEASIBLE, None, grasps, results)
+        ok = h.first_feasible is not None
+        return PickupResult(ManipulationResult.SUCCESS if ok else ManipulationResult.UNFEASIBLE, h.first_feasible,
+                            h.candidates, h.results)
+    if h.last is not None and h.last[1].result_code is GraspResultCode.SUCCESS:
+        return PickupResult(ManipulationResult.SUCCESS, h.last[0], h.candidates, h.results)
+    if h.last is not None and not h.last[1].continuation_possible:
+        lift_failed = h.last[1].result_code is GraspResultCode.LIFT_FAILED
+        final = ManipulationResult.LIFT_FAILED if lift_failed else ManipulationResult.FAILED
+        return PickupResult(final, None, h.candidates, h.results)
+    return PickupResult(ManipulationResult.UNFEASIBLE, None, h.candidates, h.results)
 
 
 @register_node

@@ -9,8 +9,9 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.behaviours.outcome import code_counts
+from bt_manip.behaviours.outcome import attempt_history, code_counts
 from bt_manip.behaviours.pickup import feasibility_tester
+from bt_manip.errors import ServiceError
 from bt_manip.goals import PlaceGoalSpec
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import (
@@ -22,7 +23,7 @@ from bt_manip.msgs import (
     PlaceResult,
 )
 from bt_manip.services.contexts import object_name
-from bt_manip.services.place_locations import footprint_radius, region_locations, resting_location, top_z
+from bt_manip.services.place_locations import resolve_locations
 
 
 @register_node
@@ -49,34 +50,13 @@ class PlanPlaceLocations(BtNode):
         name = object_name(pickup)
         start_support = pickup.collision_support_surface_name
         support = spec.goal.collision_support_surface_name or start_support
-        start_pose = self.read("object_pose")
-        lift = float(self.read("release_height"))
         t0 = time.perf_counter()
         try:
-            start_top = top_z(s.scene.object(start_support))
-            top = top_z(s.scene.object(support))
-        except Exception as exc:  # noqa: BLE001 - unknown support or one without a top: a planning failure
-            self.feedback_message = f"cannot use support surface: {exc}"
+            locations = resolve_locations(s.scene, spec, name, start_support, support, self.read("object_pose"),
+                                          float(self.read("release_height")))
+        except ServiceError as exc:  # an unknown support, or one without a top: a planning failure
+            self.feedback_message = f"cannot resolve the place locations: {exc}"
             return Status.FAILURE
-        locations = list(spec.goal.place_locations)
-        for loc in spec.locations:
-            if loc.pose is not None:
-                locations.append(loc.pose)
-            else:
-                assert loc.xy is not None
-                locations.append(resting_location(loc.xy, loc.yaw, start_pose, start_top, top, lift))
-        if spec.region is not None:
-            region = spec.region
-            surface = region.surface or support
-            others = []
-            for other in s.scene.object_names():
-                if other in (name, surface, start_support) or other in s.scene.attached_objects():
-                    continue
-                p = s.scene.object_pose(other)
-                others.append((p.position[0], p.position[1], footprint_radius(s.scene.object(other))))
-            locations += region_locations(s.scene.object(surface), s.scene.object(name), start_pose, start_top,
-                                          others, lo=region.min, hi=region.max, yaws=region.yaws,
-                                          spacing=region.spacing, max_locations=region.max_locations, lift=lift)
         s.record("place_locations", time.perf_counter() - t0)
         grasp = self.read("grasp")
         goal = replace(spec.goal, place_locations=tuple(locations), collision_object_name=name,
@@ -117,23 +97,18 @@ class TestPlaceLocations(BtNode):
 def place_result(goal: PlaceGoal, tested: list[tuple[Any, PlaceLocationResult]],
                  attempts: list[tuple[Any, PlaceLocationResult]]) -> PlaceResult:
     """The PlaceResult: infeasible locations (in order) then the executed attempts, the successful one last."""
+    h = attempt_history(tested, attempts, goal.only_perform_feasibility_test, "location")
     if goal.only_perform_feasibility_test:
-        ok = [loc for loc, r in tested if r.result_code is PlaceLocationResultCode.SUCCESS]
-        return PlaceResult(ManipulationResult.SUCCESS if ok else ManipulationResult.UNFEASIBLE, ok[0] if ok else None,
-                           tuple(loc for loc, _ in tested), tuple(r for _, r in tested))
-    infeasible = [(loc, r) for loc, r in tested if r.result_code is not PlaceLocationResultCode.SUCCESS]
-    executed = [(getattr(item, "location", item), r) for item, r in attempts]
-    tried = infeasible + executed
-    locs, results = tuple(loc for loc, _ in tried), tuple(r for _, r in tried)
-    if executed and executed[-1][1].result_code is PlaceLocationResultCode.SUCCESS:
-        return PlaceResult(ManipulationResult.SUCCESS, executed[-1][0], locs, results)
-    if executed and not executed[-1][1].continuation_possible:
-        code = executed[-1][1].result_code
-        final = (ManipulationResult.RETREAT_FAILED if code is PlaceLocationResultCode.RETREAT_FAILED
-                 else ManipulationResult.FAILED)
-        return PlaceResult(final, executed[-1][0] if code is PlaceLocationResultCode.RETREAT_FAILED else None,
-                           locs, results)
-    return PlaceResult(ManipulationResult.UNFEASIBLE, None, locs, results)
+        ok = h.first_feasible is not None
+        return PlaceResult(ManipulationResult.SUCCESS if ok else ManipulationResult.UNFEASIBLE, h.first_feasible,
+                           h.candidates, h.results)
+    if h.last is not None and h.last[1].result_code is PlaceLocationResultCode.SUCCESS:
+        return PlaceResult(ManipulationResult.SUCCESS, h.last[0], h.candidates, h.results)
+    if h.last is not None and not h.last[1].continuation_possible:
+        if h.last[1].result_code is PlaceLocationResultCode.RETREAT_FAILED:  # placed, but the retreat fell short
+            return PlaceResult(ManipulationResult.RETREAT_FAILED, h.last[0], h.candidates, h.results)
+        return PlaceResult(ManipulationResult.FAILED, None, h.candidates, h.results)
+    return PlaceResult(ManipulationResult.UNFEASIBLE, None, h.candidates, h.results)
 
 
 @register_node

@@ -34,15 +34,8 @@ def make_executive(tree_path: str, scene: str | None = None, goal: str | None = 
         from bt_manip.api import open_task
 
         task = open_task(spec, scene, goal, seed=seed, log_path=log_path, keep_log=keep_log)
-        executive = task.executive
-        close = executive.close
-
-        def close_all() -> None:  # closing the executive also closes the world it runs in
-            close()
-            task.session.close()
-
-        executive.close = close_all  # type: ignore[method-assign]
-        return executive
+        task.executive.also_close(task.session.close)  # closing the executive closes its world
+        return task.executive
     inputs: dict[str, Any] = {}
     if goal is not None:
         inputs[goal_input(spec, tree_path)] = load_yaml(goal).data
@@ -63,8 +56,3 @@ def goal_input(spec: TreeSpec, tree_path: str) -> str:
     listed = ", ".join(f"{k} ({d.type})" for k, d in spec.inputs.items()) or "none"
     raise BtManipError(f"{tree_path}: cannot tell which input of tree '{spec.name}' the goal file fills "
                        f"(an input named 'goal', or a single *Goal input); inputs: {listed}")
-
-
-def register(sub: Any) -> None:
-    """Not a sub-command: :mod:`bt_manip.cli` calls ``register`` on every module here, so this
-    helper module defines one that adds nothing."""

@@ -219,6 +219,16 @@ class FeasibilityTester:
             return np.zeros(0, dtype=bool)
         return np.atleast_1d(np.asarray(self.scene.valid(np.asarray(qs, dtype=float), ctx, fingers), dtype=bool))
 
+    def _end_checks(self, first: list[FloatArray], first_ctx: CollisionContext, first_fingers: Sequence[float],
+                    second: list[FloatArray], second_ctx: CollisionContext,
+                    second_fingers: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """The last stage of both tests: each candidate's two end configurations (pregrasp and lift,
+        or preplace and retreat) checked in two batches, the second only where the first is valid."""
+        first_ok = self._valid(np.stack(first), first_ctx, first_fingers)
+        second_ok = np.zeros(len(first), dtype=bool)
+        second_ok[first_ok] = self._valid(np.stack(second)[first_ok], second_ctx, second_fingers)
+        return first_ok, second_ok
+
     # ------------------------------------------------------------------ pickup
     def test_grasps(self, goal: PickupGoal, grasps: Sequence[Grasp], q_near: FloatArray | None = None,
                     rng: np.random.Generator | None = None) -> FeasibilityReport:
@@ -298,9 +308,8 @@ class FeasibilityTester:
 
         idx = alive()
         if idx:
-            pre_ok = self._valid(np.stack([paths[i][0] for i in idx]), move_ctx, opened)
-            lift_ok = np.zeros(len(idx), dtype=bool)
-            lift_ok[pre_ok] = self._valid(np.stack([paths[i][2] for i in idx])[pre_ok], lift_ctx, closed)
+            pre_ok, lift_ok = self._end_checks([paths[i][0] for i in idx], move_ctx, opened,
+                                               [paths[i][2] for i in idx], lift_ctx, closed)
             for k, i in enumerate(idx):
                 pre_q, app_d, lift_q, lift_d = paths[i]
                 if not pre_ok[k]:
@@ -405,9 +414,8 @@ class FeasibilityTester:
 
         idx = alive()
         if idx:
-            pre_ok = self._valid(np.stack([paths[i][0] for i in idx]), move_ctx, held)
-            ret_ok = np.zeros(len(idx), dtype=bool)
-            ret_ok[pre_ok] = self._valid(np.stack([paths[i][2] for i in idx])[pre_ok], move_ctx, opened)
+            pre_ok, ret_ok = self._end_checks([paths[i][0] for i in idx], move_ctx, held,
+                                              [paths[i][2] for i in idx], move_ctx, opened)
             for k, i in enumerate(idx):
                 pre_q, dsc_d, ret_q, ret_d = paths[i]
                 if not pre_ok[k]:

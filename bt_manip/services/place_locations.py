@@ -20,7 +20,9 @@ import numpy as np
 
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose, matrix_to_quat, rot_z
+from bt_manip.goals import PlaceGoalSpec
 from bt_manip.msgs import CollisionObject
+from bt_manip.services.base import PlanningScene
 
 
 def top_z(obj: CollisionObject) -> float:
@@ -124,3 +126,45 @@ def region_locations(support: CollisionObject, held: CollisionObject, start_pose
             if len(out) >= max_locations:
                 return out
     return out
+
+
+def resolve_locations(scene: PlanningScene, spec: PlaceGoalSpec, held: str, start_support: str, support: str,
+                      start_pose: Pose, lift: float = 0.0) -> list[Pose]:
+    """Every place location of a place section, in order: the goal's poses, then the written
+    locations (``xy`` + ``yaw`` resting on ``support``), then the region's generated spots.
+
+    Args:
+        scene: The planning scene (supports' shapes, the other objects' footprints).
+        spec: The place section.
+        held: Collision name of the held object.
+        start_support: The support it rested on before pickup.
+        support: The support it goes on.
+        start_pose: Its pose when it rested before pickup.
+        lift: Release height (m) above resting.
+
+    Raises:
+        ServiceError: an unknown support or object, or a support without a top.
+    """
+    start_top = top_z(scene.object(start_support))
+    top = top_z(scene.object(support))
+    locations = list(spec.goal.place_locations)
+    for loc in spec.locations:
+        if loc.pose is not None:
+            locations.append(loc.pose)
+        else:
+            assert loc.xy is not None
+            locations.append(resting_location(loc.xy, loc.yaw, start_pose, start_top, top, lift))
+    region = spec.region
+    if region is not None:
+        surface = region.surface or support
+        attached = set(scene.attached_objects())
+        others = []
+        for other in scene.object_names():
+            if other in (held, surface, start_support) or other in attached:
+                continue
+            p = scene.object_pose(other)
+            others.append((p.position[0], p.position[1], footprint_radius(scene.object(other))))
+        locations += region_locations(scene.object(surface), scene.object(held), start_pose, start_top, others,
+                                      lo=region.min, hi=region.max, yaws=region.yaws, spacing=region.spacing,
+                                      max_locations=region.max_locations, lift=lift)
+    return locations
