@@ -1720,7 +1720,7 @@ class PybulletPlanningScene:
         for s in range(0, len(Q), CHUNK):
             Qc = Q[s:s + CHUNK]
             rot, pos = self._robot_fk(Qc, f)
-            out[s:s + len(Qc)] = self._batch(Qc, rot, pos, f, pairs, fr, proof=True, stop=False)
+            out[s:s + len(Qc)] = self._batch(Qc, rot, pos, f, pairs, fr, proof=False, stop=False)
         return bool(out[0]) if single else out
 
     def motion_free(self, Q: FloatArray, ctx: CollisionContext | None = None,
