@@ -8,14 +8,21 @@ stage      rules
 ========== ============================================================================
 move       default padding everywhere; an attached object padded by ``place_padding``
 pregrasp   the floating hand before the approach: the target may *not* touch the hand
-grasp      approach pregrasp -> grasp: the target may touch the touch links, fingertip padding
-           0; the support surface too when ``allow_gripper_support_collision``
+grasp      approach pregrasp -> grasp: the target may touch the touch links, the hand
+           (touch links and fingertips) unpadded; the support surface too when
+           ``allow_gripper_support_collision``
 lift       the target (attached) may touch the touch links and the support surface; the
-           support may touch the touch links when allowed; fingertip padding 0 (the lift starts
+           support may touch the touch links when allowed; the hand unpadded (the lift starts
            where the approach ended, fingers beside the object)
 place      descent preplace -> place: as lift (the held object may touch the support)
-retreat    after release: the object may touch the touch links; fingertip padding 0
+retreat    after release: the object may touch the touch links; the hand unpadded
 ========== ============================================================================
+
+The hand is unpadded (padding 0 on ``hand_touch_links`` and ``hand_fingertip_links``) wherever
+it works next to the object, as the original's ``gripperPadding(arm, 0.0)`` in its grasp, lift
+and place testers: the Panda hand is 20 cm wide across its fingers, and a 2 cm padding on its
+palm made a neighbour 3 cm away block every grasp of a small object. The arm links keep the
+default padding.
 
 ``ignore_collisions`` makes every stage valid; ``additional_link_padding`` overrides per link.
 """
@@ -61,7 +68,7 @@ def stage_context(robot: RobotModel, goal: Any, stage: str) -> CollisionContext:
     if stage in ("grasp", "lift", "place") and allow_support and support:
         pairs |= {(support, link) for link in hand.hand_touch_links}
     if stage in ("grasp", "lift", "retreat", "place"):
-        link_padding.update({link: 0.0 for link in hand.hand_fingertip_links})
+        link_padding.update({link: 0.0 for link in (*hand.hand_fingertip_links, *hand.hand_touch_links)})
     if stage == "pregrasp":
         # The floating hand's cheap pre-check: unpadded, nothing allowed.
         link_padding.update({link: 0.0 for link in robot.links})

@@ -116,6 +116,19 @@ def test_grasp_inside_an_obstacle(tester, robot, scene):
     assert [p.grasp.grasp_pose for p in rep.plans] == [TOP]
 
 
+def test_the_hand_is_unpadded_beside_the_object(tester, robot, scene):
+    # a post whose side is about 5 mm from the open hand's palm: clear unpadded (the original's
+    # gripperPadding(arm, 0.0) at the grasp, lift and place stages), in collision with the 2 cm
+    # default padding that the motion to the pregrasp keeps
+    g = goal(robot)
+    with obstacles(scene, CollisionObject("post", "box", (0.04, 0.04, 0.12), Pose.of((0.5, 0.13, 0.06)))):
+        for stage in ("grasp", "lift", "place", "retreat"):
+            assert all((link, 0.0) in stage_context(robot, g, stage).link_padding for link in robot.hand.hand_touch_links)
+        assert scene.hand_valid(TOP, robot.hand_posture("open"), stage_context(robot, g, "grasp"))
+        assert not scene.hand_valid(TOP, robot.hand_posture("open"), stage_context(robot, g, "move"))
+        assert codes(tester, robot, [grasp(TOP)])[0] == [C.SUCCESS]
+
+
 def test_grasp_far_out_of_reach(tester, robot):
     got, rep = codes(tester, robot, [grasp(Pose.of((1.5, 0.0, 0.067), (1.0, 0.0, 0.0, 0.0)))])
     assert got == [C.GRASP_OUT_OF_REACH] and rep.plans == []
