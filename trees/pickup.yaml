@@ -1,6 +1,7 @@
 # The object_manipulator's pickup action as a behaviour tree.
 # Plan grasp candidates, test every one for feasibility (cheapest checks first, each failure with
-# its GraspResult code), then try the feasible ones in order until one is held and lifted.
+# its GraspResult code; when none of a recognised object's database grasps is feasible, the cluster
+# planner's are tested too), then try the feasible ones in order until one is held and lifted.
 tree: pickup
 description: pick up the goal's target object (PickupGoal -> PickupResult)
 inputs:
@@ -56,8 +57,23 @@ root:
             Sequence:
               name: plan_and_try
               children:
-                - PlanGrasps: {goal: $pickup, grasps: $grasps, error: $error}
-                - TestGrasps: {goal: $pickup, grasps: $grasps, plans: $plans, tested: $tested}
+                - PlanGrasps: {goal: $pickup, grasps: $grasps, source: $grasp_source, error: $error}
+                - TestGrasps: {goal: $pickup, grasps: $grasps, plans: $plans, tested: $tested, feasible: $feasible}
+                # No database grasp feasible (a neighbour in the way of every one): a second pass with
+                # the cluster planner's candidates on the object's point cluster, tested the same way.
+                - Selector:
+                    name: cluster_fallback
+                    children:
+                      - Inverter: {name: some_feasible, child: {CheckBlackboard: {key: $feasible, value: 0}}}
+                      - Inverter: {name: not_from_database, child: {CheckBlackboard: {key: $grasp_source,
+                                                                                       value: database}}}
+                      - Sequence:
+                          name: cluster_pass
+                          children:
+                            - PlanGrasps: {name: plan_cluster_grasps, goal: $pickup, planner: cluster,
+                                           grasps: $grasps, source: $grasp_source, error: $error}
+                            - TestGrasps: {name: test_cluster_grasps, goal: $pickup, grasps: $grasps, append: true,
+                                           plans: $plans, tested: $tested, feasible: $feasible}
                 - Selector:
                     name: execute_unless_testing
                     children:

@@ -51,9 +51,12 @@ class AttemptHistory:
     """What a pickup or place result reports, from the feasibility test and the executed attempts.
 
     Attributes:
-        candidates, results: In the order tried: the candidates that failed feasibility (candidate
-            order), then the executed attempts (the successful one, if any, last); with
-            ``feasibility_only``, every tested candidate.
+        candidates, results: In the order tried, as the original object_manipulator lists them (its
+            tester returns at the first feasible candidate, which is executed; a failure that allows
+            continuation resumes testing after it): the candidates in candidate order, each with its
+            feasibility code, or its execution result if it was executed, up to the executed attempt
+            that ended the action (the successful one, if any, last). Candidates after it were never
+            tried and are not listed. With ``feasibility_only``, every tested candidate.
         last: The last executed (candidate, result), or None.
         first_feasible: The first candidate that passed feasibility, or None.
     """
@@ -66,16 +69,28 @@ class AttemptHistory:
 
 def attempt_history(tested: list[tuple[Any, Any]], attempts: list[tuple[Any, Any]], feasibility_only: bool,
                     unwrap: str) -> AttemptHistory:
-    """Combine ``tested`` ((candidate, result) from a feasibility node) and ``attempts`` ((plan, result)
-    from :class:`Attempt`; the candidate is the plan's ``unwrap`` attribute)."""
+    """Combine ``tested`` ((candidate, result) from a feasibility node, candidate order) and ``attempts``
+    ((plan, result) from :class:`Attempt`, in the order executed; the candidate is the plan's ``unwrap``
+    attribute, the very object of ``tested``) into the attempts in the order tried (see
+    :class:`AttemptHistory`)."""
     feasible = [c for c, r in tested if r.result_code.name == "SUCCESS"]
     if feasibility_only:
         tried = list(tested)
         last = None
     else:
         executed = [(getattr(item, unwrap, item), r) for item, r in attempts]
-        tried = [(c, r) for c, r in tested if r.result_code.name != "SUCCESS"] + executed
         last = executed[-1] if executed else None
+        tried = []
+        pending = list(executed)
+        for c, r in tested:
+            if r.result_code.name != "SUCCESS":
+                tried.append((c, r))
+            elif pending and pending[0][0] is c:
+                tried.append(pending.pop(0))
+                if not pending and last is not None and (last[1].result_code.name == "SUCCESS"
+                                                         or not last[1].continuation_possible):
+                    break  # the action ended here: later candidates were never tried
+        tried += pending  # executed candidates the feasibility test did not list (none in the shipped trees)
     return AttemptHistory(tuple(c for c, _ in tried), tuple(r for _, r in tried), last,
                           feasible[0] if feasible else None)
 

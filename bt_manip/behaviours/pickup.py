@@ -38,11 +38,20 @@ def unsupported_options(goal: PickupGoal) -> str:
 
 @register_node
 class PlanGrasps(BtNode):
-    """Grasp candidates: the goal's desired_grasps, else the database planner, else the cluster planner."""
+    """Grasp candidates: the goal's desired_grasps, else the database planner, else the cluster planner.
+
+    With ``planner: cluster`` it asks the cluster planner only (the tree's second pass when no
+    database grasp is feasible): it fails, without an error, when the target has no point cluster.
+    """
+
+    PLANNERS = ("auto", "cluster")
 
     PORTS = (
         Port.input("goal", "PickupGoal", required=True, description="the pickup goal"),
+        Port.input("planner", "str", default="auto", choices=PLANNERS, literal_only=True,
+                   description="auto: desired_grasps, else database, else cluster; cluster: the cluster planner only"),
         Port.output("grasps", "list", description="grasp candidates, best first"),
+        Port.output("source", "str", description="where they came from: desired_grasps, database, cluster or none"),
         Port.output("error", "str", description="set when the goal cannot be served (the result is ERROR)"),
     )
 
@@ -51,12 +60,31 @@ class PlanGrasps(BtNode):
         self.feedback_message = message
         return Status.FAILURE
 
+    def _cluster_only(self, goal: PickupGoal) -> Status:
+        s = self.services
+        assert s is not None, f"{self.name}: needs the robot's services"
+        target = goal.target
+        if not target.cluster.points or s.cluster_planner is None:
+            self.feedback_message = (f"'{target.collision_name}' has no point cluster" if s.cluster_planner is not None
+                                     else "no cluster grasp planner is configured")
+            return Status.FAILURE
+        t0 = time.perf_counter()
+        grasps = s.cluster_planner.plan(target)
+        s.record("grasp_planning", time.perf_counter() - t0)
+        log.info("cluster planner for '%s': %d grasps", target.collision_name, len(grasps))
+        self.write("grasps", grasps)
+        self.write("source", "cluster")
+        self.feedback_message = f"{len(grasps)} grasps (cluster)"
+        return Status.SUCCESS
+
     def update(self) -> Status:
         s = self.services
         goal: PickupGoal = self.read("goal")
         why = unsupported_options(goal)
         if why:
             return self._error(why)
+        if self.read("planner") == "cluster":
+            return self._cluster_only(goal)
         if goal.desired_grasps:
             grasps = list(goal.desired_grasps)
             source = "desired_grasps"
@@ -82,6 +110,7 @@ class PlanGrasps(BtNode):
                 grasps, source = s.cluster_planner.plan(target), "cluster"
             s.record("grasp_planning", time.perf_counter() - t0)
         self.write("grasps", grasps)
+        self.write("source", source or "none")
         self.feedback_message = f"{len(grasps)} grasps ({source or 'none'})"
         return Status.SUCCESS
 
@@ -93,8 +122,11 @@ class TestGrasps(BtNode):
     PORTS = (
         Port.input("goal", "PickupGoal", required=True, description="the pickup goal"),
         Port.input("grasps", "list", required=True, description="grasp candidates"),
+        Port.input("append", "bool", default=False,
+                   description="add to the tested list already there (a second pass with other candidates)"),
         Port.output("plans", "list", description="feasible GraspPlans, in candidate order"),
         Port.output("tested", "list", description="(grasp, GraspResult) for every candidate"),
+        Port.output("feasible", "int", description="number of feasible candidates (of this pass)"),
     )
 
     def update(self) -> Status:
@@ -106,8 +138,11 @@ class TestGrasps(BtNode):
         report = feasibility_tester(s).test_grasps(goal, grasps, q_near=np.asarray(s.arm.joint_positions()),
                                                    rng=s.rng)
         s.record("feasibility", time.perf_counter() - t0)
+        key = self.bound_key("tested")
+        before = list(self.blackboard.get(key, []) or []) if key and self.read("append") else []
         self.write("plans", report.plans)
-        self.write("tested", list(zip(grasps, report.results, strict=True)))
+        self.write("tested", before + list(zip(grasps, report.results, strict=True)))
+        self.write("feasible", len(report.plans))
         self.feedback_message = f"{len(report.plans)} of {len(grasps)} feasible " + str(code_counts(report.results))
         return Status.SUCCESS
 
@@ -116,9 +151,10 @@ def pickup_result(goal: PickupGoal, tested: list[tuple[Grasp, GraspResult]],
                   attempts: list[tuple[Any, GraspResult]], error: str | None) -> PickupResult:
     """The PickupResult from what the tree recorded.
 
-    Attempted grasps are the candidates that failed feasibility (candidate order), then the
-    executed attempts in order: the successful one, if any, is last. A feasibility-only goal
-    reports every candidate with its feasibility code.
+    Attempted grasps are the candidates in candidate order up to the executed attempt that ended
+    the action, each with its feasibility code or its execution result (the original's order; see
+    :class:`~bt_manip.behaviours.outcome.AttemptHistory`): the successful one, if any, is last. A
+    feasibility-only goal reports every candidate with its feasibility code.
     """
     if error:
         return PickupResult(ManipulationResult.ERROR)

@@ -96,7 +96,8 @@ class TestPlaceLocations(BtNode):
 
 def place_result(goal: PlaceGoal, tested: list[tuple[Any, PlaceLocationResult]],
                  attempts: list[tuple[Any, PlaceLocationResult]]) -> PlaceResult:
-    """The PlaceResult: infeasible locations (in order) then the executed attempts, the successful one last."""
+    """The PlaceResult: locations in order up to the executed attempt that ended the action, each with
+    its feasibility code or execution result, the successful one last (see ``AttemptHistory``)."""
     h = attempt_history(tested, attempts, goal.only_perform_feasibility_test, "location")
     if goal.only_perform_feasibility_test:
         ok = h.first_feasible is not None

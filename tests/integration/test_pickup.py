@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+
 import pytest
 from py_trees.common import Status
 
+from bt_manip.api import open_task
+from bt_manip.geometry import Pose, quat_from_rpy
 from bt_manip.msgs import GraspResultCode as G
 from bt_manip.msgs import ManipulationResult as M
+from bt_manip.robot import load_robot
+from bt_manip.services.grasp_database import GraspDatabase, GraspRecord, ModelRecord, hand_record
 from tests.integration.conftest import LIFT, SCENES, run_task
 
 
@@ -102,3 +109,27 @@ def test_reactive_execution_is_refused_with_error() -> None:
     run = run_task("pickup", "tabletop", {"pickup": {"target": "box1", "use_reactive_execution": True}})
     assert run.outcome.results["pickup"].manipulation_result is M.ERROR
     assert "reactive grasping is not implemented" in run.blackboard["error"]
+
+
+def test_no_feasible_database_grasp_falls_back_to_the_cluster_planner(tmp_path: Path) -> None:
+    robot = load_robot("panda")
+    can = ModelRecord(862996, "cylinder r=0.0300 h=0.1200", "can", "cylinder", (0.03, 0.12))
+    far = [GraspRecord(Pose.of([x, 0.0, 0.02], quat_from_rpy(math.pi, 0.0, 0.0)), (0.04, 0.04), (0.0, 0.0), q, True,
+                       {"method": "test"}) for x, q in ((1.5, 0.9), (1.6, 0.8))]  # 1.5 m away: out of reach
+    with GraspDatabase.open(tmp_path / "far.sqlite", create=True) as db:
+        db.replace_grasps(can, hand_record(robot), far)
+    goal = {"pickup": {"target": "can", "lift": LIFT, "allow_gripper_support_collision": True}}
+    with open_task("pickup", "tabletop_mixed", goal, seed=0, grasp_db=tmp_path / "far.sqlite") as task:
+        start = task.session.object_poses()["can"]
+        out = task.run()
+        bb = task.executive.blackboard
+        tested = bb.get("tested")
+    result = out.results["pickup"]
+    assert out.status is Status.SUCCESS and result.manipulation_result is M.SUCCESS
+    assert bb.get("grasp_source") == "cluster"
+    assert [g.success_probability for g, _ in tested[:2]] == [0.9, 0.8], "the database pass is tested first"
+    assert [r.result_code for _, r in tested[:2]] == [G.GRASP_OUT_OF_REACH] * 2
+    assert len(tested) > 2 and any(r.result_code is G.SUCCESS for _, r in tested[2:])
+    assert [r.result_code for r in result.attempted_grasp_results[:2]] == [G.GRASP_OUT_OF_REACH] * 2
+    assert result.attempted_grasp_results[-1].result_code is G.SUCCESS and result.grasp not in [t[0] for t in tested[:2]]
+    assert out.objects["can"].position[2] - start.position[2] >= LIFT["min_distance"]
