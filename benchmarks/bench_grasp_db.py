@@ -197,6 +197,17 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def parse_indices(text: str) -> set[int] | None:
+    """``"3,5-7"`` -> {3, 5, 6, 7}; an empty text -> None (every index)."""
+    if not text.strip():
+        return None
+    out: set[int] = set()
+    for part in text.split(","):
+        lo, _, hi = part.strip().partition("-")
+        out.update(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variants", type=int, default=17, help="randomised scenes per known object (default 17)")
@@ -204,6 +215,10 @@ def main() -> int:
     ap.add_argument("--task", choices=("pickup", "pick_and_place"), default="pickup")
     ap.add_argument("--planners", default="database,cluster", help="comma-separated: database, cluster")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--only", default="", metavar="K,K-K",
+                    help="run only these variant indices (0-based over every object's variants, as the progress "
+                         "lines and the JSON rows number them: with --variants 17, 0-16 the tabletop_mixed can, "
+                         "17-33 the clutter can, 34-50 the block)")
     ap.add_argument("--json", metavar="OUT")
     ap.add_argument("--bench-scenes", type=int, default=0, metavar="N",
                     help="instead: the first N scenes of `bt-manip bench pick-place --known` (random sizes), with a "
@@ -223,11 +238,13 @@ def main() -> int:
         jobs = [(i, args.seed, args.bench_kind, planner, str(db)) for i in range(args.bench_scenes) for planner in planners]
         worker = run_bench_scene
         args.task = "pick_and_place"
+    only = parse_indices(args.only)
     k = 0
     for scene, target in TARGETS if not args.bench_scenes else ():
         for _ in range(args.variants):
             for planner in planners:
-                jobs.append((k, scene, target, args.seed, planner, args.task))
+                if only is None or k in only:
+                    jobs.append((k, scene, target, args.seed, planner, args.task))
             k += 1
     rows: list[dict[str, Any]] = []
     if args.workers > 1:
