@@ -28,6 +28,7 @@ rest), and the per-state validity callback is skipped (each motion checks both o
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
@@ -152,19 +153,12 @@ def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: Col
     ends among them): a lazy check, for planners whose result is checked in full afterwards.
     """
     n = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
-    t = np.arange(0 if check_first else 1, n + 1, dtype=float) / n
     if all_free is not None:
-        size = _COARSE[0]
-        if size < len(t):
-            first = np.unique(np.linspace(len(t) - 1, 0, size).round().astype(int))
-            rest = np.ones(len(t), dtype=bool)
-            rest[first] = False
-            order = first[::-1] if only_coarse else np.concatenate([first[::-1], np.flatnonzero(rest)])
-            t = t[order]
-            size = len(first)
+        t, size = _coarse_order(n, check_first, only_coarse)
         if counter is not None:
             counter[0] += len(t)
         return bool(all_free(a + t[:, None] * (b - a), ctx, fingers, size))
+    t = np.arange(0 if check_first else 1, n + 1, dtype=float) / n
     left = np.ones(len(t), dtype=bool)
     for size in (*_COARSE, len(t)):
         if size >= left.sum():
@@ -183,6 +177,23 @@ def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: Col
         if not left.any():
             break
     return True
+
+
+@functools.lru_cache(maxsize=4096)
+def _coarse_order(n: int, check_first: bool, only_coarse: bool) -> tuple[FloatArray, int]:
+    """The interpolation parameters of an ``n``-step motion in checking order, and how many of
+    them are the coarse pass (:func:`motion_valid` with ``all_free``). Read-only arrays."""
+    t = np.arange(0 if check_first else 1, n + 1, dtype=float) / n
+    size = _COARSE[0]
+    if size < len(t):
+        first = np.unique(np.linspace(len(t) - 1, 0, size).round().astype(int))
+        rest = np.ones(len(t), dtype=bool)
+        rest[first] = False
+        order = first[::-1] if only_coarse else np.concatenate([first[::-1], np.flatnonzero(rest)])
+        t = t[order]
+        size = len(first)
+    t.flags.writeable = False
+    return t, size
 
 
 class _BatchMotionValidator(ob.MotionValidator):
@@ -419,6 +430,8 @@ class OmplMotionPlanner:
 
         valid = self.scene.valid
         all_free = getattr(self.scene, "motion_free", None) if self.batched_motions else None
+        if all_free is not None and hasattr(self.scene, "motion_checker"):
+            all_free = self.scene.motion_checker(ctx, fingers)  # the same answers, resolved once per request
         ends_ok = np.asarray(valid(np.vstack([q0, g]), ctx, fingers), dtype=bool).reshape(-1)
         checks = 1 + len(g)
         if not ends_ok[0]:

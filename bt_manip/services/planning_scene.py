@@ -74,7 +74,7 @@ import math
 import os
 import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -560,6 +560,7 @@ class _Pairs:
     hand_only: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     hand_memo: dict[tuple[float, ...], bool] = field(default_factory=dict)
     proof: _Proof | None = None  # inner spheres vs primitive objects (arm only), see ``_contact_proof``
+    kernel: tuple[Any, ...] | None = None  # the pair tables of collision_kernel.classify (arm only)
 
 
 @dataclass
@@ -608,20 +609,26 @@ class PybulletPlanningScene:
     Args:
         robot: The robot model; its URDF is loaded at ``robot.base_pose`` with a fixed base.
         fingers: Initial finger joint positions (``robot.hand.hand_joints`` order); default open.
+        compiled: Arm queries run the broad phase and the proofs in the compiled kernel of
+            :mod:`bt_manip.services.collision_kernel` (the same verdicts, much less overhead per
+            call); ``False`` runs them in numpy (the reference the kernel is tested against).
 
     Raises:
         ServiceError: the URDF cannot be loaded or the hand description does not match it.
     """
 
-    def __init__(self, robot: RobotModel, fingers: Sequence[float] | None = None) -> None:
+    def __init__(self, robot: RobotModel, fingers: Sequence[float] | None = None, compiled: bool = True) -> None:
         from bt_manip.services.native import pybullet_module
 
         pb = pybullet_module()
         self._pb = pb
         self.robot = robot
+        self.compiled = bool(compiled)
         self._cid: int | None = pb.connect(pb.DIRECT)
         try:
             self._setup(fingers)
+            if self.compiled:  # loads the kernel (compiled once, then cached on disk) before any query is timed
+                self.valid(robot.home)
         except BaseException:
             self.close()
             raise
@@ -1715,6 +1722,9 @@ class PybulletPlanningScene:
         if len(ho) and self._hand_only_contact(pairs, Q[0], f):
             out[:] = False
             return bool(out[0]) if single else out
+        if self.compiled:
+            res = self._kernel_batch(Q, f, pairs, fr, stop=False)
+            return bool(res[0]) if single else res
         if single:
             return self._valid_one(qa, f, pairs, fr)
         for s in range(0, len(Q), CHUNK):
@@ -1745,6 +1755,8 @@ class PybulletPlanningScene:
         fr = self._frame("arm")
         if len(pairs.hand_only) and self._hand_only_contact(pairs, qa[0], f):
             return False
+        if self.compiled:
+            return bool(self._kernel_batch(qa, f, pairs, fr, stop=True).all())
         for s in range(0, len(qa), CHUNK):
             Qc = qa[s:s + CHUNK]
             rot, pos = self._robot_fk(Qc, f)
@@ -1797,6 +1809,159 @@ class PybulletPlanningScene:
                 if stop:
                     return out
         return out
+
+    def _kernel_tables(self, fr: _Frame, pairs: _Pairs) -> tuple[Any, ...]:
+        """The arguments of :func:`collision_kernel.classify` that depend on the context and the
+        scene's objects (not on the static objects' poses), cached on ``pairs``."""
+        if pairs.kernel is not None:
+            return pairs.kernel
+        model = self._robot
+        if not hasattr(model, "_const"):
+            model._compile()
+        L = len(model.links)
+        jtype = np.zeros(L, dtype=np.int64)
+        slot = np.zeros(L, dtype=np.int64)
+        axis = np.zeros((L, 3))
+        mov = {j: i for i, j in enumerate(model.movable)}
+        for k, lk in enumerate(model.links):
+            if k == 0 or lk.jtype == "fixed":
+                continue
+            slot[k] = mov[lk.joint]
+            if lk.jtype == "prismatic":
+                jtype[k], axis[k] = 2, lk.origin[:3, :3] @ lk.axis
+            else:
+                jtype[k], axis[k] = 1, lk.axis
+        kin = (np.ascontiguousarray(self._base, dtype=float), model._parent.astype(np.int64),
+               np.ascontiguousarray(model._const), jtype, slot, axis, self._cols.astype(np.int64),
+               len(model.movable))
+        # moving boxes and volumes: links' boxes (axis-aligned in their link), then attached objects'
+        nb, nl = fr.n_link_boxes, len(fr.link_keys)
+        k_att = model.by_name[self.robot.hand.attach_link]
+        b_own, b_R, b_c = list(fr.box_owner[:nb]), [np.eye(3)] * nb, list(fr.box_cen[:nb])
+        v_own, v_R, v_c, v_h = list(fr.vol_owner), [np.eye(3)] * nl, list(fr.vol_cen), list(fr.vol_half)
+        for i, name in enumerate(fr.attached):
+            o = self._objects[name]
+            assert o.rel is not None
+            R, c = o.rel[:3, :3] @ o.box.rot, o.rel[:3, :3] @ o.box.center + o.rel[:3, 3]
+            b_own.append(k_att)
+            b_R.append(R)
+            b_c.append(c)
+            v_own.append(k_att)
+            v_R.append(R)
+            v_c.append(c)
+            v_h.append(fr.box_half[nb + i])
+        moving = (np.array(b_own, dtype=np.int64), np.array(b_R, dtype=float).reshape(-1, 3, 3),
+                  np.array(b_c, dtype=float).reshape(-1, 3), np.ascontiguousarray(fr.box_half, dtype=float),
+                  np.array(v_own, dtype=np.int64), np.array(v_R, dtype=float).reshape(-1, 3, 3),
+                  np.array(v_c, dtype=float).reshape(-1, 3), np.array(v_h, dtype=float).reshape(-1, 3))
+        P = len(pairs.a)
+        spheres = (fr.sph_owner.astype(np.int64), np.ascontiguousarray(fr.sph_cen, dtype=float).reshape(-1, 3))
+        skip = np.zeros(P, dtype=bool)
+        skip[pairs.hand_only] = True
+        width = max([t[4].shape[1] for t in (pairs.mm, pairs.ms) if t] or [1])
+        combo_a = np.zeros((P, width), dtype=np.int64)
+        combo_b = np.zeros((P, width), dtype=np.int64)
+        combo_n = np.zeros(P, dtype=np.int64)
+        for table in (pairs.mm, pairs.ms):
+            if not table:
+                continue
+            _, _, rows, _, bxa, bxb, bxv = table
+            for r, p in enumerate(rows):
+                m = int(bxv[r].sum())
+                combo_n[p] = m
+                combo_a[p, :m], combo_b[p, :m] = bxa[r, :m], bxb[r, :m]
+        grid_of = np.full(P, -1, dtype=np.int64)
+        if pairs.grid_flat:
+            gp, gj, glo, gw, gdim, goff, flat = pairs.grid_flat
+            grid_of[gp] = np.arange(len(gp))
+            grids = (gj.astype(np.int64).reshape(-1, 2), glo.astype(float).reshape(-1, 2),
+                     gw.astype(float).reshape(-1, 2), gdim.astype(np.int64).reshape(-1, 2), goff.astype(np.int64),
+                     flat.astype(np.int8))
+        else:
+            grids = (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2)), np.ones((0, 2)),
+                     np.ones((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int8))
+        sk, sa, sb, st = pairs.sure if pairs.sure else (np.full(P, -1), np.zeros((P, 1)), np.zeros((P, 1)),
+                                                         np.full((P, 1), -1.0))
+        pair_tables = (pairs.a.astype(np.int64), pairs.b.astype(np.int64), nl + len(fr.attached),
+                       (pairs.thr + BROAD_PHASE_MARGIN).astype(float), skip, combo_a, combo_b, combo_n,
+                       grid_of, *grids, np.asarray(sk, dtype=np.int64), np.asarray(sa, dtype=np.int64),
+                       np.asarray(sb, dtype=np.int64), np.asarray(st, dtype=float))
+        pairs.kernel = (kin, moving, spheres, pair_tables)
+        return pairs.kernel
+
+    def motion_checker(self, ctx: CollisionContext | None = None,
+                       fingers: Sequence[float] | None = None) -> Callable[..., bool]:
+        """:meth:`motion_free` bound to one context and finger vector, for a planner's many edge
+        checks: ``checker(Q)`` (extra arguments are ignored) answers like
+        ``motion_free(Q, ctx, fingers)`` with the pair tables resolved once. It stays correct
+        when the scene changes (it then takes the general path).
+        """
+        ctx = ctx or CollisionContext()
+        f = self._check_fingers(fingers)
+        if ctx.ignore_all:
+            return lambda Q, *_: True
+        if not self.compiled:
+            return lambda Q, *_: self.motion_free(Q, ctx, fingers)
+        from bt_manip.services import collision_kernel as ck
+
+        pairs = self._pairs("arm", ctx)
+        fr = self._frame("arm")
+        if len(pairs.hand_only) and self._hand_only_contact(pairs, self._last_q, f):
+            return lambda Q, *_: False
+        version = self._version
+        statics = (self._static_boxes(fr), self._static_shapes(fr))
+        caches = (self._static_cache, self._shape_cache)
+        kin, moving, spheres, pair_tables = self._kernel_tables(fr, pairs)
+        args = (*kin, *moving, *statics[0], *statics[1], *spheres, *pair_tables)
+        classify: Any = ck.classify
+        contact, undecided = ck.CONTACT, ck.UNDECIDED
+
+        def check(Q: FloatArray, *_: Any) -> bool:
+            if self._version != version or self._static_cache is not caches[0] or self._shape_cache is not caches[1]:
+                return self.motion_free(Q, ctx, fingers)  # the scene changed since
+            status, cand = classify(Q, f, True, *args)
+            if (status == contact).any():
+                return False
+            return not (status == undecided).any() or bool(self._narrow(Q, f, pairs, fr, status, cand, True).all())
+
+        return check
+
+    def _narrow(self, Q: FloatArray, f: FloatArray, pairs: _Pairs, fr: _Frame, status: np.ndarray,
+                cand: np.ndarray, stop: bool) -> np.ndarray:
+        """(N,) validity after :func:`collision_kernel.classify`: pybullet asked about the
+        candidate pairs of the undecided configurations."""
+        from bt_manip.services import collision_kernel as ck
+
+        out = status != ck.CONTACT
+        kat = self._robot.by_name[self.robot.hand.attach_link]
+        for i in np.flatnonzero(status == ck.UNDECIDED):
+            self._set_robot(Q[i], f)
+            if fr.attached and pairs.uses_attached[cand[i]].any():
+                rot, pos = self._robot_fk(Q[i:i + 1], f)
+                att_T = np.eye(4)
+                att_T[:3, :3], att_T[:3, 3] = rot[0, kat], pos[0, kat]
+                self._place_attached(att_T)
+            if self._first_contact(pairs, cand[i]) >= 0:
+                out[i] = False
+                if stop:
+                    return out
+        return out
+
+    def _kernel_batch(self, Q: FloatArray, f: FloatArray, pairs: _Pairs, fr: _Frame, stop: bool) -> np.ndarray:
+        """(N,) validity of arm configurations ``Q`` by :func:`collision_kernel.classify`, then
+        pybullet for the pairs it leaves undecided (hand-only pairs already decided free).
+        ``stop``: return at the first contact (the rest of the answer is then meaningless)."""
+        from bt_manip.services import collision_kernel as ck
+
+        kin, moving, spheres, pair_tables = self._kernel_tables(fr, pairs)
+        st_R, st_C, st_H, st_E = self._static_boxes(fr)
+        kinds, sh_R, sh_p, dims = self._static_shapes(fr)
+        classify: Any = ck.classify
+        status, cand = classify(np.ascontiguousarray(Q, dtype=float), np.asarray(f, dtype=float), stop,
+                                *kin, *moving, st_R, st_C, st_H, st_E, kinds, sh_R, sh_p, dims, *spheres, *pair_tables)
+        if stop and (status == ck.CONTACT).any():
+            return status != ck.CONTACT
+        return self._narrow(Q, f, pairs, fr, status, cand, stop)
 
     def _valid_one(self, q: FloatArray, f: FloatArray, pairs: _Pairs, fr: _Frame) -> bool:
         """One configuration, with pybullet doing the kinematics (numpy's per-call overhead
