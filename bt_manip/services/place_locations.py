@@ -6,7 +6,8 @@ about z), at the height above the support it had before it was picked up.
 
 The region generator proposes a grid of spots (``spacing`` apart) inside a rectangle on the support
 (or the whole support top, minus a margin), keeps those where the object's footprint (its
-bounding circle, plus ``clearance``) is free of every other object of the planning scene, and
+bounding circle, plus ``clearance``) is free of every other object's footprint (the rectangle of
+an upright box, else a bounding circle) in the planning scene, and
 orders them by distance from the rectangle's centre, each spot with every yaw of the region in
 the order given. Reachability is left to the feasibility test, which follows.
 """
@@ -15,11 +16,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from bt_manip.errors import ServiceError
-from bt_manip.geometry import Pose, matrix_to_quat, rot_z
+from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, rot_z
 from bt_manip.goals import PlaceGoalSpec
 from bt_manip.msgs import CollisionObject
 from bt_manip.services.base import PlanningScene
@@ -79,8 +81,46 @@ def obstacles_xy(objects: Sequence[CollisionObject], poses: Sequence[Pose]) -> l
     return [(p.position[0], p.position[1], footprint_radius(o)) for o, p in zip(objects, poses, strict=True)]
 
 
+@dataclass(frozen=True)
+class Footprint:
+    """An object's footprint on the support: a rectangle (an upright box, turned by ``yaw``) or a
+    circle (``half`` = (radius, radius), ``rectangle`` False). Robot frame, m, rad."""
+
+    x: float
+    y: float
+    half: tuple[float, float]
+    yaw: float = 0.0
+    rectangle: bool = False
+
+    def distance(self, pts: FloatArray) -> FloatArray:
+        """Distance (m) from each (N, 2) point to the footprint (0 inside)."""
+        d = np.asarray(pts, dtype=float) - (self.x, self.y)
+        if not self.rectangle:
+            return np.maximum(np.linalg.norm(d, axis=1) - self.half[0], 0.0)
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        local = np.abs(np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1))
+        return np.linalg.norm(np.maximum(local - np.asarray(self.half), 0.0), axis=1)
+
+
+def footprint_of(obj: CollisionObject, pose: Pose) -> Footprint:
+    """The footprint of an object at ``pose``: the rectangle of an upright box (a wall stays a thin
+    rectangle, not the circle about its 60 cm length), else the circle of :func:`footprint_radius`
+    (a tilted box: the circle about its corners projected on the support)."""
+    x, y = float(pose.position[0]), float(pose.position[1])
+    if obj.shape == "box":
+        d = np.asarray(obj.dimensions[:3], dtype=float)
+        r = pose.rotation
+        if abs(r[2, 2]) > math.cos(math.radians(1.0)):  # upright: its z axis (nearly) vertical
+            return Footprint(x, y, (float(d[0]) / 2, float(d[1]) / 2), yaw_of(pose), True)
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * 0.5 * d
+        radius = float(np.max(np.linalg.norm((corners @ r.T)[:, :2], axis=1)))
+        return Footprint(x, y, (radius, radius))
+    radius = footprint_radius(obj)
+    return Footprint(x, y, (radius, radius))
+
+
 def region_locations(support: CollisionObject, held: CollisionObject, start_pose: Pose, start_support_top: float,
-                     others: Sequence[tuple[float, float, float]], *, lo: Sequence[float] | None = None,
+                     others: Sequence[Footprint | tuple[float, float, float]], *, lo: Sequence[float] | None = None,
                      hi: Sequence[float] | None = None, yaws: Sequence[float] = (0.0, math.pi / 2),
                      spacing: float = 0.04, clearance: float = 0.01, margin: float = 0.05,
                      max_locations: int = 40, lift: float = 0.0) -> list[Pose]:
@@ -90,7 +130,7 @@ def region_locations(support: CollisionObject, held: CollisionObject, start_pose
         support: The support surface (a z-up box).
         held: The held object's collision object (its footprint).
         start_pose, start_support_top: How it rested before pickup (see :func:`resting_location`).
-        others: (x, y, radius) of the other objects' footprints.
+        others: The other objects' footprints (:class:`Footprint`, or (x, y, radius) circles).
         lo, hi: The rectangle's corners (x, y); the support's top (less ``margin``) when omitted.
         yaws: Yaws to try at each spot, in order.
         spacing: Grid step (m).
@@ -112,10 +152,9 @@ def region_locations(support: CollisionObject, held: CollisionObject, start_pose
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
     r = footprint_radius(held) + clearance
-    if others:
-        circ = np.asarray(others, dtype=float)
-        d = np.linalg.norm(pts[:, None, :] - circ[None, :, :2], axis=2)
-        pts = pts[np.all(d >= circ[None, :, 2] + r, axis=1)]
+    for other in others:
+        fp = other if isinstance(other, Footprint) else Footprint(other[0], other[1], (other[2], other[2]))
+        pts = pts[fp.distance(pts) >= r]
     centre = 0.5 * (np.asarray(s_lo) + np.asarray(s_hi))
     order = np.lexsort((pts[:, 1], pts[:, 0], np.round(np.linalg.norm(pts - centre, axis=1), 9)))
     top = top_z(support)
@@ -162,8 +201,7 @@ def resolve_locations(scene: PlanningScene, spec: PlaceGoalSpec, held: str, star
         for other in scene.object_names():
             if other in (held, surface, start_support) or other in attached:
                 continue
-            p = scene.object_pose(other)
-            others.append((p.position[0], p.position[1], footprint_radius(scene.object(other))))
+            others.append(footprint_of(scene.object(other), scene.object_pose(other)))
         locations += region_locations(scene.object(surface), scene.object(held), start_pose, start_top, others,
                                       lo=region.min, hi=region.max, yaws=region.yaws, spacing=region.spacing,
                                       max_locations=region.max_locations, lift=lift)

@@ -8,7 +8,7 @@ import numpy as np
 
 from bt_manip.geometry import Pose, quat_from_axis_angle
 from bt_manip.msgs import CollisionObject
-from bt_manip.services.place_locations import region_locations, resting_location, top_z, yaw_of
+from bt_manip.services.place_locations import Footprint, footprint_of, region_locations, resting_location, top_z, yaw_of
 
 TABLE = CollisionObject("table", "box", (0.8, 1.2, 0.04), Pose.of([0.55, 0.0, -0.02]), is_support=True)
 BOX = CollisionObject("box1", "box", (0.05, 0.05, 0.1), Pose.of([0.5, 0.0, 0.05]))
@@ -49,3 +49,20 @@ def test_region_limits_and_whole_surface() -> None:
                                                             max_locations=1000, yaws=(0.0,))])
     assert xy[:, 0].min() >= 0.15 - 1e-9 and xy[:, 0].max() <= 0.95 + 1e-9, "the table minus a 5 cm margin"
     assert region_locations(TABLE, BOX, BOX.pose, 0.0, [], lo=(2.0, 2.0), hi=(2.5, 2.5)) == []
+
+
+def test_a_wall_beside_the_region_blocks_only_its_own_footprint() -> None:
+    # a wall 2 cm thick and 60 cm long, turned 90 degrees: its bounding circle (30 cm) would cover the
+    # whole rectangle; its footprint is a thin rectangle along x at y = 0.15
+    wall = CollisionObject("wall", "box", (0.02, 0.6, 0.3), Pose.of([0.5, 0.15, 0.15], quat_from_axis_angle([0, 0, 1], math.pi / 2)))
+    fp = footprint_of(wall, wall.pose)
+    assert fp.rectangle and np.allclose(fp.distance(np.array([[0.5, 0.15], [0.5, 0.0], [0.9, 0.15]])), [0.0, 0.14, 0.1])
+    locs = region_locations(TABLE, BOX, BOX.pose, 0.0, [fp], lo=(0.4, -0.1), hi=(0.6, 0.2), yaws=(0.0,), spacing=0.02,
+                            max_locations=500)
+    y = np.array([p.position[1] for p in locs])
+    r = 0.5 * math.hypot(0.05, 0.05) + 0.01
+    assert y.max() <= 0.15 - 0.01 - r + 1e-9 and y.max() >= 0.15 - 0.01 - r - 0.02 - 1e-9, "up to the wall's face"
+    assert y.min() == -0.1 and len(locs) == 11 * len(set(np.round(y, 6)))
+    tilted = CollisionObject("tilted", "box", (0.02, 0.6, 0.3), Pose.of([0.5, 0.15, 0.15], quat_from_axis_angle([1, 0, 0], 0.5)))
+    assert not footprint_of(tilted, tilted.pose).rectangle
+    assert Footprint(0.0, 0.0, (0.1, 0.1)).distance(np.array([[0.3, 0.4]]))[0] == 0.4
