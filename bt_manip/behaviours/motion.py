@@ -17,6 +17,7 @@ from bt_manip.geometry import Pose
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import GripperTranslation, from_dict
 from bt_manip.services.base import CollisionContext, ExecStatus, Services
+from bt_manip.services.cartesian import ANCHOR_LIMIT_TOLERANCE
 from bt_manip.services.contexts import STAGES, stage_context
 from bt_manip.services.feasibility import translation_frame
 
@@ -99,6 +100,12 @@ class MoveArmTo(ArmMotion):
 
     def plan_path(self, s: Services) -> tuple[np.ndarray | None, str]:
         start = np.asarray(s.arm.joint_positions(), dtype=float)
+        # A measured state a little beyond a limit (the arm tracking at it, springing back when the
+        # hand lets go) is taken as on it, as the Cartesian planner takes its anchors: the planner
+        # refuses a start outside the limits, and every retry would fail the same way.
+        tol = ANCHOR_LIMIT_TOLERANCE
+        near = (start >= s.robot.lower - tol) & (start <= s.robot.upper + tol)
+        start = np.where(near, np.clip(start, s.robot.lower, s.robot.upper), start)
         joints, pose = self.read("joints"), self.read("pose")
         if joints is None and pose is None:
             return None, "neither 'joints' nor 'pose' is given"
