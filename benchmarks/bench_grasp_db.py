@@ -5,12 +5,17 @@ object is moved to random positions (x in [0.38, 0.62], y in [-0.22, 0.22] m) an
 the scene's other objects by :data:`GAP`, and the same scene is run twice: with the shipped grasp database (the
 database planner) and without one (the cluster planner on the same object). ``--task pickup`` runs
 trees/pickup.yaml (success: SUCCESS and the object rose at least 5 cm); ``--task pick_and_place``
-adds a place at a random free location (at least 12 cm from the object, clear of the others by
-:data:`GAP`; success: SUCCESS, the object within 2 cm of the place location).
+adds a place about a random free point (at least 12 cm from the object, clear of the others by
+:data:`GAP`): with ``--place region`` (the default) the goal is a region, a :data:`REGION` m square
+centred on the point with yaws every 45 degrees, as a user would say "put it there"; with ``--place
+point`` the point alone at four yaws (a single spot 3 cm from taller neighbours is often
+impossible for the 20 cm wide hand holding a 5 cm block). Success: SUCCESS, the object within 2 cm
+of the place location the result reports.
 
-Figures: success rate, mean attempts (``len(PickupResult.attempted_grasps)``: every candidate that
-failed feasibility plus the executed attempts, as the bench reports it) and mean executed attempts
-(grasps actually tried on the robot), mean number of candidates.
+Figures: success rate, mean attempts (``len(PickupResult.attempted_grasps)``: the candidates in
+order up to the executed one that ended the pickup, each infeasible one counted, as ``bt-manip
+bench pick-place`` counts them) and mean executed attempts (grasps actually tried on the robot),
+mean number of candidates.
 
     .venv/bin/python benchmarks/bench_grasp_db.py --variants 17 --workers 2 --json out/grasp_db_bench.json
 """
@@ -34,6 +39,8 @@ TARGETS = (("tabletop_mixed", "can"), ("clutter", "can"), ("clutter", "block"))
 #: Clearance (m) between the moved object's bounding circle and its neighbours' (the Panda hand is
 #: 20 cm wide across its fingers: with less, many clutter poses have no feasible grasp at all).
 GAP = 0.03
+#: Side (m) of the square place region about the free place point (``--place region``).
+REGION = 0.10
 LIFT = {"direction": [0, 0, 1], "desired_distance": 0.10, "min_distance": 0.05}
 
 
@@ -73,21 +80,35 @@ def variant(scene: str, target: str, rng: np.random.Generator) -> tuple[dict[str
     return data, (round(p[0], 4), round(p[1], 4))
 
 
-def run_one(job: tuple[int, str, str, int, str, str]) -> dict[str, Any]:
-    """One run: (index, scene, target, seed, planner 'database'|'cluster', task)."""
+def place_section(xy: tuple[float, float], mode: str) -> dict[str, Any]:
+    """The goal's place section: ``point`` (the free point at four yaws) or ``region`` (a
+    :data:`REGION` m square about it, every 45 degrees; see the module docstring)."""
+    section: dict[str, Any] = {"approach": {"direction": [0, 0, -1], "desired_distance": 0.10, "min_distance": 0.05},
+                               "desired_retreat_distance": 0.10, "min_retreat_distance": 0.05}
+    if mode == "point":
+        section["locations"] = [{"xy": list(xy), "yaw": round(k * math.pi / 2, 4)} for k in range(4)]
+    else:
+        h = REGION / 2
+        section["region"] = {"min": [round(xy[0] - h, 4), round(xy[1] - h, 4)],
+                             "max": [round(xy[0] + h, 4), round(xy[1] + h, 4)],
+                             "yaws": [round(k * math.pi / 4, 4) for k in range(8)], "spacing": 0.025,
+                             "max_locations": 80}
+    return section
+
+
+def run_one(job: tuple[int, str, str, int, str, str, str]) -> dict[str, Any]:
+    """One run: (index, scene, target, seed, planner 'database'|'cluster', task, place mode 'region'|'point')."""
     import logging
 
     logging.disable(logging.WARNING)
     from bt_manip.api import open_task
     from bt_manip.msgs import GraspResultCode
 
-    index, scene, target, seed, planner, task_name = job
+    index, scene, target, seed, planner, task_name, place_mode = job
     data, place_xy = variant(scene, target, np.random.default_rng([seed, index]))
     goal: dict[str, Any] = {"pickup": {"target": target, "lift": LIFT, "allow_gripper_support_collision": True}}
     if task_name == "pick_and_place":
-        goal["place"] = {"locations": [{"xy": list(place_xy), "yaw": round(k * math.pi / 2, 4)} for k in range(4)],
-                         "approach": {"direction": [0, 0, -1], "desired_distance": 0.10, "min_distance": 0.05},
-                         "desired_retreat_distance": 0.10, "min_retreat_distance": 0.05}
+        goal["place"] = place_section(place_xy, place_mode)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"{scene}_{index}.yaml"
         path.write_text(yaml.safe_dump(data, sort_keys=False))
@@ -215,6 +236,9 @@ def main() -> int:
     ap.add_argument("--task", choices=("pickup", "pick_and_place"), default="pickup")
     ap.add_argument("--planners", default="database,cluster", help="comma-separated: database, cluster")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--place", choices=("region", "point"), default="region",
+                    help="pick and place goal: a 10 cm square about the free point, every 45 degrees (default), or "
+                         "the point alone at four yaws")
     ap.add_argument("--only", default="", metavar="K,K-K",
                     help="run only these variant indices (0-based over every object's variants, as the progress "
                          "lines and the JSON rows number them: with --variants 17, 0-16 the tabletop_mixed can, "
@@ -244,7 +268,7 @@ def main() -> int:
         for _ in range(args.variants):
             for planner in planners:
                 if only is None or k in only:
-                    jobs.append((k, scene, target, args.seed, planner, args.task))
+                    jobs.append((k, scene, target, args.seed, planner, args.task, args.place))
             k += 1
     rows: list[dict[str, Any]] = []
     if args.workers > 1:
