@@ -183,11 +183,13 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
              grid_of: np.ndarray, g_j: np.ndarray, g_lo: np.ndarray, g_w: np.ndarray, g_dim: np.ndarray,
              g_off: np.ndarray, g_flat: np.ndarray,
              sure_kind: np.ndarray, sure_a: np.ndarray, sure_b: np.ndarray, sure_t: np.ndarray,
-             ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
-    """Classify configurations; returns verdicts (N,) int8 and candidate pairs (N, P) bool.
+             ) -> tuple[np.ndarray, np.ndarray, int]:  # pragma: no cover - compiled
+    """Classify configurations; returns verdicts (N,) int8, candidate pairs (N, P) bool and the
+    summary of the verdicts: ``CONTACT`` if any, else ``UNDECIDED`` if any, else ``FREE``.
 
     Per configuration and pair: a gridded pair takes its grid's verdict; any other pair is apart
-    when the volumes' world AABBs (grown by ``grow``) are; a pair that may touch is tried with
+    when the volumes' world AABBs (grown by ``grow``) are, or the volumes' boxes themselves (the
+    separating-axis test); a pair that may touch is tried with
     its inner-sphere proof, then (non-gridded) with its box pairs: their AABBs, then the
     separating-axis test. Pairs left are the candidates of an ``UNDECIDED`` configuration.
 
@@ -217,6 +219,7 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
     dof = Q.shape[1]
     nf = qf_extra.shape[0]
     status = np.full(N, UNCHECKED, dtype=np.int8)
+    worst = FREE
     cand = np.zeros((N, P), dtype=np.bool_)
     qf = np.empty(dof + nf)
     qj = np.zeros(n_movable)
@@ -288,9 +291,11 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
                     break
             else:
                 if static:
-                    apart = _apart(vC, vE, va, st_C, st_E, vb - n_moving, g)
+                    apart = _apart(vC, vE, va, st_C, st_E, vb - n_moving, g) or not _overlap(
+                        vRs, vC, vol_h, va, g, st_R, st_C, st_H, vb - n_moving, A, dv)
                 else:
-                    apart = _apart(vC, vE, va, vC, vE, vb, g)
+                    apart = _apart(vC, vE, va, vC, vE, vb, g) or not _overlap(
+                        vRs, vC, vol_h, va, g, vRs, vC, vol_h, vb, A, dv)
                 if apart:
                     continue
                 if _sure(p, sure_kind, sure_a, sure_b, sure_t, sc, sh_R, sh_p, sh_dims):
@@ -317,9 +322,12 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
             cand[n, p] = True
             verdict = UNDECIDED
         status[n] = verdict
+        if verdict == UNDECIDED and worst == FREE:
+            worst = UNDECIDED
         if verdict == CONTACT:
+            worst = CONTACT
             for p in range(P):
                 cand[n, p] = False
             if stop:
                 break
-    return status, cand
+    return status, cand, worst

@@ -218,8 +218,14 @@ class _BatchMotionValidator(ob.MotionValidator):
         dof = self._dof
         a = np.array([s1[i] for i in range(dof)])
         b = np.array([s2[i] for i in range(dof)])
-        return motion_valid(self._valid, a, b, *self._args, check_first=True, all_free=self._all_free,
-                            only_coarse=self._lazy)
+        if self._all_free is None:
+            return motion_valid(self._valid, a, b, *self._args, check_first=True, only_coarse=self._lazy)
+        # motion_valid(..., all_free) inlined: this runs once per planner extension
+        step, ctx, fingers, counter = self._args
+        d = b - a
+        t, size = _coarse_order(max(1, math.ceil(math.sqrt(float(d @ d)) / step)), True, self._lazy)
+        counter[0] += len(t)
+        return bool(self._all_free(a + t[:, None] * d, ctx, fingers, size))
 
 
 def _always_valid(state: Any) -> bool:

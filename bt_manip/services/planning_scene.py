@@ -1919,10 +1919,10 @@ class PybulletPlanningScene:
         def check(Q: FloatArray, *_: Any) -> bool:
             if self._version != version or self._static_cache is not caches[0] or self._shape_cache is not caches[1]:
                 return self.motion_free(Q, ctx, fingers)  # the scene changed since
-            status, cand = classify(Q, f, True, *args)
-            if (status == contact).any():
+            status, cand, worst = classify(Q, f, True, *args)
+            if worst == contact:
                 return False
-            return not (status == undecided).any() or bool(self._narrow(Q, f, pairs, fr, status, cand, True).all())
+            return worst != undecided or bool(self._narrow(Q, f, pairs, fr, status, cand, True).all())
 
         return check
 
@@ -1957,7 +1957,7 @@ class PybulletPlanningScene:
         st_R, st_C, st_H, st_E = self._static_boxes(fr)
         kinds, sh_R, sh_p, dims = self._static_shapes(fr)
         classify: Any = ck.classify
-        status, cand = classify(np.ascontiguousarray(Q, dtype=float), np.asarray(f, dtype=float), stop,
+        status, cand, _ = classify(np.ascontiguousarray(Q, dtype=float), np.asarray(f, dtype=float), stop,
                                 *kin, *moving, st_R, st_C, st_H, st_E, kinds, sh_R, sh_p, dims, *spheres, *pair_tables)
         if stop and (status == ck.CONTACT).any():
             return status != ck.CONTACT

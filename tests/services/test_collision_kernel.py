@@ -66,7 +66,8 @@ def test_verdicts_are_proofs(scenes, robot):
     ctx = CollisionContext(default_padding=0.0)
     pairs, fr = fast._pairs("arm", ctx), fast._frame("arm")
     f = np.asarray(fast.fingers)
-    status, cand = ck.classify(Q, f, False, *_args(fast, fr, pairs))
+    status, cand, worst = ck.classify(Q, f, False, *_args(fast, fr, pairs))
+    assert worst == ck.CONTACT
     truth = np.array([fast.valid_reference(q, ctx) for q in Q])
     assert set(np.unique(status)) <= {ck.FREE, ck.CONTACT, ck.UNDECIDED}
     assert truth[status == ck.FREE].all()
@@ -74,7 +75,9 @@ def test_verdicts_are_proofs(scenes, robot):
     assert (status != ck.UNDECIDED).mean() > 0.5
     assert not cand[status != ck.UNDECIDED].any() and cand[status == ck.UNDECIDED].any(axis=1).all()
     # stop: nothing is looked at after the first contact
-    status_s, _ = ck.classify(Q, f, True, *_args(fast, fr, pairs))
+    status_s, _, _ = ck.classify(Q, f, True, *_args(fast, fr, pairs))
+    free = np.flatnonzero(status == ck.FREE)
+    assert ck.classify(Q[free], f, False, *_args(fast, fr, pairs))[2] == ck.FREE
     first = int(np.flatnonzero(status == ck.CONTACT)[0])
     assert status_s[first] == ck.CONTACT and (status_s[first + 1:] == ck.UNCHECKED).all()
     assert np.array_equal(status_s[:first], status[:first])
