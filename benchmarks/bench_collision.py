@@ -8,7 +8,10 @@ the default context (2 cm padding, self-collision on). Also timed: the arm again
 environment only (every self pair allowed), straight 1-rad motions (``valid(Q).all()`` against
 ``motion_free(Q)``), and the floating hand.
 
-Run: ``python benchmarks/bench_collision.py [--n 20000] [--seed 0] [--profile]``.
+The arm queries run the compiled broad phase (``bt_manip/services/collision_kernel.py``) unless
+``--numpy`` selects the numpy path it replaced (the same verdicts).
+
+Run: ``python benchmarks/bench_collision.py [--n 20000] [--seed 0] [--numpy] [--profile]``.
 """
 
 from __future__ import annotations
@@ -55,12 +58,14 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=20000, help="random configurations to sample")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--profile", action="store_true", help="print a cProfile of the batched free case")
+    ap.add_argument("--numpy", action="store_true", help="the numpy broad phase instead of the compiled one")
     args = ap.parse_args()
     robot = load_robot("panda")
     rng = np.random.default_rng(args.seed)
     t0 = time.perf_counter()
-    with PybulletPlanningScene(robot) as scene:
-        print(f"scene set-up: {time.perf_counter() - t0:.2f} s (self-pair grids included)")
+    with PybulletPlanningScene(robot, compiled=not args.numpy) as scene:
+        print(f"scene set-up: {time.perf_counter() - t0:.2f} s (self-pair grids included); broad phase: "
+              f"{'numpy' if args.numpy else 'compiled'}")
         build_clutter(scene, rng)
         Q = rng.uniform(robot.lower, robot.upper, (args.n, robot.dof))
         ctx = CollisionContext()
