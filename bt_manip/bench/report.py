@@ -2,7 +2,8 @@
 
 Inputs (any subset, at least one) in one directory:
 
-* ``planner.json``: ``bt-manip bench planner --peer pybullet-planning --json ...``
+* ``planner.json``: ``bt-manip bench planner --peer pybullet-planning --json ...``; further
+  ``planner_*.json`` (e.g. ``planner_request.json``, ``--fingers request``) get a section each
 * ``pick_place*.json``: ``bt-manip bench pick-place --json ...`` (one section each, e.g.
   ``pick_place_single_50.json`` and ``pick_place_clutter_30.json``)
 * ``tick.json``: ``bt-manip bench tick --json ...``
@@ -28,7 +29,7 @@ from bt_manip.errors import BtManipError
 
 log = logging.getLogger(__name__)
 
-FILES = {"planner": "planner.json", "pick_place": "pick_place*.json", "tick": "tick.json"}
+FILES = {"planner": "planner*.json", "pick_place": "pick_place*.json", "tick": "tick.json"}
 PACKAGES = ("bt_manip", "numpy", "py-trees", "pybullet", "ompl", "toppra", "torch", "pytorch-kinematics", "scipy",
             "pybullet-planning", "matplotlib")
 
@@ -142,7 +143,8 @@ def load_results(directory: Path) -> dict[str, dict[str, Any]]:
     order = {"single": 0, "mixed": 1, "clutter": 2}
     pick_place = sorted(directory.glob(FILES["pick_place"]),
                         key=lambda f: (min((v for k, v in order.items() if k in f.stem), default=3), f.stem))
-    paths = [directory / FILES["planner"], *pick_place, directory / FILES["tick"]]
+    planner = sorted(directory.glob(FILES["planner"]), key=lambda f: (f.stem != "planner", f.stem))
+    paths = [*planner, *pick_place, directory / FILES["tick"]]
     for path in paths:
         if not path.exists():
             continue
@@ -199,7 +201,7 @@ def _commands_section(results: dict[str, dict[str, Any]]) -> list[str]:
             lines.append(f"bt-manip bench pick-place --scenes {r['scenes']} --kind {r.get('kind', 'single')} --seed "
                          f"{r.get('seed', 0)}{' --known' if r.get('known') else ''} "
                          f"--json benchmarks/results/{key}.json")
-        else:
+        elif key in COMMANDS:
             lines.append(COMMANDS[key])
     lines += [COMMANDS["report"], "```", "",
               "`PATH` is where the MotionBenchMaker archive lives (see its README). The peer needs the `bench` "
@@ -210,12 +212,17 @@ def _commands_section(results: dict[str, dict[str, Any]]) -> list[str]:
 
 def _planner_section(p: dict[str, Any]) -> list[str]:
     st = p.get("settings", {})
-    lines = ["## Motion planning: MotionBenchMaker (Panda, 7 scenarios x 100 problems)", "",
-             f"Ours: OMPL {st.get('planner', '?')} through `OmplMotionPlanner` with the pybullet planning scene, "
+    clipped = st.get("fingers", "clip") == "clip"
+    title = "" if clipped else ", fingers as requested"
+    fingers = ("fingers clipped to the URDF's 0.04 m" if clipped else
+               "fingers as the requests give them (0.065 m: the MBM hand opens wider than the URDF's 0.04 m)")
+    lines = [f"## Motion planning: MotionBenchMaker (Panda, 7 scenarios x 100 problems){title}", "",
+             f"Ours: OMPL {st.get('planner', '?')} through `OmplMotionPlanner` with the pybullet planning scene "
+             "(compiled broad phase), "
              f"budget {_f(st.get('timeout_s'), 'g')} s per problem, motion checking step "
              f"{_f(st.get('resolution_rad'), 'g')} rad (joint-space L2), simplification <= "
-             f"{_f(st.get('simplify_time_s'), 'g')} s, padding 0, fingers {st.get('fingers', 'clip')}ped to the "
-             "URDF's 0.04 m. Times are planning + simplification over the valid problems (start and goal "
+             f"{_f(st.get('simplify_time_s'), 'g')} s, padding 0, {fingers}. Times are planning + simplification "
+             "over the valid problems (start and goal "
              "collision-free); an unsolved problem counts with the time it used. Lengths: joint-space L2 of the "
              "returned path, over the solved problems.", ""]
     peer = p.get("peer")
@@ -266,10 +273,10 @@ def _planner_section(p: dict[str, Any]) -> list[str]:
         lines += [f"{len(invalid)} problems are invalid for our planning scene ("
                   + ", ".join(f"{k} {v}" for k, v in codes.items()) + "), e.g. "
                   + "; ".join(f"{r['problem']}: {r['message']}" for r in invalid[:3]) + "."]
-        fingers = sum(1 for r in invalid if "finger" in r.get("message", ""))
-        if fingers:
-            lines.append(f"In {fingers} of them a finger is in contact: the fingers are clipped to the stock hand's "
-                         "0.04 m, where MBM's hand is open at 0.065 m around the object.")
+        in_contact = sum(1 for r in invalid if "finger" in r.get("message", ""))
+        if in_contact and clipped:
+            lines.append(f"In {in_contact} of them a finger is in contact: the fingers are clipped to the stock "
+                         "hand's 0.04 m, where MBM's hand is open at 0.065 m around the object.")
         if peer:
             ours_bad = {r["problem"] for r in invalid}
             peer_bad = {r["problem"] for r in peer.get("invalid", [])}
@@ -414,8 +421,8 @@ def render(results: dict[str, dict[str, Any]], plot_name: str | None) -> str:
     lines += _machine_section(results) + _commands_section(results)
     if plot_name:
         lines += [f"![time distributions]({plot_name})", ""]
-    if "planner" in results:
-        lines += _planner_section(results["planner"])
+    for key in (k for k in results if k.startswith("planner")):
+        lines += _planner_section(results[key])
     pick_place = [k for k in results if k.startswith("pick_place")]
     for key in pick_place:
         lines += _pick_place_section(results[key], last=key == pick_place[-1])

@@ -37,6 +37,8 @@ def results(tmp_path_factory):
     peer = ["--peer", "pybullet-planning"] if importlib.util.find_spec("pybullet_planning") else []
     assert cli.run(["bench", "planner", "--problems", str(PROBLEMS), "--timeout", "0.5", *peer,
                     "--json", str(out / "planner.json")]) == 0
+    assert cli.run(["bench", "planner", "--problems", str(PROBLEMS), "--timeout", "0.5", "--fingers", "request",
+                    "--json", str(out / "planner_request.json")]) == 0
     assert cli.run(["bench", "tick", "--tree", str(SMALL_TREE), "--services", "none", "--runs", "2",
                     "--json", str(out / "tick.json")]) == 0
     return out
@@ -120,6 +122,12 @@ def test_report(results, tmp_path):
         assert needle in text, needle
     if importlib.util.find_spec("pybullet_planning"):
         assert "ratio of medians (pybullet-planning / ours)" in text
+    # one section per planner result, the clipped-finger run first
+    clip = text.index("## Motion planning: MotionBenchMaker (Panda, 7 scenarios x 100 problems)\n")
+    request = text.index("## Motion planning: MotionBenchMaker (Panda, 7 scenarios x 100 problems), fingers as requested")
+    assert clip < request
+    assert "fingers clipped to the URDF's 0.04 m" in text and "fingers as the requests give them" in text
+    assert "--fingers request" in text.split("## Machine")[1].split("![time")[0]
     assert "/tmp" not in text.split("## Commands")[0]
     assert MBM_REFERENCES[0]["median_ms"] == 0.099  # the problem set's README: 99 us
 
