@@ -7,8 +7,11 @@ object. Frames: the scene's world frame is the frame of the collision objects' p
 base sits at ``robot.base_pose`` in it (identity for the shipped Panda, so world == robot_frame).
 Hand poses given to :meth:`~PybulletPlanningScene.hand_valid` are ``hand_frame`` in ``robot_frame``.
 
-How a query is answered (the same code for one configuration and for a batch; a batch is
-vectorised in numpy, chunks of :data:`CHUNK` configurations):
+How a query is answered. Steps 1 to 3 run, for arm queries, in the compiled loop of
+:mod:`bt_manip.services.collision_kernel` (numba; one call per batch, a few microseconds per
+configuration), which also separates a pair when its volumes' boxes are apart by the
+separating-axis test; with ``compiled=False`` (and for the floating hand) they run vectorised in
+numpy, chunks of :data:`CHUNK` configurations. Both give the same verdicts (tested):
 
 1. Forward kinematics of every link, vectorised over the batch, from the URDF's joint origins
    (pybullet is not asked). Tested against pybullet's link states.
@@ -39,11 +42,12 @@ vectorised in numpy, chunks of :data:`CHUNK` configurations):
    contact. :meth:`PybulletPlanningScene.valid_reference` asks pybullet about every pair and is
    the ground truth the fast path is tested against.
 
-A single configuration (q of shape (dof,)) takes a leaner path, because numpy's per-call overhead
-dominates there: the grids, then the joints set in one call, pybullet's world AABBs of the links
-(padded) against each other and the objects', then the narrow phase. Batches are several times
-faster per configuration (see ``benchmarks/bench_collision.py``): check an edge's states with one
-``valid(Q)`` call rather than one call per state.
+Without the kernel, a single configuration (q of shape (dof,)) takes a leaner path, because numpy's
+per-call overhead dominates there: the grids, then the joints set in one call, pybullet's world
+AABBs of the links (padded) against each other and the objects', then the narrow phase. Either
+way batches are several times faster per configuration (see ``benchmarks/bench_collision.py``):
+check an edge's states with one ``valid(Q)`` call rather than one call per state, or through
+:meth:`PybulletPlanningScene.motion_checker`, which a planner binds once per request.
 
 Collision rules:
 
