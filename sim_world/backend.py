@@ -179,6 +179,11 @@ def build_default_services(robot: RobotModel) -> dict[str, Any]:
 #: candidate that fails its feasibility test is one more entry in ``PickupResult.attempted_grasps``.
 DATABASE_MAX_GRASPS = 10
 
+#: The database planner's order: best first, a hand pose's twin (the same pose turned half a turn
+#: about the approach, or within 2 cm and 45 degrees) after the other hand poses
+#: (:func:`bt_manip.services.grasp_database.spread_order`).
+DATABASE_ORDER = "spread"
+
 
 def build_database_planner(robot: RobotModel, grasp_db: Any, seed: int = 0) -> Any:
     """The database grasp planner of the ``grasp_db`` option, or None.
@@ -186,7 +191,8 @@ def build_database_planner(robot: RobotModel, grasp_db: Any, seed: int = 0) -> A
     ``"default"`` is the shipped database (``bt_manip/data/grasps.sqlite``; a warning and no planner
     when it is absent); ``None``, ``""`` or ``"none"`` means no database; anything else is a path or URL that
     must open (a missing or corrupt file raises :class:`~bt_manip.services.grasp_database.GraspDatabaseError`
-    naming it). The planner returns the best :data:`DATABASE_MAX_GRASPS` cluster representatives.
+    naming it). The planner returns the best :data:`DATABASE_MAX_GRASPS` cluster representatives in the
+    :data:`DATABASE_ORDER` order.
     """
     if grasp_db is None or str(grasp_db) in ("", "none"):
         return None
@@ -197,7 +203,7 @@ def build_database_planner(robot: RobotModel, grasp_db: Any, seed: int = 0) -> A
             log.warning("the shipped grasp database %s is missing: known objects use the cluster planner", DEFAULT_DB)
             return None
         grasp_db = DEFAULT_DB
-    return DatabaseGraspPlanner(robot, grasp_db, seed=seed, max_grasps=DATABASE_MAX_GRASPS)
+    return DatabaseGraspPlanner(robot, grasp_db, seed=seed, order=DATABASE_ORDER, max_grasps=DATABASE_MAX_GRASPS)
 
 
 def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | None = None, seed: int = 0,

@@ -529,6 +529,45 @@ def build(db: GraspDatabase, models: Sequence[ModelRecord], robot: RobotModel, e
 
 
 # --------------------------------------------------------------------------- the planner
+#: Grasps this close (m, rad) in hand pose, up to a half-turn about the approach axis, are
+#: equivalent for :func:`spread_order`.
+SPREAD_DISTANCE = 0.02
+SPREAD_ANGLE = np.radians(45.0)
+
+
+def spread_order(poses: Sequence[Pose], distance: float = SPREAD_DISTANCE, angle: float = SPREAD_ANGLE) -> list[int]:
+    """An order of grasps (``hand_frame`` poses, best first) that puts equivalent hand poses apart.
+
+    The grasps are taken in rounds, each in the given order: a grasp equivalent to one already
+    taken in the round (the hand within ``distance``, its approach axis and its closing axis, up to
+    sign, within ``angle``: the same hand pose or the same turned half a turn about its approach,
+    the fingers swapped) waits for the next round. Among neighbours the floating hand of such a
+    pair collides or not alike, so when the best grasp is blocked the next one tried is another
+    hand pose; its twin (another wrist configuration) still follows.
+
+    Returns:
+        Indices into ``poses``.
+    """
+    n = len(poses)
+    pos = np.array([p.position for p in poses], dtype=float).reshape(n, 3)
+    rot = np.array([p.rotation for p in poses], dtype=float).reshape(n, 3, 3)
+    cos = np.cos(angle)
+    close = np.linalg.norm(pos[:, None] - pos[None], axis=2) <= distance
+    same_approach = np.einsum("ik,jk->ij", rot[:, :, 2], rot[:, :, 2]) >= cos
+    same_closing = np.abs(np.einsum("ik,jk->ij", rot[:, :, 1], rot[:, :, 1])) >= cos
+    equivalent = close & same_approach & same_closing
+    left = list(range(n))
+    out: list[int] = []
+    while left:
+        taken: list[int] = []
+        for i in left:
+            if not any(equivalent[i, j] for j in taken):
+                taken.append(i)
+        out += taken
+        left = [i for i in left if i not in set(taken)]
+    return out
+
+
 class DatabaseGraspPlanner:
     """Grasps of a recognised model from the database (a :class:`~bt_manip.services.base.GraspPlanner`).
 
@@ -538,7 +577,8 @@ class DatabaseGraspPlanner:
         desired_approach_distance, min_approach_distance: Written into every grasp (m).
         cluster_reps_only: Only cluster representatives.
         min_quality, max_quality: The quality range kept.
-        order: ``"quality"`` (best first) or ``"shuffle"`` (seeded by ``seed``).
+        order: ``"quality"`` (best first), ``"spread"`` (best first in rounds, see :func:`spread_order`)
+            or ``"shuffle"`` (seeded by ``seed``).
         seed: Seed of the shuffle.
         max_grasps: At most this many grasps (None: all).
 
@@ -546,7 +586,7 @@ class DatabaseGraspPlanner:
         GraspDatabaseError: the database is missing or corrupt (the file is named), or a bad option.
     """
 
-    ORDERS = ("quality", "shuffle")
+    ORDERS = ("quality", "spread", "shuffle")
 
     def __init__(self, robot: RobotModel, db: GraspDatabase | str | Path, *, desired_approach_distance: float = 0.10,
                  min_approach_distance: float = 0.05, cluster_reps_only: bool = True, min_quality: float = 0.0,
@@ -604,6 +644,8 @@ class DatabaseGraspPlanner:
                 continue
             if self.order == "shuffle":
                 records = [records[i] for i in self.rng.permutation(len(records))]
+            elif self.order == "spread":
+                records = [records[i] for i in spread_order([r.pose for r in records])]
             if self.max_grasps is not None:
                 records = records[: self.max_grasps]
             out = [Grasp(pre_grasp_posture=JointState(joints, r.pre_grasp), grasp_posture=JointState(joints, r.grasp, effort),

@@ -32,6 +32,7 @@ from bt_manip.services.grasp_database import (
     build,
     db_path,
     hand_record,
+    spread_order,
 )
 
 ROBOT = load_robot("panda")
@@ -225,6 +226,21 @@ def test_the_planner_filters_and_shuffles_reproducibly(db: GraspDatabase) -> Non
     assert DatabaseGraspPlanner(ROBOT, db).plan(target(Pose(), model_id=12345)) == []
     with pytest.raises(GraspDatabaseError, match="unknown grasp order 'random'"):
         DatabaseGraspPlanner(ROBOT, db, order="random")
+
+
+def test_spread_order_puts_a_hand_pose_after_the_others_before_its_twin(db: GraspDatabase) -> None:
+    down = quat_from_rpy(math.pi, 0.0, 0.0)
+    poses = [Pose.of([0.0, 0.0, 0.02], down),                              # best
+             Pose.of([0.004, 0.0, 0.02], quat_from_rpy(math.pi, 0.0, math.pi)),  # its twin: turned half a turn
+             Pose.of([0.0, 0.0, 0.02], quat_from_rpy(math.pi, 0.0, math.pi / 2)),  # fingers across the other way
+             Pose.of([0.05, 0.0, 0.02], down),                              # the first, 5 cm along
+             Pose.of([0.01, 0.0, 0.02], quat_from_rpy(math.pi, 0.0, 0.2))]  # a near-duplicate of the first
+    assert spread_order(poses) == [0, 2, 3, 1, 4]
+    assert spread_order(poses[:1]) == [0] and spread_order([]) == []
+    t = target(Pose())
+    quality = DatabaseGraspPlanner(ROBOT, db).plan(t)
+    spread = DatabaseGraspPlanner(ROBOT, db, order="spread").plan(t)
+    assert sorted(g.success_probability for g in spread) == sorted(g.success_probability for g in quality)
 
 
 class StubPlanner:

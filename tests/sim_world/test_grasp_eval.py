@@ -13,7 +13,8 @@ from py_trees.common import Status
 from bt_manip.api import open_task
 from bt_manip.geometry import quat_from_rpy, quat_to_matrix
 from bt_manip.robot import load_robot
-from bt_manip.services.grasp_database import GraspDatabase, build, hand_record, load_evaluator
+from bt_manip.services.grasp_database import GraspDatabase, build, hand_record, load_evaluator, spread_order
+from sim_world.backend import DATABASE_ORDER
 from sim_world.grasp_eval import (
     GraspEvalError,
     SimGraspEvaluator,
@@ -102,8 +103,10 @@ def test_the_built_grasps_pick_up_the_block_in_the_simulation(small_db: Path, tm
         records = db.grasps(target.potential_models[0].model_id, ROBOT.hand.hand_database_name,
                             cluster_reps_only=True)
     model_pose = target.potential_models[0].pose
+    assert DATABASE_ORDER == "spread"
+    records = [records[i] for i in spread_order([r.pose for r in records])]
     assert len(grasps) == len(records)
-    for g, r in zip(grasps, records, strict=True):  # the database's grasps, moved to the block
+    for g, r in zip(grasps, records, strict=True):  # the database's grasps, moved to the block, in the sim's order
         np.testing.assert_allclose(g.grasp_pose.matrix(), (model_pose @ r.pose).matrix(), atol=1e-9)
     result = out.results["pickup"]
     assert result.grasp in grasps
