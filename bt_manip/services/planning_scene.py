@@ -1814,12 +1814,15 @@ class PybulletPlanningScene:
                     return out
         return out
 
-    def _kernel_tables(self, fr: _Frame, pairs: _Pairs) -> tuple[Any, ...]:
+    def _kernel_tables(self, fr: _Frame, pairs: _Pairs, kind: str = "arm") -> tuple[Any, ...]:
         """The arguments of :func:`collision_kernel.classify` that depend on the context and the
-        scene's objects (not on the static objects' poses), cached on ``pairs``."""
+        scene's objects (not on the static objects' poses), cached on ``pairs``. For the floating
+        hand (``kind`` "hand") the base pose in the tables is a placeholder: each query sets it."""
         if pairs.kernel is not None:
             return pairs.kernel
-        model = self._robot
+        model = self._robot if kind == "arm" else self._hand
+        cols = self._cols if kind == "arm" else self._hand_cols
+        base = self._base if kind == "arm" else np.eye(4)
         if not hasattr(model, "_const"):
             model._compile()
         L = len(model.links)
@@ -1835,8 +1838,8 @@ class PybulletPlanningScene:
                 jtype[k], axis[k] = 2, lk.origin[:3, :3] @ lk.axis
             else:
                 jtype[k], axis[k] = 1, lk.axis
-        kin = (np.ascontiguousarray(self._base, dtype=float), model._parent.astype(np.int64),
-               np.ascontiguousarray(model._const), jtype, slot, axis, self._cols.astype(np.int64),
+        kin = (np.ascontiguousarray(base, dtype=float), model._parent.astype(np.int64),
+               np.ascontiguousarray(model._const), jtype, slot, axis, np.asarray(cols, dtype=np.int64),
                len(model.movable))
         # moving boxes and volumes: links' boxes (axis-aligned in their link), then attached objects'
         nb, nl = fr.n_link_boxes, len(fr.link_keys)
@@ -2038,13 +2041,25 @@ class PybulletPlanningScene:
         T_att = self._T_world_rf @ hand_pose.matrix() @ self._T_hf_att
         pairs = self._pairs("hand", ctx)
         fr = self._frame("hand")
-        qj = np.zeros((1, len(self._hand.movable)))
-        qj[0, self._hand_cols] = f
-        rot, pos = self._hand.fk(T_att, qj)
-        att_T = T_att[None] if fr.attached else None
-        cand = self._candidates(self._hand, fr, pairs, rot, pos, att_T)[0][0]
-        if not cand.any():
-            return True
+        if self.compiled and len(self._hand_cols) == self._nh:
+            from bt_manip.services import collision_kernel as ck
+
+            kin, moving, spheres, pair_tables = self._kernel_tables(fr, pairs, "hand")
+            classify: Any = ck.classify
+            status, cands, _ = classify(np.zeros((1, 0)), np.asarray(f, dtype=float), False,
+                                        np.ascontiguousarray(T_att), *kin[1:], *moving, *self._static_boxes(fr),
+                                        *self._static_shapes(fr), *spheres, *pair_tables)
+            if status[0] != ck.UNDECIDED:
+                return bool(status[0] == ck.FREE)
+            cand = cands[0]
+        else:
+            qj = np.zeros((1, len(self._hand.movable)))
+            qj[0, self._hand_cols] = f
+            rot, pos = self._hand.fk(T_att, qj)
+            att_T = T_att[None] if fr.attached else None
+            cand = self._candidates(self._hand, fr, pairs, rot, pos, att_T)[0][0]
+            if not cand.any():
+                return True
         with self._hand_placed():
             self._set_base(self._hand_body, self._hand.inertial, T_att)
             self._pb.resetJointStatesMultiDof(self._hand_body, self._hand_joint_ids, [[float(v)] for v in f],

@@ -137,3 +137,30 @@ def test_motion_checker_follows_the_scene(robot):
         assert scene.motion_checker(CollisionContext(ignore_all=True))(motions[0])
     finally:
         scene.close()
+
+
+def test_floating_hand_matches_numpy(robot):
+    """hand_valid through the kernel: the same answers as the numpy path, with and without a held object."""
+    scenes = [PybulletPlanningScene(robot), PybulletPlanningScene(robot, compiled=False)]
+    try:
+        rng = np.random.default_rng(45)
+        poses = [Pose.of(rng.uniform((0.2, -0.4, 0.0), (0.8, 0.4, 0.6)), q / np.linalg.norm(q))
+                 for q in rng.normal(size=(300, 4))]
+        for s in scenes:
+            for o in OBJECTS:
+                s.add_object(o)
+        fingers = [robot.hand_posture("open"), robot.hand_posture("closed")]
+        ctx = CollisionContext(default_padding=0.01)
+        got = [[s.hand_valid(p, f, ctx) for p in poses for f in fingers] for s in scenes]
+        assert got[0] == got[1]
+        assert 0.1 < np.mean(got[0]) < 0.9
+        for s in scenes:
+            T = s.link_poses(robot.home)[robot.hand.attach_link]
+            s.add_object(CollisionObject("bar", "box", (0.04, 0.3, 0.04), Pose.of(T.position, T.orientation)))
+            s.attach("bar", robot.home)
+        held = [[s.hand_valid(p, fingers[1], ctx) for p in poses] for s in scenes]
+        assert held[0] == held[1]
+        assert np.mean(held[0]) < np.mean(got[0][1::2])  # the bar takes room
+    finally:
+        for s in scenes:
+            s.close()
