@@ -105,14 +105,15 @@ def _commit() -> str | None:
 
 
 def command_line(argv: list[str], path_options: tuple[str, ...] = ("--problems",)) -> str:
-    """``bt-manip ARGS`` for the record, an absolute path given to one of ``path_options``
-    written as ``PATH/<name>`` (no machine-specific paths in committed results)."""
+    """``bt-manip ARGS`` for the record, a path with directories (absolute or relative) given to
+    one of ``path_options`` written as ``PATH/<name>`` (no machine-specific paths in committed
+    results)."""
     out: list[str] = []
     hide = False
     for a in argv:
-        if hide and os.path.isabs(a):
+        if hide and os.path.dirname(a):
             a = f"PATH/{os.path.basename(a)}"
-        elif "=" in a and a.split("=", 1)[0] in path_options and os.path.isabs(a.split("=", 1)[1]):
+        elif "=" in a and a.split("=", 1)[0] in path_options and os.path.dirname(a.split("=", 1)[1]):
             a = f"{a.split('=', 1)[0]}=PATH/{os.path.basename(a.split('=', 1)[1])}"
         hide = a in path_options
         out.append(a)
@@ -210,7 +211,7 @@ def _commands_section(results: dict[str, dict[str, Any]]) -> list[str]:
     return lines
 
 
-def _planner_section(p: dict[str, Any]) -> list[str]:
+def _planner_section(p: dict[str, Any], references: bool = True) -> list[str]:
     st = p.get("settings", {})
     clipped = st.get("fingers", "clip") == "clip"
     title = "" if clipped else ", fingers as requested"
@@ -284,6 +285,12 @@ def _planner_section(p: dict[str, Any]) -> list[str]:
                          f"pybullet-planning's invalid problems differ: {len(ours_bad - peer_bad)} only ours, "
                          f"{len(peer_bad - ours_bad)} only the peer's.")
         lines.append("")
+    unsolved = p.get("unsolved", [])
+    if unsolved:
+        lines += [f"{len(unsolved)} valid problems are unsolved within the budget: "
+                  + ", ".join(f"{r['problem']} ({r['code']})" for r in unsolved) + ".", ""]
+    if not references:
+        return lines
     lines += ["**Published references** on the same 700 problems (not measured here; other hardware and, for "
               "VAMP, a vectorised C++ collision checker):", ""]
     lines += _table(["system", "hardware", "solved", "median ms", "p95 ms", "max ms", "length", "source"],
@@ -421,8 +428,9 @@ def render(results: dict[str, dict[str, Any]], plot_name: str | None) -> str:
     lines += _machine_section(results) + _commands_section(results)
     if plot_name:
         lines += [f"![time distributions]({plot_name})", ""]
-    for key in (k for k in results if k.startswith("planner")):
-        lines += _planner_section(results[key])
+    planners = [k for k in results if k.startswith("planner")]
+    for key in planners:
+        lines += _planner_section(results[key], references=key == planners[-1])
     pick_place = [k for k in results if k.startswith("pick_place")]
     for key in pick_place:
         lines += _pick_place_section(results[key], last=key == pick_place[-1])

@@ -141,6 +141,8 @@ def test_command_line_hides_absolute_paths():
     line = command_line(["bench", "planner", "--problems", "/somewhere/mbm/problems.tar.bz2", "--json", "o.json"])
     assert line == "bt-manip bench planner --problems PATH/problems.tar.bz2 --json o.json"
     assert command_line(["bench", "planner", "--problems=/x/p.tar.bz2"]) == "bt-manip bench planner --problems=PATH/p.tar.bz2"
+    assert command_line(["bench", "planner", "--problems", "../elsewhere/p.tar.bz2"]).endswith("--problems PATH/p.tar.bz2")
+    assert command_line(["bench", "planner", "--problems", "p.tar.bz2"]).endswith("--problems p.tar.bz2")
 
 
 class Service:
