@@ -117,7 +117,8 @@ def run_one(job: tuple[int, str, str, int, str, str, str]) -> dict[str, Any]:
         with open_task(task_name, path, goal, seed=seed + index, options=options) as task:
             start = task.session.object_poses()[target]
             out = task.run()
-            n_candidates = len(task.executive.blackboard.get("grasps") or [])
+            bb = task.executive.blackboard
+            n_candidates = len(bb.get("grasps") or bb.get("pickup/grasps") or [])
         wall = time.perf_counter() - t0
     pick = out.results.get("pickup")
     feas = {c for c in GraspResultCode if 1 < c.value <= GraspResultCode.LIFT_UNFEASIBLE.value}
