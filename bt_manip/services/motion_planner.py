@@ -306,8 +306,11 @@ class OmplMotionPlanner:
         lazy_motions: With a scene that has ``motion_free`` (batched RRTConnect and RRT): while
             planning, check only a motion's coarse states (its ends and a few between); the found
             path's motions are then checked in full, and if one collides the request is planned
-            again with full checks in the remaining budget. The returned path is always checked in
-            full at ``resolution``.
+            again in the remaining budget: lazily with a new random stream up to ``lazy_retries``
+            times, then with full checks. The returned path is always checked in full at
+            ``resolution``.
+        lazy_retries: Lazy re-plans after a lazily found path collides (10 cut the unsolved
+            MotionBenchMaker problems: narrow shelves, where lazy paths step through boards).
 
     Raises:
         ServiceError: an unknown planner name (listing the valid ones) or a non-positive figure.
@@ -316,7 +319,7 @@ class OmplMotionPlanner:
     def __init__(self, robot: RobotModel, scene: PlanningScene, planner: str = "RRTConnect",
                  resolution: float = 0.03, simplify_time: float = 0.1,
                  planner_range: float | None = 1.0, batched_motions: bool = True,
-                 shortcut_attempts: int = 10, lazy_motions: bool = True) -> None:
+                 shortcut_attempts: int = 10, lazy_motions: bool = True, lazy_retries: int = 10) -> None:
         names = available_planners()
         if planner not in names:
             raise ServiceError(f"unknown motion planner '{planner}'{suggest(planner, names)}; "
@@ -327,6 +330,8 @@ class OmplMotionPlanner:
             raise ServiceError(f"simplify_time must not be negative, got {simplify_time}")
         if planner_range is not None and not planner_range > 0:
             raise ServiceError(f"planner_range must be positive, got {planner_range}")
+        if lazy_retries < 0:
+            raise ServiceError(f"lazy_retries must not be negative, got {lazy_retries}")
         self.robot = robot
         self.scene = scene
         self.planner_name = planner
@@ -336,6 +341,7 @@ class OmplMotionPlanner:
         self.batched_motions = batched_motions
         self.shortcut_attempts = int(shortcut_attempts)
         self.lazy_motions = lazy_motions
+        self.lazy_retries = int(lazy_retries)
         self._dof = robot.dof
         self._lower = np.asarray(robot.lower, dtype=float)
         self._upper = np.asarray(robot.upper, dtype=float)
@@ -470,9 +476,9 @@ class OmplMotionPlanner:
             counter[0] += 1
             return bool(valid(np.array([state[i] for i in range(dof)]), ctx, fingers))
 
-        def solve(lazy: bool) -> tuple[Any, Any]:
+        def solve(lazy: bool, attempt: int = 0) -> tuple[Any, Any]:
             if seed is not None:
-                ou.RNG.setSeed(int(seed) % 4294967295 + 1)  # OMPL refuses 0
+                ou.RNG.setSeed((int(seed) + 7919 * attempt) % 4294967295 + 1)  # OMPL refuses 0
             space = self._space()
             ss = og.SimpleSetup(space)
             si = ss.getSpaceInformation()
@@ -512,19 +518,29 @@ class OmplMotionPlanner:
         path = np.zeros((0, dof))
         kind = status.getStatus()
         exact = kind == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
+        def collides(path: FloatArray) -> bool:
+            return not all(motion_valid(valid, p, q, self.resolution, ctx, fingers, counter, all_free=all_free)
+                           for p, q in zip(path[:-1], path[1:], strict=True))
+
+        attempt = 0
         if exact:
             path = raw_path(ss)
-            if lazy and not all(motion_valid(valid, p, q, self.resolution, ctx, fingers, counter, all_free=all_free)
-                                for p, q in zip(path[:-1], path[1:], strict=True)):
-                logger.debug("plan: the lazily checked path collides; planning again with full motion checks")
+            while lazy and collides(path):
+                attempt += 1
+                again = attempt <= self.lazy_retries
+                logger.debug("plan: the lazily checked path collides; planning again with %s motion checks",
+                             "lazy" if again else "full")
                 if time.perf_counter() - t0 < time_budget:
-                    status, ss = solve(False)
+                    status, ss = solve(again, attempt)
                     kind = status.getStatus()
                     exact = kind == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
                     path = raw_path(ss) if exact else path
+                    if not exact or not again:
+                        break
                 else:
                     exact = False
                     kind = ob.PlannerStatus.TIMEOUT
+                    break
         planning_time = time.perf_counter() - t0
         if not exact:
             checks += counter[0]

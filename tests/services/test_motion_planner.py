@@ -373,16 +373,22 @@ def test_lazy_motion_checks_return_fully_checked_paths(robot, caplog):
     lo[1] = -1.2
     scene = BatchJointBoxScene([(lo, hi)])
     start, goal = _start_goal(robot)
-    replanned = 0
+    replanned = {0: set(), 10: set()}
     with caplog.at_level(logging.DEBUG, logger="bt_manip.services.motion_planner"):
-        for seed in range(6):
-            caplog.clear()
-            result = OmplMotionPlanner(robot, scene, simplify_time=0.0).plan(start, goal, time_budget=3.0, seed=seed)
-            assert result.success, result.message
-            assert all(motion_valid(scene.valid, a, b, 0.03, None, None) for a, b in zip(result.path[:-1],
-                                                                                  result.path[1:], strict=True))
-            replanned += any("lazily checked path collides" in r.getMessage() for r in caplog.records)
-    assert replanned >= 1
+        for retries in replanned:
+            planner = OmplMotionPlanner(robot, scene, simplify_time=0.0, lazy_retries=retries)
+            for seed in range(6):
+                caplog.clear()
+                result = planner.plan(start, goal, time_budget=3.0, seed=seed)
+                assert result.success, result.message
+                assert all(motion_valid(scene.valid, a, b, 0.03, None, None) for a, b in zip(result.path[:-1],
+                                                                                      result.path[1:], strict=True))
+                replanned[retries] |= {r.getMessage().split(" with ")[-1] for r in caplog.records
+                                       if "lazily checked path collides" in r.getMessage()}
+    assert replanned[0] == {"full motion checks"}  # no retries: straight to full checks
+    assert "lazy motion checks" in replanned[10]
+    with pytest.raises(ServiceError):
+        OmplMotionPlanner(robot, scene, lazy_retries=-1)
     eager = OmplMotionPlanner(robot, scene, lazy_motions=False).plan(start, goal, time_budget=3.0, seed=0)
     assert eager.success
     assert all(motion_valid(scene.valid, a, b, 0.03, None, None) for a, b in zip(eager.path[:-1], eager.path[1:],
