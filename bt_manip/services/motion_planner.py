@@ -132,8 +132,10 @@ def _log_bridge() -> _OmplLogBridge:
 #: variant that KPIECE and its kin (and PRM's roadmap expansion) use.
 _TWO_STATE_MOTION_PLANNERS = frozenset({"RRTConnect", "RRT"})
 
-#: Sizes of the coarse passes of a batched motion check (then every remaining state at once).
-_COARSE: tuple[int, ...] = (8,)
+#: Sizes of the coarse passes of a batched motion check (then every remaining state at once); the
+#: lazy checks look at the first pass only. MotionBenchMaker (700 problems, 1 s, clipped / requested
+#: fingers) solved 619 / 695 with 8, 621 / 695 with 12, 620 / 695 with 16, 620 / 693 with 24.
+_COARSE: tuple[int, ...] = (12,)
 
 
 def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: CollisionContext | None,

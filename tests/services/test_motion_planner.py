@@ -303,7 +303,9 @@ def test_motion_valid_counts_and_detects(robot):
     a, b = _start_goal(robot)
     counter = [0]
     assert not motion_valid(scene.valid, a, b, 0.03, None, None, counter)
-    assert scene.calls == 1 and counter[0] <= 8  # the coarse pass found it
+    from bt_manip.services.motion_planner import _COARSE
+
+    assert scene.calls == 1 and counter[0] <= _COARSE[0]  # the coarse pass found it
     c = a.copy()
     c[3] += 0.3
     counter = [0]
