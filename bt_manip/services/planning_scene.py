@@ -7,11 +7,12 @@ object. Frames: the scene's world frame is the frame of the collision objects' p
 base sits at ``robot.base_pose`` in it (identity for the shipped Panda, so world == robot_frame).
 Hand poses given to :meth:`~PybulletPlanningScene.hand_valid` are ``hand_frame`` in ``robot_frame``.
 
-How a query is answered. Steps 1 to 3 run, for arm queries, in the compiled loop of
-:mod:`bt_manip.services.collision_kernel` (numba; one call per batch, a few microseconds per
-configuration), which also separates a pair when its volumes' boxes are apart by the
-separating-axis test; with ``compiled=False`` (and for the floating hand) they run vectorised in
-numpy, chunks of :data:`CHUNK` configurations. Both give the same verdicts (tested):
+How a query is answered. Steps 1 to 3 run, for arm and floating-hand queries, in the compiled
+loop of :mod:`bt_manip.services.collision_kernel` (numba; one call per batch, a few microseconds
+per configuration), which also separates a pair when its volumes' boxes are apart by the
+separating-axis test; with ``compiled=False`` (and for :meth:`~PybulletPlanningScene.contacts`)
+they run vectorised in numpy, chunks of :data:`CHUNK` configurations. Both give the same verdicts
+(tested):
 
 1. Forward kinematics of every link, vectorised over the batch, from the URDF's joint origins
    (pybullet is not asked). Tested against pybullet's link states.
@@ -564,7 +565,7 @@ class _Pairs:
     hand_only: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     hand_memo: dict[tuple[float, ...], bool] = field(default_factory=dict)
     proof: _Proof | None = None  # inner spheres vs primitive objects (arm only), see ``_contact_proof``
-    kernel: tuple[Any, ...] | None = None  # the pair tables of collision_kernel.classify (arm only)
+    kernel: tuple[Any, ...] | None = None  # the tables of collision_kernel.classify for this context
 
 
 @dataclass
@@ -613,7 +614,7 @@ class PybulletPlanningScene:
     Args:
         robot: The robot model; its URDF is loaded at ``robot.base_pose`` with a fixed base.
         fingers: Initial finger joint positions (``robot.hand.hand_joints`` order); default open.
-        compiled: Arm queries run the broad phase and the proofs in the compiled kernel of
+        compiled: Arm and floating-hand queries run the broad phase and the proofs in the compiled kernel of
             :mod:`bt_manip.services.collision_kernel` (the same verdicts, much less overhead per
             call); ``False`` runs them in numpy (the reference the kernel is tested against).
 
