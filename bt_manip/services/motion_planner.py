@@ -154,12 +154,13 @@ def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: Col
     state is then counted, checked or not. ``only_coarse`` checks the coarse states alone (both
     ends among them): a lazy check, for planners whose result is checked in full afterwards.
     """
-    n = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
-    if all_free is not None:
+    d = b - a
+    n = max(1, math.ceil(math.sqrt(float(d @ d)) / step))
+    if all_free is not None:  # once per planner extension: kept lean
         t, size = _coarse_order(n, check_first, only_coarse)
         if counter is not None:
             counter[0] += len(t)
-        return bool(all_free(a + t[:, None] * (b - a), ctx, fingers, size))
+        return bool(all_free(a + t[:, None] * d, ctx, fingers, size))
     t = np.arange(0 if check_first else 1, n + 1, dtype=float) / n
     left = np.ones(len(t), dtype=bool)
     for size in (*_COARSE, len(t)):
@@ -173,7 +174,7 @@ def motion_valid(valid: Any, a: FloatArray, b: FloatArray, step: float, ctx: Col
         left[idx] = False
         if counter is not None:
             counter[0] += len(idx)
-        q = a + t[idx, None] * (b - a)
+        q = a + t[idx, None] * d
         if not np.all(valid(q[0] if len(idx) == 1 else q, ctx, fingers)):
             return False
         if not left.any():
@@ -220,14 +221,8 @@ class _BatchMotionValidator(ob.MotionValidator):
         dof = self._dof
         a = np.array([s1[i] for i in range(dof)])
         b = np.array([s2[i] for i in range(dof)])
-        if self._all_free is None:
-            return motion_valid(self._valid, a, b, *self._args, check_first=True, only_coarse=self._lazy)
-        # motion_valid(..., all_free) inlined: this runs once per planner extension
-        step, ctx, fingers, counter = self._args
-        d = b - a
-        t, size = _coarse_order(max(1, math.ceil(math.sqrt(float(d @ d)) / step)), True, self._lazy)
-        counter[0] += len(t)
-        return bool(self._all_free(a + t[:, None] * d, ctx, fingers, size))
+        return motion_valid(self._valid, a, b, *self._args, check_first=True, all_free=self._all_free,
+                            only_coarse=self._lazy)
 
 
 def _always_valid(state: Any) -> bool:

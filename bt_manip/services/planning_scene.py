@@ -1805,14 +1805,7 @@ class PybulletPlanningScene:
         if stop and surely.any():
             return out
         need = np.flatnonzero(cand.any(axis=1) & ~surely)
-        for i in need:
-            self._set_robot(Qc[i], f)
-            if att_T is not None and pairs.uses_attached[cand[i]].any():
-                self._place_attached(att_T[i])
-            if self._first_contact(pairs, cand[i]) >= 0:
-                out[rows[i]] = False
-                if stop:
-                    return out
+        out[rows[self._narrow(Qc, f, pairs, fr, need, cand, stop, att_T)]] = False
         return out
 
     def _kernel_tables(self, fr: _Frame, pairs: _Pairs, kind: str = "arm") -> tuple[Any, ...]:
@@ -1917,10 +1910,8 @@ class PybulletPlanningScene:
         if len(pairs.hand_only) and self._hand_only_contact(pairs, self._last_q, f):
             return lambda Q, *_: False
         version = self._version
-        statics = (self._static_boxes(fr), self._static_shapes(fr))
+        args = self._kernel_args(fr, pairs)
         caches = (self._static_cache, self._shape_cache)
-        kin, moving, spheres, pair_tables = self._kernel_tables(fr, pairs)
-        args = (*kin, *moving, *statics[0], *statics[1], *spheres, *pair_tables)
         classify: Any = ck.classify
         contact, undecided = ck.CONTACT, ck.UNDECIDED
 
@@ -1930,30 +1921,44 @@ class PybulletPlanningScene:
             status, cand, worst = classify(Q, f, True, *args)
             if worst == contact:
                 return False
-            return worst != undecided or bool(self._narrow(Q, f, pairs, fr, status, cand, True).all())
+            return worst != undecided or not self._narrow(Q, f, pairs, fr, np.flatnonzero(status == undecided),
+                                                          cand, True)
 
         return check
 
-    def _narrow(self, Q: FloatArray, f: FloatArray, pairs: _Pairs, fr: _Frame, status: np.ndarray,
-                cand: np.ndarray, stop: bool) -> np.ndarray:
-        """(N,) validity after :func:`collision_kernel.classify`: pybullet asked about the
-        candidate pairs of the undecided configurations."""
-        from bt_manip.services import collision_kernel as ck
+    def _kernel_args(self, fr: _Frame, pairs: _Pairs, kind: str = "arm",
+                     base: FloatArray | None = None) -> tuple[Any, ...]:
+        """The arguments of :func:`collision_kernel.classify` after ``Q, fingers, stop``: the
+        cached tables of ``pairs`` and the static objects' current boxes and shapes; ``base``
+        replaces the tables' base pose (the floating hand's, per query)."""
+        kin, moving, spheres, pair_tables = self._kernel_tables(fr, pairs, kind)
+        if base is not None:
+            kin = (np.ascontiguousarray(base, dtype=float), *kin[1:])
+        return (*kin, *moving, *self._static_boxes(fr), *self._static_shapes(fr), *spheres, *pair_tables)
 
-        out = status != ck.CONTACT
+    def _narrow(self, Q: FloatArray, f: FloatArray, pairs: _Pairs, fr: _Frame, rows: np.ndarray,
+                cand: np.ndarray, stop: bool, att_T: FloatArray | None = None) -> list[int]:
+        """The narrow phase: pybullet asked about the candidate pairs ``cand[i]`` of the arm
+        configurations ``Q[i]``, i in ``rows``; returns the rows in contact (with ``stop``: the
+        first one only). ``att_T`` (N, 4, 4): attach_link frames of ``Q`` (else computed when an
+        attached object's pair is asked about)."""
         kat = self._robot.by_name[self.robot.hand.attach_link]
-        for i in np.flatnonzero(status == ck.UNDECIDED):
+        hits: list[int] = []
+        for i in rows:
             self._set_robot(Q[i], f)
             if fr.attached and pairs.uses_attached[cand[i]].any():
-                rot, pos = self._robot_fk(Q[i:i + 1], f)
-                att_T = np.eye(4)
-                att_T[:3, :3], att_T[:3, 3] = rot[0, kat], pos[0, kat]
-                self._place_attached(att_T)
+                if att_T is None:
+                    rot, pos = self._robot_fk(Q[i:i + 1], f)
+                    T = np.eye(4)
+                    T[:3, :3], T[:3, 3] = rot[0, kat], pos[0, kat]
+                else:
+                    T = att_T[i]
+                self._place_attached(T)
             if self._first_contact(pairs, cand[i]) >= 0:
-                out[i] = False
+                hits.append(int(i))
                 if stop:
-                    return out
-        return out
+                    break
+        return hits
 
     def _kernel_batch(self, Q: FloatArray, f: FloatArray, pairs: _Pairs, fr: _Frame, stop: bool) -> np.ndarray:
         """(N,) validity of arm configurations ``Q`` by :func:`collision_kernel.classify`, then
@@ -1961,15 +1966,14 @@ class PybulletPlanningScene:
         ``stop``: return at the first contact (the rest of the answer is then meaningless)."""
         from bt_manip.services import collision_kernel as ck
 
-        kin, moving, spheres, pair_tables = self._kernel_tables(fr, pairs)
-        st_R, st_C, st_H, st_E = self._static_boxes(fr)
-        kinds, sh_R, sh_p, dims = self._static_shapes(fr)
         classify: Any = ck.classify
         status, cand, _ = classify(np.ascontiguousarray(Q, dtype=float), np.asarray(f, dtype=float), stop,
-                                *kin, *moving, st_R, st_C, st_H, st_E, kinds, sh_R, sh_p, dims, *spheres, *pair_tables)
-        if stop and (status == ck.CONTACT).any():
-            return status != ck.CONTACT
-        return self._narrow(Q, f, pairs, fr, status, cand, stop)
+                                   *self._kernel_args(fr, pairs))
+        out = status != ck.CONTACT
+        if stop and not out.all():
+            return out
+        out[self._narrow(Q, f, pairs, fr, np.flatnonzero(status == ck.UNDECIDED), cand, stop)] = False
+        return out
 
     def _valid_one(self, q: FloatArray, f: FloatArray, pairs: _Pairs, fr: _Frame) -> bool:
         """One configuration, with pybullet doing the kinematics (numpy's per-call overhead
@@ -2045,11 +2049,9 @@ class PybulletPlanningScene:
         if self.compiled and len(self._hand_cols) == self._nh:
             from bt_manip.services import collision_kernel as ck
 
-            kin, moving, spheres, pair_tables = self._kernel_tables(fr, pairs, "hand")
             classify: Any = ck.classify
             status, cands, _ = classify(np.zeros((1, 0)), np.asarray(f, dtype=float), False,
-                                        np.ascontiguousarray(T_att), *kin[1:], *moving, *self._static_boxes(fr),
-                                        *self._static_shapes(fr), *spheres, *pair_tables)
+                                        *self._kernel_args(fr, pairs, "hand", base=T_att))
             if status[0] != ck.UNDECIDED:
                 return bool(status[0] == ck.FREE)
             cand = cands[0]

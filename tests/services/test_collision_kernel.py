@@ -84,8 +84,7 @@ def test_verdicts_are_proofs(scenes, robot):
 
 
 def _args(scene, fr, pairs):
-    kin, moving, spheres, tables = scene._kernel_tables(fr, pairs)
-    return (*kin, *moving, *scene._static_boxes(fr), *scene._static_shapes(fr), *spheres, *tables)
+    return scene._kernel_args(fr, pairs)
 
 
 def test_attached_object_matches_numpy(robot):
