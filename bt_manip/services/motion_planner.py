@@ -21,6 +21,10 @@ Two process-wide OMPL facilities need care:
   gives the same path. This holds as long as no other thread creates OMPL objects concurrently,
   and not for PRM, which grows its roadmap in a second thread.
 
+Goals in narrow dead ends (a shelf, near the joint limits) trap RRT-Connect's goal tree; the
+planner notices (a goal tree that has not grown) and plans from small escape trees grown out of
+the goals with short steps (:class:`EscapeTree`).
+
 Speed: the scene's ``valid`` is the cost that matters. With RRT-Connect and RRT every motion is
 checked by :func:`motion_valid` in one or two batched ``valid(Q)`` calls (a coarse pass, then the
 rest), and the per-state validity callback is skipped (each motion checks both of its ends).
@@ -280,6 +284,93 @@ def shortcut_path(path: FloatArray, is_free: Any, rng: np.random.Generator, dead
     return p
 
 
+# --------------------------------------------------------------------------- escape trees
+#: Escape-tree growth: step (rad, L2), spread (rad) of the targets about the goal, tries per node.
+_ESCAPE_STEP = 0.15
+_ESCAPE_SIGMA = 1.0
+_ESCAPE_TRIES = 10
+_ESCAPE_SEED = 1_000_003
+#: The goal tree counts as trapped when it has grown less than 1/_TRAPPED_RATIO of the start tree.
+_TRAPPED_RATIO = 25
+
+
+class EscapeTree:
+    """Small trees grown from goals in narrow places, every edge checked in full.
+
+    A goal deep in a shelf near the joint limits traps RRT-Connect's goal tree: its 1 rad
+    extensions toward uniform samples almost all collide, so it never grows. Short steps toward
+    targets spread about the goal (Gaussian, clipped to the limits) find its way out; the
+    planner then starts from every node at once (OMPL adds all start states up front, but goal
+    states only as the goal tree grows, so the request is planned in reverse).
+
+    Attributes:
+        nodes: (N, dof) configurations, the goals first.
+        parent: Index of each node's parent (-1 for a goal).
+        owner: Index (in the caller's numbering) of the goal each node leads to.
+    """
+
+    def __init__(self, goals: FloatArray, names: Sequence[int]) -> None:
+        self.nodes = np.array(goals, dtype=float).reshape(len(names), -1)
+        self.parent = [-1] * len(names)
+        self.owner = [int(i) for i in names]
+
+    def grow(self, lower: FloatArray, upper: FloatArray, is_free: Any, rng: np.random.Generator, size: int,
+             step: float = _ESCAPE_STEP, sigma: float = _ESCAPE_SIGMA) -> int:
+        """Add up to ``size`` nodes in at most ``_ESCAPE_TRIES * size`` tries: each from the node
+        nearest to a target ``goal + sigma * N(0, I)`` (a random goal, clipped to [lower, upper]),
+        ``step`` toward it, kept if ``is_free(a, b)``. Returns how many were added."""
+        goals = self.nodes[[k for k, p in enumerate(self.parent) if p < 0]]
+        nodes = list(self.nodes)
+        added = 0
+        for _ in range(_ESCAPE_TRIES * size):
+            if added >= size:
+                break
+            target = np.clip(goals[int(rng.integers(len(goals)))] + sigma * rng.standard_normal(len(lower)),
+                             lower, upper)
+            here = np.asarray(nodes)
+            dist = np.linalg.norm(here - target, axis=1)
+            k = int(np.argmin(dist))
+            if dist[k] < 1e-9:
+                continue
+            new = here[k] + (target - here[k]) * min(1.0, step / float(dist[k]))
+            if is_free(here[k], new):
+                nodes.append(new)
+                self.parent.append(k)
+                self.owner.append(self.owner[k])
+                added += 1
+        self.nodes = np.asarray(nodes)
+        return added
+
+    def _index(self, q: FloatArray) -> int:
+        return int(np.argmin(np.linalg.norm(self.nodes - q, axis=1)))
+
+    def branch(self, q: FloatArray) -> FloatArray:
+        """(M, dof) path from the node at ``q`` to its goal, both included."""
+        k = self._index(q)
+        out = [self.nodes[k]]
+        while self.parent[k] >= 0:
+            k = self.parent[k]
+            out.append(self.nodes[k])
+        return np.asarray(out)
+
+    def owner_of(self, q: FloatArray) -> int:
+        """The goal the node at ``q`` leads to."""
+        return self.owner[self._index(q)]
+
+
+def _tree_growth(ss: Any, escape_roots: int) -> tuple[int, int]:
+    """States RRT-Connect has grown from the goal side and from the start side beyond their roots:
+    the goal tree (tag 2) and the start tree (tag 1), or, planning in reverse from
+    ``escape_roots`` escape-tree states, the other way round."""
+    data = ob.PlannerData(ss.getSpaceInformation())
+    ss.getPlanner().getPlannerData(data)
+    tags = [data.getVertex(i).getTag() for i in range(data.numVertices())]
+    start, goal = tags.count(1), tags.count(2)
+    if escape_roots:
+        return max(0, start - escape_roots), max(0, goal - 1)
+    return max(0, goal - 1), max(0, start - 1)
+
+
 # --------------------------------------------------------------------------- planner
 class OmplMotionPlanner:
     """Joint-space planner over the arm's joint limits, states checked by a planning scene.
@@ -308,6 +399,14 @@ class OmplMotionPlanner:
             ``resolution``.
         lazy_retries: Lazy re-plans after a lazily found path collides (10 cut the unsolved
             MotionBenchMaker problems: narrow shelves, where lazy paths step through boards).
+        escape_after: RRT-Connect only: after this many checked states without a path, and again
+            after twice as many each time, look at the two trees; if the goal side has grown less
+            than 1/25 of the start side (a goal in a narrow dead end: RRT-Connect's long
+            extensions from it all collide), grow :class:`EscapeTree` s of ``escape_nodes`` more
+            short, fully checked steps from the goals and plan again, in reverse, from all their
+            nodes. ``None``: never. With it MotionBenchMaker's last unsolved problems (shelf goals
+            near the joint limits) are solved in tens of ms.
+        escape_nodes: Nodes added to the escape trees each time the goal tree is found trapped.
 
     Raises:
         ServiceError: an unknown planner name (listing the valid ones) or a non-positive figure.
@@ -316,7 +415,8 @@ class OmplMotionPlanner:
     def __init__(self, robot: RobotModel, scene: PlanningScene, planner: str = "RRTConnect",
                  resolution: float = 0.03, simplify_time: float = 0.1,
                  planner_range: float | None = 1.0, batched_motions: bool = True,
-                 shortcut_attempts: int = 10, lazy_motions: bool = True, lazy_retries: int = 10) -> None:
+                 shortcut_attempts: int = 10, lazy_motions: bool = True, lazy_retries: int = 10,
+                 escape_after: int | None = 3000, escape_nodes: int = 50) -> None:
         names = available_planners()
         if planner not in names:
             raise ServiceError(f"unknown motion planner '{planner}'{suggest(planner, names)}; "
@@ -329,6 +429,10 @@ class OmplMotionPlanner:
             raise ServiceError(f"planner_range must be positive, got {planner_range}")
         if lazy_retries < 0:
             raise ServiceError(f"lazy_retries must not be negative, got {lazy_retries}")
+        if escape_after is not None and escape_after < 0:
+            raise ServiceError(f"escape_after must not be negative, got {escape_after}")
+        if escape_nodes < 1:
+            raise ServiceError(f"escape_nodes must be at least 1, got {escape_nodes}")
         self.robot = robot
         self.scene = scene
         self.planner_name = planner
@@ -339,6 +443,8 @@ class OmplMotionPlanner:
         self.shortcut_attempts = int(shortcut_attempts)
         self.lazy_motions = lazy_motions
         self.lazy_retries = int(lazy_retries)
+        self.escape_after = None if escape_after is None else int(escape_after)
+        self.escape_nodes = int(escape_nodes)
         self._dof = robot.dof
         self._lower = np.asarray(robot.lower, dtype=float)
         self._upper = np.asarray(robot.upper, dtype=float)
@@ -473,7 +579,7 @@ class OmplMotionPlanner:
             counter[0] += 1
             return bool(valid(np.array([state[i] for i in range(dof)]), ctx, fingers))
 
-        def solve(lazy: bool, attempt: int = 0) -> tuple[Any, Any]:
+        def setup(lazy: bool, attempt: int, escape: EscapeTree | None) -> Any:
             if seed is not None:
                 ou.RNG.setSeed((int(seed) + 7919 * attempt) % 4294967295 + 1)  # OMPL refuses 0
             space = self._space()
@@ -491,57 +597,89 @@ class OmplMotionPlanner:
             if self.planner_range is not None and hasattr(planner, "setRange"):
                 planner.setRange(float(self.planner_range))
             ss.setPlanner(planner)
-            ss.setStartState(self._state(space, q0))
-            if len(free) == 1:
-                ss.setGoalState(self._state(space, g[free[0]]))
+            if escape is not None:  # reversed: every node of the goals' escape trees is a root at once
+                for x in escape.nodes:
+                    ss.addStartState(self._state(space, x))
+                ss.setGoalState(self._state(space, q0))
             else:
-                region = ob.GoalStates(si)
-                for i in free:
-                    region.addState(self._state(space, g[i]))
-                ss.setGoal(region)
+                ss.setStartState(self._state(space, q0))
+                if len(free) == 1:
+                    ss.setGoalState(self._state(space, g[free[0]]))
+                else:
+                    region = ob.GoalStates(si)
+                    for i in free:
+                        region.addState(self._state(space, g[i]))
+                    ss.setGoal(region)
+            return ss
+
+        deadline = t0 + float(time_budget)
+
+        def solve(ss: Any, check_limit: float) -> Any:
+            """Run (or resume: RRT-Connect keeps its trees) the planner until a path, the deadline or
+            ``check_limit`` checked states."""
+            ptc = ob.PlannerTerminationCondition(lambda: time.perf_counter() >= deadline or counter[0] >= check_limit)
             try:
-                status = ss.solve(max(1e-3, float(time_budget) - (time.perf_counter() - t0)))
+                return ss.solve(ptc)
             finally:
                 bridge.drain()
-            return status, ss
 
-        def raw_path(ss: Any) -> FloatArray:
+        def raw_path(ss: Any, escape: EscapeTree | None) -> FloatArray:
             sol = ss.getSolutionPath()
-            return np.array([[sol.getState(k)[i] for i in range(dof)] for k in range(sol.getStateCount())])
+            path = np.array([[sol.getState(k)[i] for i in range(dof)] for k in range(sol.getStateCount())])
+            return path if escape is None else np.vstack([path[::-1], escape.branch(path[0])[1:]])
+
+        def is_free(a: FloatArray, b: FloatArray) -> bool:
+            return motion_valid(valid, a, b, self.resolution, ctx, fingers, counter, all_free=all_free)
+
+        def collides(path: FloatArray) -> bool:
+            return not all(is_free(p, q) for p, q in zip(path[:-1], path[1:], strict=True))
 
         lazy = (self.lazy_motions and all_free is not None and self.batched_motions
                 and self.planner_name in _TWO_STATE_MOTION_PLANNERS)
-        status, ss = solve(lazy)
+        # Every `escape_after` checked states without a path (then twice as many: a count, not a
+        # time, so the same seed still gives the same path), a trapped goal tree gets escape trees.
+        escape_after = self.escape_after if self.planner_name == "RRTConnect" else None
+        escape: EscapeTree | None = None
+        escape_rng = np.random.default_rng(_ESCAPE_SEED + (0 if seed is None else int(seed)))
+        limit = math.inf if escape_after is None else escape_after
         path = np.zeros((0, dof))
-        kind = status.getStatus()
-        exact = kind == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
-        def collides(path: FloatArray) -> bool:
-            return not all(motion_valid(valid, p, q, self.resolution, ctx, fingers, counter, all_free=all_free)
-                           for p, q in zip(path[:-1], path[1:], strict=True))
-
-        attempt = 0
-        if exact:
-            path = raw_path(ss)
-            while lazy and collides(path):
+        attempt = retries = 0  # planners set up so far (each its own random stream), lazy paths that collided
+        exact = False
+        kind = ob.PlannerStatus.TIMEOUT
+        status = ss = None
+        while time.perf_counter() < deadline:
+            if ss is None:
+                ss = setup(lazy and retries <= self.lazy_retries, attempt, escape)
                 attempt += 1
-                again = attempt <= self.lazy_retries
-                logger.debug("plan: the lazily checked path collides; planning again with %s motion checks",
-                             "lazy" if again else "full")
-                if time.perf_counter() - t0 < time_budget:
-                    status, ss = solve(again, attempt)
-                    kind = status.getStatus()
-                    exact = kind == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
-                    path = raw_path(ss) if exact else path
-                    if not exact or not again:
-                        break
-                else:
-                    exact = False
-                    kind = ob.PlannerStatus.TIMEOUT
+            status = solve(ss, limit)
+            kind = status.getStatus()
+            exact = kind == ob.PlannerStatus.EXACT_SOLUTION and ss.haveExactSolutionPath()
+            if exact:
+                path = raw_path(ss, escape)
+                if not lazy or retries > self.lazy_retries or not collides(path):
                     break
+                retries += 1
+                exact = False
+                ss = None
+                logger.debug("plan: the lazily checked path collides; planning again with %s motion checks",
+                             "lazy" if retries <= self.lazy_retries else "full")
+                continue
+            if counter[0] < limit:
+                break  # out of time, or the planner gave up
+            limit = counter[0] + max(limit, escape_after or 0)  # then check again at twice the count
+            goal_side, other = _tree_growth(ss, 0 if escape is None else len(escape.nodes))
+            if goal_side * _TRAPPED_RATIO > other:
+                continue  # the goal tree grows: resume
+            if escape is None:
+                escape = EscapeTree(g[free], free)
+            escape.grow(self._lower, self._upper, is_free, escape_rng, self.escape_nodes)
+            ss = None
+            logger.debug("plan: goal tree trapped (%d states grown vs %d) after %d checked states; planning from "
+                         "%d escape-tree states", goal_side, other, counter[0], len(escape.nodes))
         planning_time = time.perf_counter() - t0
         if not exact:
             checks += counter[0]
-            if kind in (ob.PlannerStatus.TIMEOUT, ob.PlannerStatus.APPROXIMATE_SOLUTION) \
+            if status is None or kind in (ob.PlannerStatus.TIMEOUT, ob.PlannerStatus.APPROXIMATE_SOLUTION) \
                     or planning_time >= time_budget:
                 return self._fail(PlanCode.TIMED_OUT, f"no path found within {time_budget:.3g} s "
                                                       f"({self.planner_name})", checks, planning_time)
@@ -551,17 +689,14 @@ class OmplMotionPlanner:
         t1 = time.perf_counter()
         if self.simplify_time > 0 and len(path) > 2:
             rng = np.random.default_rng(0 if seed is None else seed)
-
-            def is_free(a: FloatArray, b: FloatArray) -> bool:
-                return motion_valid(valid, a, b, self.resolution, ctx, fingers, counter, all_free=all_free)
-
             path = shortcut_path(path, is_free, rng, t1 + self.simplify_time, self.shortcut_attempts)
         simplification_time = time.perf_counter() - t1
         checks += counter[0]
         if len(path) < 2:
             path = np.vstack([path, path[-1:]]) if len(path) else np.vstack([q0, g[free[0]]])
         path[0] = q0
-        reached = free[int(np.argmin([np.linalg.norm(path[-1] - g[i]) for i in free]))]
+        reached = escape.owner_of(path[-1]) if escape is not None else \
+            free[int(np.argmin([np.linalg.norm(path[-1] - g[i]) for i in free]))]
         path[-1] = g[reached]
         message = (f"{self.planner_name}: {len(path)} waypoints, length {path_length(path):.3f} rad, "
                    f"{planning_time * 1e3:.1f} ms + {simplification_time * 1e3:.1f} ms simplification")

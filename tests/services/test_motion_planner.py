@@ -395,3 +395,110 @@ def test_lazy_motion_checks_return_fully_checked_paths(robot, caplog):
     assert eager.success
     assert all(motion_valid(scene.valid, a, b, 0.03, None, None) for a, b in zip(eager.path[:-1], eager.path[1:],
                                                                           strict=True))
+
+
+class PocketScene:
+    """Free except for a box (half-width ``half``, joint space) about ``goal``, which is open only along a
+    tube of half-width ``width`` from the goal toward +joint 1: a goal in a narrow dead end, where
+    RRT-Connect's 1 rad extensions from the goal almost never stay free. ``margin`` grows the obstacle."""
+
+    def __init__(self, goal, half=0.6, width=0.2, margin=0.0):
+        self.goal, self.half, self.width = np.asarray(goal, dtype=float), half + margin, width - margin
+
+    def valid(self, q, ctx=None, fingers=None):
+        q = np.asarray(q, dtype=float)
+        d = q.reshape(-1, q.shape[-1]) - self.goal
+        tube = np.all(np.abs(d[:, 1:]) < self.width, axis=1) & (d[:, 0] > -0.05)
+        ok = ~np.all(np.abs(d) < self.half, axis=1) | tube
+        return bool(ok[0]) if q.ndim == 1 else ok
+
+    def motion_free(self, Q, ctx=None, fingers=None, coarse=8):
+        return bool(np.all(self.valid(np.asarray(Q, dtype=float), ctx, fingers)))
+
+
+def test_escape_tree_frees_a_goal_in_a_dead_end(robot, caplog):
+    """Without escape trees the pocketed goal is not reached in the budget; with them (the default) it
+    is, along a path valid against the true pocket at a fine step, and the same seed gives the same path."""
+    start, goal = _start_goal(robot)
+    scene = PocketScene(goal, margin=0.02)
+    assert not scene.valid(interpolate_path(np.array([start, goal]), 0.01)).all()
+    stuck = OmplMotionPlanner(robot, scene, escape_after=None).plan(start, goal, time_budget=0.3, seed=2)
+    assert stuck.code is PlanCode.TIMED_OUT
+    planner = OmplMotionPlanner(robot, scene)
+    with caplog.at_level(logging.DEBUG, logger="bt_manip.services.motion_planner"):
+        result = planner.plan(start, goal, time_budget=0.3, seed=2)
+    assert result.success, result.message
+    assert any("escape-tree states" in r.getMessage() for r in caplog.records)
+    np.testing.assert_array_equal(result.path[0], start)
+    np.testing.assert_array_equal(result.path[-1], goal)
+    assert PocketScene(goal).valid(interpolate_path(result.path, 0.002)).all()
+    again = planner.plan(start, goal, time_budget=0.3, seed=2)
+    np.testing.assert_array_equal(result.path, again.path)
+    assert result.validity_checks == again.validity_checks
+    # A lower threshold escapes sooner: fewer checked states.
+    early = OmplMotionPlanner(robot, scene, escape_after=500).plan(start, goal, time_budget=0.3, seed=2)
+    assert early.success and early.validity_checks < result.validity_checks
+    with pytest.raises(ServiceError, match="escape_after"):
+        OmplMotionPlanner(robot, scene, escape_after=-1)
+    with pytest.raises(ServiceError, match="escape_nodes"):
+        OmplMotionPlanner(robot, scene, escape_nodes=0)
+
+
+def test_escape_trees_of_several_goals(robot):
+    """Several goals, one in collision: the escape trees start at the free ones and the reached goal is reported."""
+    start, goal = _start_goal(robot)
+    scene = PocketScene(goal, margin=0.02)
+    deeper = goal.copy()
+    deeper[0] += 0.15  # further out along the tube
+    blocked = goal.copy()
+    blocked[1] += 0.4  # in the pocket's wall
+    goals = np.array([blocked, goal, deeper])
+    assert scene.valid(goals).tolist() == [False, True, True]
+    for seed in range(3):
+        result = OmplMotionPlanner(robot, scene).plan(start, goals, time_budget=0.3, seed=seed)
+        assert result.success, result.message
+        assert result.goal_index in (1, 2)
+        np.testing.assert_array_equal(result.path[-1], goals[result.goal_index])
+        assert PocketScene(goal).valid(interpolate_path(result.path, 0.002)).all()
+
+
+def test_escape_tree_growth(robot):
+    from bt_manip.services.motion_planner import EscapeTree
+
+    roots = np.array([robot.home, robot.home + 0.5])
+    rng = np.random.default_rng(0)
+    tree = EscapeTree(roots, [3, 7])
+    assert tree.grow(robot.lower, robot.upper, lambda a, b: True, rng, 20, step=0.1) == 20
+    assert tree.grow(robot.lower, robot.upper, lambda a, b: True, rng, 10, step=0.1) == 10
+    assert tree.nodes.shape == (32, robot.dof)
+    np.testing.assert_array_equal(tree.nodes[:2], roots)
+    assert tree.parent[:2] == [-1, -1] and tree.owner[:2] == [3, 7]
+    for k in range(2, len(tree.nodes)):
+        p = tree.parent[k]
+        assert 0 <= p < k and tree.owner[k] == tree.owner[p]
+        assert np.linalg.norm(tree.nodes[k] - tree.nodes[p]) <= 0.1 + 1e-9
+    assert robot.within_limits(tree.nodes)
+    leaf = tree.nodes[-1]
+    branch = tree.branch(leaf)
+    np.testing.assert_array_equal(branch[0], leaf)
+    np.testing.assert_array_equal(branch[-1], roots[[3, 7].index(tree.owner_of(leaf))])
+    assert np.all(np.linalg.norm(np.diff(branch, axis=0), axis=1) <= 0.1 + 1e-9)
+    calls = []
+    walled = EscapeTree(roots[:1], [0])
+    assert walled.grow(robot.lower, robot.upper, lambda a, b: calls.append(1) and False, rng, 5) == 0
+    assert len(walled.nodes) == 1 and len(calls) == 50  # bounded tries
+
+
+def test_no_escape_trees_while_the_goal_tree_grows(robot, caplog):
+    """The start in the dead end instead: the goal tree grows freely, so it is never taken for trapped and
+    the planner resumes its trees instead of planning from escape trees."""
+    start, _ = _start_goal(robot)
+    goal = start.copy()
+    goal[0] = -2.5  # behind the dead end's closed side
+    scene = PocketScene(start, margin=0.02)
+    assert not scene.valid(interpolate_path(np.array([start, goal]), 0.01)).all()
+    with caplog.at_level(logging.DEBUG, logger="bt_manip.services.motion_planner"):
+        OmplMotionPlanner(robot, scene, escape_after=200).plan(start, goal, time_budget=0.2, seed=2)
+        assert not [r for r in caplog.records if "trapped" in r.getMessage()]
+        OmplMotionPlanner(robot, scene, escape_after=200).plan(goal, start, time_budget=0.2, seed=2)
+        assert [r for r in caplog.records if "trapped" in r.getMessage()]
