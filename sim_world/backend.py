@@ -179,10 +179,10 @@ def build_default_services(robot: RobotModel) -> dict[str, Any]:
 #: candidate that fails its feasibility test is one more entry in ``PickupResult.attempted_grasps``.
 DATABASE_MAX_GRASPS = 10
 
-#: The database planner's order: best first, a hand pose's twin (the same pose turned half a turn
-#: about the approach, or within 2 cm and 45 degrees) after the other hand poses
-#: (:func:`bt_manip.services.grasp_database.spread_order`).
-DATABASE_ORDER = "spread"
+#: The database planner's order: the grasp most likely clear among neighbours where the ones before
+#: it were blocked, by the builder's clearance bit sets
+#: (:func:`bt_manip.services.grasp_database.clutter_order`).
+DATABASE_ORDER = "clutter"
 
 
 def build_database_planner(robot: RobotModel, grasp_db: Any, seed: int = 0) -> Any:

@@ -32,6 +32,15 @@ For one model (:class:`~bt_manip.services.grasp_database.ModelRecord`):
    grasps are the most often reachable).
 5. **Clusters**: in order of quality, a grasp within :data:`CLUSTER_DISTANCE` and
    :data:`CLUSTER_ANGLE` of a better one is a near-duplicate; the others are cluster representatives.
+6. **Clearance among neighbours** (no physics step): :data:`CLUTTER_LAYOUTS` seeded random layouts
+   of 1 to 3 neighbours (boxes and cylinders, :data:`NEIGHBOUR_SIZE`) around the resting model, each
+   :data:`NEIGHBOUR_GAP` from it in a random direction. For every held grasp, the open hand (and a
+   capsule for the wrist behind the palm, :data:`WRIST_RADIUS`) at the grasp and backed off along
+   the approach to the desired approach distance is checked against them; the layouts where it stays
+   :data:`NEIGHBOUR_CLEARANCE` clear are stored as a bit set (``evaluation["clutter"]``), which the
+   database planner's ``order="clutter"`` uses to try next the grasp most likely to be clear where
+   the ones before it were blocked
+   (:func:`bt_manip.services.grasp_database.clutter_order`).
 
 Frames: the model frame is the shape's centre (primitives) or the URDF's base frame (meshes); the
 returned poses are the hand_frame in the model frame. Units: m, rad, s, kg, N.
@@ -52,7 +61,7 @@ from typing import Any
 import numpy as np
 
 from bt_manip.errors import BtManipError
-from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, quat_angle, quat_from_rpy
+from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, quat_angle, quat_from_axis_angle, quat_from_rpy
 from bt_manip.robot import RobotModel, resolve_asset
 from bt_manip.services.grasp_database import GraspRecord, ModelRecord
 from bt_manip.services.grasp_planning import HandGeometry
@@ -87,6 +96,16 @@ MAX_SLIP = 0.02
 MAX_TWIST = 0.35
 CLUSTER_DISTANCE = 0.03
 CLUSTER_ANGLE = math.radians(45.0)
+#: Random neighbour layouts each held grasp is checked in (step 6 of the module docstring).
+CLUTTER_LAYOUTS = 256
+#: Gap (m) between a neighbour's bounding circle and the model's, uniform in this range.
+NEIGHBOUR_GAP = (0.02, 0.12)
+#: Neighbour sizes (m): box sides, cylinder radius, height; uniform in these ranges.
+NEIGHBOUR_SIZE = {"side": (0.03, 0.10), "radius": (0.02, 0.05), "height": (0.04, 0.20)}
+#: The hand counts as clear of the neighbours at this distance (m).
+NEIGHBOUR_CLEARANCE = 0.005
+#: Radius (m) of the capsule standing for the wrist behind the palm (length :data:`WRIST_LENGTH`).
+WRIST_RADIUS = 0.045
 #: Where the hand waits while the model is sampled (world frame, m).
 PARK = (0.0, 5.0, 5.0)
 #: Mass (kg) the models are evaluated with (the heaviest shipped known object).
@@ -462,6 +481,79 @@ class HandWorld:
                 return "approach_collision", cand
         return "", cand
 
+    # ------------------------------------------------------------------ clearance among neighbours
+    def _neighbour(self, rng: np.random.Generator) -> tuple[Any, float]:
+        """A random neighbour's collision shape (box or cylinder, :data:`NEIGHBOUR_SIZE`) and its height."""
+        c, size = self.client, NEIGHBOUR_SIZE
+        h = float(rng.uniform(*size["height"]))
+        if rng.random() < 0.5:
+            sx, sy = rng.uniform(*size["side"], size=2)
+            return c.createCollisionShape(c.GEOM_BOX, halfExtents=[sx / 2, sy / 2, h / 2]), h
+        return c.createCollisionShape(c.GEOM_CYLINDER, radius=float(rng.uniform(*size["radius"])), height=h), h
+
+    def clutter_clearance(self, poses: list[Pose], layouts: int, rng: np.random.Generator) -> list[int]:
+        """For each grasp (hand_frame in the model frame), the bit set of the random neighbour layouts
+        (bit ``k``: layout ``k``) in which the open hand and the wrist stay clear along the approach.
+
+        See step 6 of the module docstring. The hand is parked again afterwards.
+        """
+        c, geo = self.client, self.geometry
+        self._fingers_to(self.robot.gripper.open_position)
+        centre = self.rest.p
+        aabb = c.getAABB(self.body, -1)
+        r_model = 0.5 * float(np.hypot(aabb[1][0] - aabb[0][0], aabb[1][1] - aabb[0][1]))
+        wrist_col = c.createCollisionShape(c.GEOM_CAPSULE, radius=WRIST_RADIUS, height=WRIST_LENGTH)
+        wrist = c.createMultiBody(0.0, wrist_col, -1, basePosition=list(PARK))
+        path: list[tuple[Pose, Pose]] = []  # per grasp and approach step: hand base, wrist capsule
+        for pose in poses:
+            grasp = self.rest @ pose
+            a = grasp.rotation @ geo.approach
+            zc = np.cross([0.0, 0.0, 1.0], a)  # the capsule's axis (its z) along the approach
+            sin = float(np.linalg.norm(zc))
+            q = quat_from_axis_angle(zc / sin if sin > 1e-9 else np.array([1.0, 0.0, 0.0]),
+                                     math.atan2(sin, float(a[2])))
+            for d in np.linspace(0.0, SCREEN_APPROACH, 4):
+                hand = grasp.translated(-d * a)
+                mid = hand.p - (geo.palm_dist + WRIST_RADIUS + WRIST_LENGTH / 2) * a
+                path.append((hand @ self._base_hf.inverse(), Pose.of(mid, q)))
+        steps = len(path) // max(len(poses), 1)
+        masks = [0] * len(poses)
+        try:
+            for k in range(layouts):
+                others: list[int] = []
+                for _ in range(int(rng.integers(1, 4))):
+                    col, h = self._neighbour(rng)
+                    body = c.createMultiBody(0.0, col, -1, basePosition=list(PARK))
+                    others.append(body)
+                    lo, hi = c.getAABB(body, -1)
+                    bearing, yaw = rng.uniform(0.0, 2 * math.pi, size=2)
+                    dist = r_model + float(rng.uniform(*NEIGHBOUR_GAP)) + 0.5 * float(np.hypot(hi[0] - lo[0], hi[1] - lo[1]))
+                    xy = centre[:2] + dist * np.array([math.cos(bearing), math.sin(bearing)])
+                    c.resetBasePositionAndOrientation(body, [float(xy[0]), float(xy[1]), h / 2],
+                                                      list(quat_from_rpy(0.0, 0.0, float(yaw))))
+                for i in range(len(poses)):
+                    if self._clear(path[i * steps:(i + 1) * steps], wrist, others):
+                        masks[i] |= 1 << k
+                for body in others:  # (pybullet keeps a removed body's shape: it cannot be removed too)
+                    c.removeBody(body)
+        finally:
+            c.removeBody(wrist)
+            self._park()
+        return masks
+
+    def _clear(self, path: list[tuple[Pose, Pose]], wrist: int, others: list[int]) -> bool:
+        """Whether the hand and the wrist capsule, at each (hand base, capsule) pose of ``path``, keep
+        :data:`NEIGHBOUR_CLEARANCE` from every body of ``others``."""
+        c = self.client
+        for base, capsule in path:
+            self._set_base(base)
+            c.resetBasePositionAndOrientation(wrist, list(capsule.p), list(capsule.q))
+            for body in (self.hand, wrist):
+                for nb in others:
+                    if c.getClosestPoints(body, nb, distance=NEIGHBOUR_CLEARANCE):
+                        return False
+        return True
+
     # ------------------------------------------------------------------ physics
     def _step(self, n: int) -> None:
         for _ in range(n):
@@ -564,7 +656,8 @@ def cluster(poses: list[Pose], order: list[int]) -> list[bool]:
 
 
 def evaluate(model: ModelRecord, robot: RobotModel, samples: int, seed: int,
-             progress: Callable[[int, int], None] | None = None, mass: float = EVAL_MASS) -> list[GraspRecord]:
+             progress: Callable[[int, int], None] | None = None, mass: float = EVAL_MASS,
+             layouts: int = CLUTTER_LAYOUTS) -> list[GraspRecord]:
     """Evaluate ``samples`` candidates of a model for the robot's hand; the held grasps, best first.
 
     Args:
@@ -574,6 +667,7 @@ def evaluate(model: ModelRecord, robot: RobotModel, samples: int, seed: int,
         seed: Seed of the sampling (the physics is deterministic).
         progress: Called with (evaluated, total).
         mass: The model's mass (kg).
+        layouts: Random neighbour layouts for the clearance bit sets (step 6 of the module docstring).
     """
     rng = np.random.default_rng(seed)
     with HandWorld(robot, model, mass) as w:
@@ -591,6 +685,7 @@ def evaluate(model: ModelRecord, robot: RobotModel, samples: int, seed: int,
                 reasons[m["reason"]] = reasons.get(m["reason"], 0) + 1
             if progress is not None:
                 progress(i + 1, len(cands))
+        clear = w.clutter_clearance([h[0].pose for h in held], layouts, np.random.default_rng([seed, 1]))
     log.info("model %d (%s): %d candidates, %d held; rejected %s", model.model_id, model.key, len(cands), len(held),
              reasons)
     order = sorted(range(len(held)), key=lambda k: -held[k][2])
@@ -604,7 +699,8 @@ def evaluate(model: ModelRecord, robot: RobotModel, samples: int, seed: int,
         ev = {"method": "sim_world.grasp_eval: close, lift 0.10 m, shake 2 cm at 2 Hz", "seed": seed,
               "mass_kg": mass, "effort_n": g.max_effort, "width_m": round(cand.width, 5),
               "antipodal": round(cand.antipodal, 4), "slip_m": round(m["slip"], 5), "twist_rad": round(m["twist"], 4),
-              "opening_m": round(m["opening"], 5)}
+              "opening_m": round(m["opening"], 5),
+              "clutter": {"layouts": layouts, "clear": f"{clear[k]:x}", "gap_m": list(NEIGHBOUR_GAP)}}
         out.append(GraspRecord(cand.pose, pre, closed, q, reps[k], ev))
     return out
 

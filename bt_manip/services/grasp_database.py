@@ -568,6 +568,48 @@ def spread_order(poses: Sequence[Pose], distance: float = SPREAD_DISTANCE, angle
     return out
 
 
+def clutter_order(records: Sequence[GraspRecord]) -> list[int]:
+    """An order of grasps (best quality first) that tries next the grasp most likely to be clear
+    where the ones before it were blocked.
+
+    The builder stores, per grasp, the bit set of the random neighbour layouts in which the hand
+    and the wrist stay clear of the neighbours along the approach (``evaluation["clutter"]``, see
+    :mod:`sim_world.grasp_eval`). Greedily, the next grasp maximises its quality times the number of
+    layouts that it clears and that no grasp taken so far clears; when none clears such a layout, a
+    new round starts over all layouts. Grasps that clear no layout at all follow in their order.
+    This is the greedy order for the fewest tries until a clear grasp, with the layouts standing for
+    the clutter a grasp meets.
+
+    Records without that evaluation (a database built before it): :func:`spread_order`.
+
+    Returns:
+        Indices into ``records``.
+    """
+    data = [r.evaluation.get("clutter") for r in records]
+    if not records or any(not d for d in data) or len({int(d["layouts"]) for d in data if d}) != 1:
+        if records:
+            log.info("grasp database: some grasps have no clearance among neighbours (an older build); spread order")
+        return spread_order([r.pose for r in records])
+    full = (1 << int(data[0]["layouts"])) - 1  # type: ignore[index]
+    masks = [int(d["clear"], 16) for d in data if d]
+    left = list(range(len(records)))
+    out: list[int] = []
+    uncovered = full
+    while left:
+        cover = [records[i].quality * (masks[i] & uncovered).bit_count() for i in left]
+        best = int(np.argmax(cover))  # the first of equals: the better quality
+        if cover[best] <= 0:
+            if uncovered == full:
+                out += left
+                break
+            uncovered = full
+            continue
+        i = left.pop(best)
+        out.append(i)
+        uncovered &= ~masks[i]
+    return out
+
+
 class DatabaseGraspPlanner:
     """Grasps of a recognised model from the database (a :class:`~bt_manip.services.base.GraspPlanner`).
 
@@ -577,8 +619,9 @@ class DatabaseGraspPlanner:
         desired_approach_distance, min_approach_distance: Written into every grasp (m).
         cluster_reps_only: Only cluster representatives.
         min_quality, max_quality: The quality range kept.
-        order: ``"quality"`` (best first), ``"spread"`` (best first in rounds, see :func:`spread_order`)
-            or ``"shuffle"`` (seeded by ``seed``).
+        order: ``"quality"`` (best first), ``"spread"`` (best first in rounds, see :func:`spread_order`),
+            ``"clutter"`` (the grasp most likely clear where the ones before were blocked, see
+            :func:`clutter_order`) or ``"shuffle"`` (seeded by ``seed``).
         seed: Seed of the shuffle.
         max_grasps: At most this many grasps (None: all).
 
@@ -586,7 +629,7 @@ class DatabaseGraspPlanner:
         GraspDatabaseError: the database is missing or corrupt (the file is named), or a bad option.
     """
 
-    ORDERS = ("quality", "spread", "shuffle")
+    ORDERS = ("quality", "spread", "clutter", "shuffle")
 
     def __init__(self, robot: RobotModel, db: GraspDatabase | str | Path, *, desired_approach_distance: float = 0.10,
                  min_approach_distance: float = 0.05, cluster_reps_only: bool = True, min_quality: float = 0.0,
@@ -646,6 +689,8 @@ class DatabaseGraspPlanner:
                 records = [records[i] for i in self.rng.permutation(len(records))]
             elif self.order == "spread":
                 records = [records[i] for i in spread_order([r.pose for r in records])]
+            elif self.order == "clutter":
+                records = [records[i] for i in clutter_order(records)]
             if self.max_grasps is not None:
                 records = records[: self.max_grasps]
             out = [Grasp(pre_grasp_posture=JointState(joints, r.pre_grasp), grasp_posture=JointState(joints, r.grasp, effort),

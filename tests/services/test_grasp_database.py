@@ -30,6 +30,7 @@ from bt_manip.services.grasp_database import (
     GraspRecord,
     ModelRecord,
     build,
+    clutter_order,
     db_path,
     hand_record,
     spread_order,
@@ -241,6 +242,37 @@ def test_spread_order_puts_a_hand_pose_after_the_others_before_its_twin(db: Gras
     quality = DatabaseGraspPlanner(ROBOT, db).plan(t)
     spread = DatabaseGraspPlanner(ROBOT, db, order="spread").plan(t)
     assert sorted(g.success_probability for g in spread) == sorted(g.success_probability for g in quality)
+
+
+def cleared(quality: float, layouts: str, x: float = 0.0) -> GraspRecord:
+    """A grasp clear in the neighbour layouts marked ``1`` in ``layouts`` (layout 0 first)."""
+    g = grasp(x, quality)
+    mask = sum(1 << k for k, c in enumerate(layouts) if c == "1")
+    return GraspRecord(g.pose, g.pre_grasp, g.grasp, quality, True,
+                       {**g.evaluation, "clutter": {"layouts": len(layouts), "clear": f"{mask:x}"}})
+
+
+def test_clutter_order_tries_next_the_grasp_clear_where_the_ones_before_were_blocked(db: GraspDatabase) -> None:
+    records = [cleared(0.90, "110000"),   # best
+               cleared(0.88, "110000"),   # same family: blocked where the best is
+               cleared(0.80, "001100"),   # clear where the first two are not
+               cleared(0.70, "000011"),
+               cleared(0.95, "000000"),   # never clear: last, whatever its quality
+               cleared(0.60, "111100")]
+    # quality x layouts cleared: 0.60 x 4 first, then the one clearing the layouts left; then a new round
+    assert clutter_order(records) == [5, 3, 0, 2, 1, 4]
+    assert clutter_order(records[:2]) == [0, 1] and clutter_order([]) == []
+    # the rounds: once every layout is covered, the rest are taken over all layouts again
+    assert clutter_order([cleared(0.9, "10"), cleared(0.8, "10"), cleared(0.7, "01")]) == [0, 2, 1]
+    # an older build without the clearance sets: the spread order
+    plain = [grasp(0.0, 0.9), grasp(0.004, 0.8, yaw=math.pi), grasp(0.0, 0.7, yaw=math.pi / 2)]
+    assert clutter_order(plain) == spread_order([r.pose for r in plain]) == [0, 2, 1]
+    # the planner in that order
+    d = GraspDatabase.open(db.path, writable=True)
+    d.replace_grasps(CAN, hand_record(ROBOT), records)
+    got = DatabaseGraspPlanner(ROBOT, d, order="clutter").plan(target(Pose()))
+    assert [g.success_probability for g in got] == [0.60, 0.70, 0.90, 0.80, 0.88, 0.95]
+    d.close()
 
 
 class StubPlanner:

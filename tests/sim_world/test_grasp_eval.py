@@ -11,12 +11,14 @@ import pytest
 from py_trees.common import Status
 
 from bt_manip.api import open_task
-from bt_manip.geometry import quat_from_rpy, quat_to_matrix
+from bt_manip.geometry import Pose, quat_from_rpy, quat_to_matrix
 from bt_manip.robot import load_robot
-from bt_manip.services.grasp_database import GraspDatabase, build, hand_record, load_evaluator, spread_order
+from bt_manip.services.grasp_database import GraspDatabase, build, clutter_order, hand_record, load_evaluator
 from sim_world.backend import DATABASE_ORDER
 from sim_world.grasp_eval import (
+    CLUTTER_LAYOUTS,
     GraspEvalError,
+    HandWorld,
     SimGraspEvaluator,
     evaluate,
     hand_urdf,
@@ -82,8 +84,11 @@ def test_a_small_build_is_reproducible_and_scored(small_db: Path) -> None:
         assert 0 < g.quality <= 1 and g.evaluation["slip_m"] < 0.02 and g.pre_grasp == (0.04, 0.04)
         approach = g.pose.rotation[:, 2]
         assert approach[2] < 0.5, "nothing approaches from under the support"
+        clutter = g.evaluation["clutter"]
+        assert clutter["layouts"] == CLUTTER_LAYOUTS and 0 < int(clutter["clear"], 16) < 1 << CLUTTER_LAYOUTS
     again = evaluate(block, ROBOT, 12, seed=5 * 1000)  # build() seeds model i with seed * 1000 + i
     assert [g.pose.p.tolist() for g in again] == [g.pose.p.tolist() for g in stored]
+    assert [g.evaluation["clutter"] for g in again] == [g.evaluation["clutter"] for g in stored]
     assert [g.quality for g in again] == pytest.approx([g.quality for g in stored])
 
 
@@ -103,8 +108,8 @@ def test_the_built_grasps_pick_up_the_block_in_the_simulation(small_db: Path, tm
         records = db.grasps(target.potential_models[0].model_id, ROBOT.hand.hand_database_name,
                             cluster_reps_only=True)
     model_pose = target.potential_models[0].pose
-    assert DATABASE_ORDER == "spread"
-    records = [records[i] for i in spread_order([r.pose for r in records])]
+    assert DATABASE_ORDER == "clutter"
+    records = [records[i] for i in clutter_order(records)]
     assert len(grasps) == len(records)
     for g, r in zip(grasps, records, strict=True):  # the database's grasps, moved to the block, in the sim's order
         np.testing.assert_allclose(g.grasp_pose.matrix(), (model_pose @ r.pose).matrix(), atol=1e-9)
@@ -114,6 +119,23 @@ def test_the_built_grasps_pick_up_the_block_in_the_simulation(small_db: Path, tm
     assert rise >= LIFT["min_distance"] - 1e-3
     assert math.isfinite(rise)
     assert hand_record(ROBOT).name == "franka_hand"
+
+
+def test_the_clearance_among_neighbours_tells_hand_poses_apart() -> None:
+    """Bit sets of the random neighbour layouts where the open hand and the wrist stay clear."""
+    def jaccard(a: int, b: int) -> float:
+        return (a & b).bit_count() / max(1, (a | b).bit_count())
+
+    down = [Pose.of([0.0, 0.0, -0.005], quat_from_rpy(math.pi, 0.0, yaw)) for yaw in (0.0, math.pi, math.pi / 2)]
+    side = Pose.of([0.0, 0.0, 0.0], quat_from_rpy(0.0, math.pi / 2, 0.0))  # from -x, horizontal, wrist low
+    with HandWorld(ROBOT, model_from_text("box:0.06x0.03x0.05")) as w:
+        masks = w.clutter_clearance([*down, side], 128, np.random.default_rng(0))
+        assert masks == w.clutter_clearance([*down, side], 128, np.random.default_rng(0))
+    share = [m.bit_count() / 128 for m in masks]
+    assert 0.5 < share[0] < 0.95, "from above, the hand is blocked by some neighbours, not by most"
+    assert jaccard(masks[0], masks[1]) > 0.9, "turned half a turn, the hand meets the same neighbours"
+    assert jaccard(masks[0], masks[2]) < 0.8, "the fingers across the other side meet other neighbours"
+    assert share[3] < share[0] - 0.2, "the wrist low beside the block meets more neighbours"
 
 
 def test_a_mesh_model_resting_on_its_side_gets_grasps() -> None:
