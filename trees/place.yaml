@@ -32,9 +32,10 @@ subtrees:
                                goal: $goal, stage: place, failure_code: PLACE_FAILED}
           - SetHandPosture: {name: release, posture: RELEASE}
           - DetachObject: {name: detach, goal: $goal}
+          # the hand may start touching a neighbour by 2 mm (tracking after the descent), moving away
           - InterpolatedMove: {name: retreat, along: retreat, distance: $goal.desired_retreat_distance,
                                min_distance: $goal.min_retreat_distance, goal: $goal, stage: retreat,
-                               failure_code: RETREAT_FAILED}
+                               anchor_contact: 0.002, failure_code: RETREAT_FAILED}
 root:
   Sequence:
     name: place

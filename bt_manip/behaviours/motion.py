@@ -139,6 +139,9 @@ class InterpolatedMove(ArmMotion):
                    description="instead of a direction: the hand's approach direction, or its reverse"),
         Port.input("distance", "float", default=-1.0, description="desired distance (m); overrides translation's"),
         Port.input("min_distance", "float", default=-1.0, description="minimum distance (m); overrides translation's"),
+        Port.input("anchor_contact", "float", default=0.0,
+                   description="depth (m) the measured start may touch something when the line moves away "
+                               "(the retreat after a release, tracking error); 0: the start must be free"),
         Port.output("achieved", "float", description="distance achieved (m)"),
         *ArmMotion.COMMON_PORTS,
     )
@@ -169,7 +172,7 @@ class InterpolatedMove(ArmMotion):
         start = np.asarray(s.arm.joint_positions(), dtype=float)
         t0 = time.perf_counter()
         res = s.cartesian.line(start, direction, desired, frame=frame, ctx=self.context(),
-                               fingers=s.hand.finger_positions())
+                               fingers=s.hand.finger_positions(), anchor_contact=float(self.read("anchor_contact")))
         s.record("cartesian_path", time.perf_counter() - t0)
         self.write("achieved", float(res.distance))
         if res.distance < minimum - 1e-6:

@@ -251,24 +251,26 @@ class CartesianPlanner(Protocol):
 
     def line(self, anchor_q: FloatArray, direction: Sequence[float], distance: float, *,
              frame: str = "robot", reverse: bool = False, ctx: CollisionContext | None = None,
-             fingers: Sequence[float] | None = None) -> CartesianResult:
+             fingers: Sequence[float] | None = None, anchor_contact: float = 0.0) -> CartesianResult:
         """Move the hand from its pose at ``anchor_q`` along ``direction`` by ``distance``.
 
         ``frame`` is ``"robot"`` (direction in robot_frame, pre-multiplied) or ``"hand"``
         (in hand_frame, post-multiplied). With ``reverse`` the path is returned in reverse order
         (from the far end back to the anchor) and is the longest valid suffix: the original's
-        way of computing an approach from the grasp back to the pregrasp.
+        way of computing an approach from the grasp back to the pregrasp. ``anchor_contact`` (m):
+        the anchor may touch something down to this depth when the line's next waypoint is free
+        (a measured start that tracking left touching, moving away).
         """
         ...
 
     def lines(self, anchor_qs: FloatArray, directions: Sequence[float] | FloatArray,
               distances: float | Sequence[float] | FloatArray, *, frame: str = "robot", reverse: bool = False,
-              ctx: CollisionContext | None = None,
-              fingers: Sequence[float] | None = None) -> list[CartesianResult]:
+              ctx: CollisionContext | None = None, fingers: Sequence[float] | None = None,
+              anchor_contact: float = 0.0) -> list[CartesianResult]:
         """N independent lines at once: result ``i`` is ``line(anchor_qs[i], directions[i], distances[i], ...)``.
 
         ``anchor_qs`` (N, dof); ``directions`` (3,) for all or (N, 3); ``distances`` one float or (N,);
-        one ``frame``, ``reverse``, ``ctx`` and ``fingers`` for all. An implementation advances the
+        one ``frame``, ``reverse``, ``ctx``, ``fingers`` and ``anchor_contact`` for all. An implementation advances the
         lines together (batched IK and collision queries); results are in the order of the anchors.
         """
         ...

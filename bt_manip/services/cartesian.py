@@ -209,7 +209,7 @@ class InterpolatedIK:
 
     def line(self, anchor_q: FloatArray, direction: Sequence[float], distance: float, *, frame: str = "robot",
              reverse: bool = False, ctx: CollisionContext | None = None,
-             fingers: Sequence[float] | None = None) -> CartesianResult:
+             fingers: Sequence[float] | None = None, anchor_contact: float = 0.0) -> CartesianResult:
         """Move the hand from its pose at ``anchor_q`` along ``direction`` by ``distance``.
 
         The same as :meth:`lines` with one line.
@@ -224,6 +224,9 @@ class InterpolatedIK:
                 approach computed from the grasp back to the pregrasp.
             ctx: Allowed collisions and padding of the stage, for every waypoint.
             fingers: Finger joint positions for the collision checks.
+            anchor_contact: Depth (m) the anchor may touch something when the next waypoint is
+                free: a measured start that tracking left touching a neighbour, moving away (the
+                retreat after a release). 0: the anchor must be free.
 
         Returns:
             The longest valid part from the anchor: ``path`` (M, dof) with M >= 1 when the anchor
@@ -242,11 +245,13 @@ class InterpolatedIK:
             raise ServiceError(f"direction must be a non-zero 3-vector, got {list(np.ravel(direction))}")
         if not (math.isfinite(distance) and distance >= 0):
             raise ServiceError(f"distance must be a finite number >= 0, got {distance}")
-        return self.lines(q0[None], d, float(distance), frame=frame, reverse=reverse, ctx=ctx, fingers=fingers)[0]
+        return self.lines(q0[None], d, float(distance), frame=frame, reverse=reverse, ctx=ctx, fingers=fingers,
+                          anchor_contact=anchor_contact)[0]
 
     def lines(self, anchor_qs: FloatArray, directions: Sequence[float] | FloatArray,
               distances: float | Sequence[float] | FloatArray, *, frame: str = "robot", reverse: bool = False,
-              ctx: CollisionContext | None = None, fingers: Sequence[float] | None = None) -> list[CartesianResult]:
+              ctx: CollisionContext | None = None, fingers: Sequence[float] | None = None,
+              anchor_contact: float = 0.0) -> list[CartesianResult]:
         """N independent lines advanced together: result ``i`` is ``line(anchor_qs[i], ...)``.
 
         Every round solves the next chunk of waypoints of every line still going in one batched
@@ -263,6 +268,7 @@ class InterpolatedIK:
             reverse: Return every path reversed (ending at its anchor).
             ctx: Allowed collisions and padding, for every waypoint of every line.
             fingers: Finger joint positions for the collision checks.
+            anchor_contact: As :meth:`line`, for every anchor.
 
         Returns:
             N :class:`CartesianResult`, in the order of the anchors (see :meth:`line`).
@@ -358,8 +364,11 @@ class InterpolatedIK:
         cuts: list[int] = []
         start = 0
         for path in paths:
-            ok = ok_all[start:start + len(path)]
+            ok = ok_all[start:start + len(path)].copy()
             start += len(path)
+            if not ok[0] and anchor_contact > 0 and len(ok) > 1 and ok[1]:
+                # a start left touching, moving away: tolerated down to anchor_contact
+                ok[0] = all(c.distance >= -anchor_contact for c in self.scene.contacts(path[0], ctx, fingers))
             cuts.append(len(path) if ok.all() else int(np.argmin(ok)))
         kept = [p[:c] for p, c in zip(paths, cuts, strict=True)]
         kept_all = np.concatenate(kept) if kept else np.zeros((0, dof))

@@ -119,6 +119,20 @@ def test_anchor_in_collision_gives_an_empty_path(robot, kin):
     assert "the anchor" in res.message
 
 
+def test_an_anchor_touching_by_less_than_anchor_contact_may_move_away(robot, kin):
+    z = float(kin.fk(robot.home)[2, 3])
+    cart, _ = planner(robot, kin, z_min=z + 0.001)  # the start 1 mm into the floor
+    assert cart.line(robot.home, [0, 0, 1], 0.05).reason is StopReason.COLLISION  # the default: no contact
+    up = cart.line(robot.home, [0, 0, 1], 0.05, anchor_contact=0.002)
+    assert up.reason is StopReason.COMPLETE and up.distance == pytest.approx(0.05)
+    assert np.array_equal(up.path[0], robot.home)
+    sideways = cart.line(robot.home, [1, 0, 0], 0.05, anchor_contact=0.002)  # not moving away: stays in contact
+    assert sideways.reason is StopReason.COLLISION and sideways.path.shape == (0, 7)
+    deep, _ = planner(robot, kin, z_min=z + 0.005)  # 5 mm into it: beyond the tolerance
+    res = deep.line(robot.home, [0, 0, 1], 0.05, anchor_contact=0.002)
+    assert res.reason is StopReason.COLLISION and "the anchor" in res.message
+
+
 def test_hand_frame_direction_and_reverse(robot, kin):
     cart, _ = planner(robot, kin)
     t0 = kin.fk(robot.home)
