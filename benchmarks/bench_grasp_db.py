@@ -219,6 +219,18 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def both_succeeded(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """Mean attempts of each planner over the scenes (indices) that both planners succeed in, or
+    None when the rows are not of both planners."""
+    ok = {p: {r["index"]: r["attempts"] for r in rows if r["planner"] == p and r["success"]}
+          for p in ("database", "cluster")}
+    if not any(r["planner"] == "database" for r in rows) or not any(r["planner"] == "cluster" for r in rows):
+        return None
+    common = sorted(set(ok["database"]) & set(ok["cluster"]))
+    return {"n": len(common), **{p: float(np.mean([ok[p][i] for i in common])) if common else float("nan")
+                                 for p in ok}}
+
+
 def parse_indices(text: str) -> set[int] | None:
     """``"3,5-7"`` -> {3, 5, 6, 7}; an empty text -> None (every index)."""
     if not text.strip():
@@ -295,6 +307,11 @@ def main() -> int:
               f"{f['candidates_mean']:.1f}; planning median {f['planning_ms_median']:.0f} ms; failures {f['failures'] or 'none'}")
         for key, p in f["per_object"].items():
             print(f"    {key:<22} {p['success']}/{p['n']}  attempts {p['attempts_mean']:.2f}  executed {p['executed_mean']:.2f}")
+    both = both_succeeded(rows)
+    if both is not None:
+        figures["both_succeeded"] = both
+        print(f"on the {both['n']} scenes both planners succeed in: attempts mean {both['database']:.2f} (database) "
+              f"vs {both['cluster']:.2f} (cluster)")
     if args.json:
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)
