@@ -147,8 +147,11 @@ def _show(args: argparse.Namespace) -> int:
             print(f"hand {h}: {len(grasps)} grasps, {len(reps)} cluster representatives")
             for i, g in enumerate(reps[: args.top]):
                 a = g.pose.rotation[:, 2]
+                clutter = g.evaluation.get("clutter")
+                clear = (f"  clear among neighbours {int(clutter['clear'], 16).bit_count() / int(clutter['layouts']):.0%}"
+                         if clutter else "")
                 print(f"  {i + 1:>2}. quality {g.quality:.3f}  position {np.round(g.pose.p, 4).tolist()}  "
-                      f"approach {np.round(a, 2).tolist()}  slip {g.evaluation.get('slip_m', '?')} m")
+                      f"approach {np.round(a, 2).tolist()}  slip {g.evaluation.get('slip_m', '?')} m{clear}")
             if not best:
                 best = reps[: args.top]
         if args.png:
