@@ -617,9 +617,13 @@ class OmplMotionPlanner:
         def solve(ss: Any, check_limit: float) -> Any:
             """Run (or resume: RRT-Connect keeps its trees) the planner until a path, the deadline or
             ``check_limit`` checked states."""
-            ptc = ob.PlannerTerminationCondition(lambda: time.perf_counter() >= deadline or counter[0] >= check_limit)
             try:
-                return ss.solve(ptc)
+                if math.isinf(check_limit):
+                    return ss.solve(max(1e-3, deadline - time.perf_counter()))
+                # A Python condition only here: ``solve(ptc)`` keeps the GIL, and PRM would call the
+                # condition from its roadmap thread and deadlock; RRT-Connect calls it in this thread.
+                return ss.solve(ob.PlannerTerminationCondition(
+                    lambda: time.perf_counter() >= deadline or counter[0] >= check_limit))
             finally:
                 bridge.drain()
 
