@@ -504,7 +504,7 @@ class HandWorld:
         r_model = 0.5 * float(np.hypot(aabb[1][0] - aabb[0][0], aabb[1][1] - aabb[0][1]))
         wrist_col = c.createCollisionShape(c.GEOM_CAPSULE, radius=WRIST_RADIUS, height=WRIST_LENGTH)
         wrist = c.createMultiBody(0.0, wrist_col, -1, basePosition=list(PARK))
-        path: list[tuple[Pose, Pose]] = []  # per grasp and approach step: hand base, wrist capsule
+        paths: list[list[tuple[Pose, Pose]]] = []  # per grasp, per approach step: hand base, wrist capsule
         for pose in poses:
             grasp = self.rest @ pose
             a = grasp.rotation @ geo.approach
@@ -512,11 +512,9 @@ class HandWorld:
             sin = float(np.linalg.norm(zc))
             q = quat_from_axis_angle(zc / sin if sin > 1e-9 else np.array([1.0, 0.0, 0.0]),
                                      math.atan2(sin, float(a[2])))
-            for d in np.linspace(0.0, SCREEN_APPROACH, 4):
-                hand = grasp.translated(-d * a)
-                mid = hand.p - (geo.palm_dist + WRIST_RADIUS + WRIST_LENGTH / 2) * a
-                path.append((hand @ self._base_hf.inverse(), Pose.of(mid, q)))
-        steps = len(path) // max(len(poses), 1)
+            hands = [grasp.translated(-d * a) for d in np.linspace(0.0, SCREEN_APPROACH, 4)]
+            back = geo.palm_dist + WRIST_RADIUS + WRIST_LENGTH / 2  # the capsule's centre behind the hand frame
+            paths.append([(h @ self._base_hf.inverse(), Pose.of(h.p - back * a, q)) for h in hands])
         masks = [0] * len(poses)
         try:
             for k in range(layouts):
@@ -531,8 +529,8 @@ class HandWorld:
                     xy = centre[:2] + dist * np.array([math.cos(bearing), math.sin(bearing)])
                     c.resetBasePositionAndOrientation(body, [float(xy[0]), float(xy[1]), h / 2],
                                                       list(quat_from_rpy(0.0, 0.0, float(yaw))))
-                for i in range(len(poses)):
-                    if self._clear(path[i * steps:(i + 1) * steps], wrist, others):
+                for i, path in enumerate(paths):
+                    if self._clear(path, wrist, others):
                         masks[i] |= 1 << k
                 for body in others:  # (pybullet keeps a removed body's shape: it cannot be removed too)
                     c.removeBody(body)

@@ -133,7 +133,7 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _show(args: argparse.Namespace) -> int:
-    from bt_manip.services.grasp_database import GraspDatabase
+    from bt_manip.services.grasp_database import GraspDatabase, clearance_bits
 
     with GraspDatabase.open(_db(args)) as db:
         m = db.model(args.model)
@@ -147,9 +147,8 @@ def _show(args: argparse.Namespace) -> int:
             print(f"hand {h}: {len(grasps)} grasps, {len(reps)} cluster representatives")
             for i, g in enumerate(reps[: args.top]):
                 a = g.pose.rotation[:, 2]
-                clutter = g.evaluation.get("clutter")
-                clear = (f"  clear among neighbours {int(clutter['clear'], 16).bit_count() / int(clutter['layouts']):.0%}"
-                         if clutter else "")
+                bits = clearance_bits(g)
+                clear = f"  clear among neighbours {bits[0].bit_count() / bits[1]:.0%}" if bits else ""
                 print(f"  {i + 1:>2}. quality {g.quality:.3f}  position {np.round(g.pose.p, 4).tolist()}  "
                       f"approach {np.round(a, 2).tolist()}  slip {g.evaluation.get('slip_m', '?')} m{clear}")
             if not best:

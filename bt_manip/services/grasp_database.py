@@ -568,30 +568,37 @@ def spread_order(poses: Sequence[Pose], distance: float = SPREAD_DISTANCE, angle
     return out
 
 
+def clearance_bits(record: GraspRecord) -> tuple[int, int] | None:
+    """A grasp's clearance among neighbours from its evaluation (builder step 6, see
+    :mod:`sim_world.grasp_eval`): (bit set of the layouts it clears, number of layouts), or None
+    for a grasp built without it."""
+    c = record.evaluation.get("clutter")
+    return (int(c["clear"], 16), int(c["layouts"])) if c else None
+
+
 def clutter_order(records: Sequence[GraspRecord]) -> list[int]:
     """An order of grasps (best quality first) that tries next the grasp most likely to be clear
     where the ones before it were blocked.
 
     The builder stores, per grasp, the bit set of the random neighbour layouts in which the hand
-    and the wrist stay clear of the neighbours along the approach (``evaluation["clutter"]``, see
-    :mod:`sim_world.grasp_eval`). Greedily, the next grasp maximises its quality times the number of
-    layouts that it clears and that no grasp taken so far clears; when none clears such a layout, a
-    new round starts over all layouts. Grasps that clear no layout at all follow in their order.
-    This is the greedy order for the fewest tries until a clear grasp, with the layouts standing for
-    the clutter a grasp meets.
+    and the wrist stay clear of the neighbours along the approach (:func:`clearance_bits`).
+    Greedily, the next grasp maximises its quality times the number of layouts that it clears and
+    that no grasp taken so far clears; when none clears such a layout, a new round starts over all
+    layouts. Grasps that clear no layout at all follow in their order. This is the greedy order for
+    the fewest tries until a clear grasp, with the layouts standing for the clutter a grasp meets.
 
     Records without that evaluation (a database built before it): :func:`spread_order`.
 
     Returns:
         Indices into ``records``.
     """
-    data = [r.evaluation.get("clutter") for r in records]
-    if not records or any(not d for d in data) or len({int(d["layouts"]) for d in data if d}) != 1:
+    known = [b for b in map(clearance_bits, records) if b is not None]
+    if not records or len(known) < len(records) or len({n for _, n in known}) != 1:
         if records:
             log.info("grasp database: some grasps have no clearance among neighbours (an older build); spread order")
         return spread_order([r.pose for r in records])
-    full = (1 << int(data[0]["layouts"])) - 1  # type: ignore[index]
-    masks = [int(d["clear"], 16) for d in data if d]
+    masks = [m for m, _ in known]
+    full = (1 << known[0][1]) - 1
     left = list(range(len(records)))
     out: list[int] = []
     uncovered = full
