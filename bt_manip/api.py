@@ -25,6 +25,7 @@ from bt_manip import msgs
 from bt_manip.backend import Session, load_backend
 from bt_manip.errors import BtManipError
 from bt_manip.executive import Executive
+from bt_manip.faults import FaultInjector, FaultTable, table_of
 from bt_manip.goals import GoalFile, goal_from_doc, load_goal, resolve_pickup
 from bt_manip.language import TreeSpec, load_tree
 from bt_manip.yamlio import YamlDoc
@@ -60,6 +61,8 @@ class TaskOutcome:
         results: Result messages by key (``pickup``, ``place``) as the tree wrote them.
         objects: Ground-truth final object poses (from the world, for reports only).
         timings: (stage, seconds) of each planning computation.
+        faults_injected: Each fault of the run's fault table that fired (``fault``, ``tick``, ``node``,
+            ...; see :mod:`bt_manip.faults`), in order.
     """
 
     status: Status
@@ -70,6 +73,7 @@ class TaskOutcome:
     results: dict[str, Any] = field(default_factory=dict)
     objects: dict[str, Any] = field(default_factory=dict)
     timings: list[tuple[str, float]] = field(default_factory=list)
+    faults_injected: list[dict[str, Any]] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         """The result file's content (codes by name)."""
@@ -80,6 +84,7 @@ class TaskOutcome:
         for key, value in self.results.items():
             out[key] = msgs.to_dict(value)
         out["objects"] = {name: pose.to_dict() for name, pose in self.objects.items()}
+        out["faults_injected"] = list(self.faults_injected)
         return out
 
 
@@ -92,10 +97,12 @@ class Task:
         goal_file: The parsed goal file (None when inputs were given directly).
     """
 
-    def __init__(self, executive: Executive, session: Session, goal_file: GoalFile | None) -> None:
+    def __init__(self, executive: Executive, session: Session, goal_file: GoalFile | None,
+                 faults: FaultInjector | None = None) -> None:
         self.executive = executive
         self.session = session
         self.goal_file = goal_file
+        self.faults = faults
         self.wall_time = 0.0
 
     def run(self, max_ticks: int | None = None) -> TaskOutcome:
@@ -116,7 +123,8 @@ class Task:
             if value is not None:
                 results[key] = value
         return TaskOutcome(self.executive.status, self.executive.tick_count, float(s.clock.time), self.wall_time,
-                           sum(t for _, t in s.timings), results, self.session.object_poses(), list(s.timings))
+                           sum(t for _, t in s.timings), results, self.session.object_poses(), list(s.timings),
+                           self.faults.to_json() if self.faults is not None else [])
 
     def close(self) -> None:
         """Close the tick log and the world."""
@@ -149,7 +157,8 @@ def open_task(tree: str | Path | TreeSpec, scene: str | Path,
               goal: str | Path | GoalFile | dict[str, Any] | None = None, *,
               seed: int = 0, gui: bool = False, log_path: str | Path | None = None, backend: str = "sim",
               options: dict[str, Any] | None = None, inputs: dict[str, Any] | None = None,
-              keep_log: bool = False, grasp_db: str | Path | None = None) -> Task:
+              keep_log: bool = False, grasp_db: str | Path | None = None,
+              faults: FaultTable | str | Path | dict[str, Any] | list[Any] | None = None) -> Task:
     """Validate a tree, open the scene's world, resolve the goal, and build the executive.
 
     Args:
@@ -166,16 +175,22 @@ def open_task(tree: str | Path | TreeSpec, scene: str | Path,
         keep_log: Keep tick log records in memory.
         grasp_db: A grasp database file or ``sqlite:///`` URL for known objects (the backend option
             ``grasp_db``; default the shipped database).
+        faults: A fault table (a file, a loaded :class:`~bt_manip.faults.FaultTable`, or its plain data):
+            the services are wrapped and the executive observed (see :mod:`bt_manip.faults`).
 
     Raises:
-        TreeError, SceneError, GoalError: bad input, every problem located.
+        TreeError, SceneError, GoalError, FaultError: bad input, every problem located.
     """
     spec = tree if isinstance(tree, TreeSpec) else load_tree(str(tree_path(tree)))
+    table = table_of(faults)
     factory = load_backend(backend)
     if grasp_db is not None:
         options = {**(options or {}), "grasp_db": str(grasp_db)}
     session = factory(scene, seed=seed, gui=gui, options=options)
     try:
+        injector = FaultInjector(table, session.services, session) if table else None
+        if injector is not None:
+            injector.install()  # before the goal is resolved: a perception fault re-perceives
         robot_frame = session.services.robot.hand.robot_frame
         if isinstance(goal, dict):
             goal_file: GoalFile | None = goal_from_doc(YamlDoc("<goal>", goal), robot_frame)
@@ -188,23 +203,31 @@ def open_task(tree: str | Path | TreeSpec, scene: str | Path,
         if "seed" in spec.inputs and "seed" not in values:
             values["seed"] = seed
         executive = Executive(spec, services=session.services, inputs=values, log_path=log_path, keep_log=keep_log)
+        if injector is not None:
+            try:
+                injector.attach(executive)
+            except BaseException:
+                executive.close()
+                raise
     except BaseException:
         session.close()
         raise
-    return Task(executive, session, goal_file)
+    return Task(executive, session, goal_file, injector)
 
 
-def _run(tree: str, scene: str | Path, goal: dict[str, Any], key: str, seed: int) -> Any:
-    with open_task(tree, scene, goal, seed=seed) as task:
+def _run(tree: str, scene: str | Path, goal: dict[str, Any], key: str, seed: int, faults: Any = None) -> Any:
+    with open_task(tree, scene, goal, seed=seed, faults=faults) as task:
         out = task.run()
     if key not in out.results:
         raise BtManipError(f"tree '{tree}' wrote no {RESULT_OUTPUTS[key]} (it ended {out.status.name})")
     return out.results[key]
 
 
-def pickup(scene: str | Path, target: str, *, seed: int = 0, tree: str = "pickup", **goal: Any) -> msgs.PickupResult:
-    """Pick up ``target`` in ``scene``; ``goal`` holds more pickup-section keys (``lift``, ...)."""
-    return _run(tree, scene, {"pickup": {"target": target, **goal}}, "pickup", seed)  # type: ignore[no-any-return]
+def pickup(scene: str | Path, target: str, *, seed: int = 0, tree: str = "pickup", faults: Any = None,
+           **goal: Any) -> msgs.PickupResult:
+    """Pick up ``target`` in ``scene``; ``goal`` holds more pickup-section keys (``lift``, ...);
+    ``faults`` a fault table (see :func:`open_task`)."""
+    return _run(tree, scene, {"pickup": {"target": target, **goal}}, "pickup", seed, faults)  # type: ignore[no-any-return]
 
 
 class Workcell:
@@ -288,10 +311,10 @@ def place(cell: Workcell, **place_section: Any) -> msgs.PlaceResult:
 
 
 def pick_and_place(scene: str | Path, pickup: dict[str, Any], place: dict[str, Any], *,
-                   seed: int = 0) -> tuple[msgs.PickupResult, msgs.PlaceResult | None]:
+                   seed: int = 0, faults: Any = None) -> tuple[msgs.PickupResult, msgs.PlaceResult | None]:
     """Run ``trees/pick_and_place.yaml``; returns the PickupResult and the PlaceResult (None when the
-    pickup failed and place never ran)."""
-    with open_task("pick_and_place", scene, {"pickup": pickup, "place": place}, seed=seed) as task:
+    pickup failed and place never ran); ``faults`` a fault table (see :func:`open_task`)."""
+    with open_task("pick_and_place", scene, {"pickup": pickup, "place": place}, seed=seed, faults=faults) as task:
         out = task.run()
     if "pickup" not in out.results:
         raise BtManipError(f"pick_and_place wrote no pickup_result (it ended {out.status.name})")

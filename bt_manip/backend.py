@@ -44,6 +44,14 @@ class Session(Protocol):
         ...
 
 
+# Optional session methods (a backend without them cannot run the world faults of
+# :mod:`bt_manip.faults` or the fault campaign's ground-truth checks):
+#   world_faults() -> list[str]: the world faults it offers;
+#   apply_world_fault(name, params, target) -> str: apply one (target: the goal's object), say what was done;
+#   ground_truth() -> dict: ``held`` (objects between the fingers), ``arm_speed`` (rad/s), ``contacts``
+#   (``[link, other, force]`` of arm links beyond the hand's touch links).
+
+
 def backend_names() -> list[str]:
     """Names of the installed backends."""
     return sorted(ep.name for ep in entry_points(group=GROUP))

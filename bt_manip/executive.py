@@ -10,7 +10,12 @@ Tick log (JSON Lines): a ``header`` record (tree name, file, the node table, the
 then one ``tick`` record per completed tick: ``tick``, ``time`` (world time when the tick started,
 seconds, or null), ``status`` (the root's), ``changes`` (each node whose status or feedback changed:
 ``id``, ``name``, ``type``, ``status``, ``feedback``) and ``writes`` (each blackboard write: ``key``,
-``value`` summarised).
+``value`` summarised), and ``events`` when something outside the tree noted one during the tick
+(:meth:`Executive.note`: an injected fault, for instance).
+
+Observers (:meth:`Executive.add_observer`) are told when a node is entered (ticked while not
+RUNNING, before its ``initialise``) and when a tick ends (before the world clock steps): the hook
+that fault injection (:mod:`bt_manip.faults`) uses, without the tree or its nodes knowing.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import os
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any, Protocol
 
 import py_trees
 from py_trees.common import Status
@@ -41,6 +46,18 @@ log = logging.getLogger(__name__)
 
 WHEN = ("before", "change")
 DONE = (Status.SUCCESS, Status.FAILURE)
+
+
+class Observer(Protocol):
+    """Told what the executive does (see :meth:`Executive.add_observer`); either method may be absent."""
+
+    def node_entered(self, node: NodeInfo) -> None:
+        """``node`` is being entered: ticked while not RUNNING, just before its ``initialise``."""
+        ...
+
+    def tick_ended(self, tick: int) -> None:
+        """Tick ``tick`` has completed (the clock has not yet stepped)."""
+        ...
 
 
 class ExecutiveError(BtManipError):
@@ -123,6 +140,8 @@ class Executive:
         self.records: list[dict[str, Any]] = []
         self._keep = keep_log
         self._closers: list[Callable[[], None]] = []
+        self._observers: list[Observer] = []
+        self._events: list[dict[str, Any]] = []
         self._gen: Iterator[Any] | None = None
         self._tick_time: float | None = None
         self._file: IO[str] | None = None
@@ -188,6 +207,9 @@ class Executive:
             self._gen = None
             raise
         self._gen = None
+        for obs in self._observers:
+            if hasattr(obs, "tick_ended"):
+                obs.tick_ended(self.tick_count)
         if self._logging:
             self._record()
         if self.services is not None:
@@ -266,6 +288,31 @@ class Executive:
 
         b.tick = tick  # type: ignore[method-assign]
 
+    # ------------------------------------------------------------------ observers
+    def add_observer(self, observer: Observer) -> None:
+        """Tell ``observer`` of every node entry and tick end (see :class:`Observer`), in the order added."""
+        if not self._observers:
+            for info in self.nodes:
+                self._watch(info)
+        self._observers.append(observer)
+
+    def _watch(self, info: NodeInfo) -> None:
+        b = info.behaviour
+        original: Callable[[], None] = b.initialise
+
+        def initialise() -> None:
+            for obs in self._observers:
+                if hasattr(obs, "node_entered"):
+                    obs.node_entered(info)
+            original()
+
+        b.initialise = initialise  # type: ignore[method-assign]
+
+    def note(self, event: Mapping[str, Any]) -> None:
+        """Add an event to the tick in progress (its log record's ``events``)."""
+        if self._logging:
+            self._events.append(dict(event))
+
     # ------------------------------------------------------------------ log and display
     def states(self) -> list[tuple[str, str]]:
         """``(status name, feedback)`` of every node, depth first."""
@@ -294,8 +341,11 @@ class Executive:
         bb = self.tree.blackboard
         writes = [{"key": k, "value": summarise(v)} for k, v in bb.writes]
         bb.writes.clear()
-        self._emit({"type": "tick", "tick": self.tick_count, "time": self._tick_time,
-                    "status": self.root.status.name, "changes": changes, "writes": writes})
+        record = {"type": "tick", "tick": self.tick_count, "time": self._tick_time,
+                  "status": self.root.status.name, "changes": changes, "writes": writes}
+        if self._events:
+            record["events"], self._events = self._events, []
+        self._emit(record)
 
     def _emit(self, record: dict[str, Any]) -> None:
         if self._keep:

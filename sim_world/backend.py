@@ -122,6 +122,25 @@ class SimSession:
         """Ground-truth world poses of the movable objects (for results, never for planning)."""
         return self.world.object_poses()
 
+    def world_faults(self) -> list[str]:
+        """Names of the world faults this world offers (``sim_world/faults.py``)."""
+        from sim_world.faults import WORLD_FAULTS
+
+        return sorted(WORLD_FAULTS)
+
+    def apply_world_fault(self, name: str, params: dict[str, Any], target: str | None) -> str:
+        """Change the physics world behind the robot's back (a fault); returns what was done."""
+        from sim_world.faults import apply_world_fault
+
+        return apply_world_fault(self.world, name, params, target)
+
+    def ground_truth(self) -> dict[str, Any]:
+        """What the world really is, for checks (never for planning): ``held`` (objects between the
+        fingers), ``arm_speed`` (rad/s) and ``contacts`` (of arm links beyond the hand's touch links)."""
+        from sim_world.faults import arm_report, held_objects
+
+        return {"held": held_objects(self.world), **arm_report(self.world)}
+
     def render(self, width: int = 640, height: int = 480) -> np.ndarray:
         """(height, width, 3) uint8 RGB image from the scene camera."""
         return self.camera.with_size(width, height).render_rgb()

@@ -11,7 +11,7 @@ from bt_manip.yamlio import load_yaml
 
 
 def make_executive(tree_path: str, scene: str | None = None, goal: str | None = None, seed: int = 0,
-                   log_path: str | None = None, *, keep_log: bool = False) -> Executive:
+                   log_path: str | None = None, *, keep_log: bool = False, faults: str | None = None) -> Executive:
     """The executive for ``bt-manip step`` / ``run``: the tree validated first, then built.
 
     Args:
@@ -24,6 +24,7 @@ def make_executive(tree_path: str, scene: str | None = None, goal: str | None = 
         seed: Seed of the world, perception and planners (with a scene).
         log_path: Where to write the tick log.
         keep_log: Keep log records in memory (for the stepping session's ``log`` command).
+        faults: A fault table file (with a scene only).
 
     Raises:
         TreeError: the tree is invalid (every problem, located).
@@ -33,9 +34,11 @@ def make_executive(tree_path: str, scene: str | None = None, goal: str | None = 
     if scene is not None:
         from bt_manip.api import open_task
 
-        task = open_task(spec, scene, goal, seed=seed, log_path=log_path, keep_log=keep_log)
+        task = open_task(spec, scene, goal, seed=seed, log_path=log_path, keep_log=keep_log, faults=faults)
         task.executive.also_close(task.session.close)  # closing the executive closes its world
         return task.executive
+    if faults is not None:
+        raise BtManipError(f"{faults}: a fault table needs a world: give --scene")
     inputs: dict[str, Any] = {}
     if goal is not None:
         inputs[goal_input(spec, tree_path)] = load_yaml(goal).data

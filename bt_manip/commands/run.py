@@ -26,6 +26,8 @@ def register(sub: Any) -> None:
     p.add_argument("--gui", action="store_true", help="open the pybullet window (needs a display)")
     p.add_argument("--grasp-db", metavar="PATH", default=None,
                    help="grasp database file or sqlite:/// URL for known objects (default: the shipped one)")
+    p.add_argument("--faults", metavar="FILE", default=None,
+                   help="fault table to inject (see docs/faults.md); the result lists faults_injected")
     p.set_defaults(func=run)
 
 
@@ -40,6 +42,8 @@ def summary(result: dict[str, Any]) -> str:
         attempts = r.get("attempted_grasp_results", r.get("attempted_location_results", []))
         codes = ", ".join(a["result_code"] for a in attempts) or "none"
         lines.append(f"{key}: {r['manipulation_result']}  ({len(attempts)} attempts: {codes})")
+    for f in result.get("faults_injected", []):
+        lines.append(f"fault at tick {f['tick']} ({f['node'] or 'no node'}): {f['fault']}  [{f['detail']}]")
     return "\n".join(lines)
 
 
@@ -48,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
     options = {"grasp_db": args.grasp_db} if getattr(args, "grasp_db", None) is not None else None
     with open_task(args.tree, args.scene, args.goal, seed=args.seed, gui=args.gui, log_path=args.log,
-                   options=options) as task:
+                   options=options, faults=getattr(args, "faults", None)) as task:
         outcome = task.run(args.max_ticks)
     result = outcome.to_json()
     if args.json:

@@ -40,6 +40,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log", metavar="FILE", help="also write the tick log to FILE")
     p.add_argument("--ascii", action="store_true", help="ascii tree display")
+    p.add_argument("--faults", metavar="FILE", help="fault table to inject (needs --scene; see docs/faults.md)")
     p.set_defaults(func=cmd_step)
 
     p = sub.add_parser("replay", help="print a tick log's tree at tick N (default: every tick in turn)")
@@ -256,7 +257,7 @@ def cmd_step(args: argparse.Namespace) -> int:
     from bt_manip.commands._common import make_executive
 
     ex = make_executive(args.tree, scene=args.scene, goal=args.goal, seed=args.seed, log_path=args.log,
-                        keep_log=True)
+                        keep_log=True, faults=args.faults)
     try:
         return StepSession(ex, sys.stdin, sys.stdout, "ascii" if args.ascii else "unicode").run()
     finally:

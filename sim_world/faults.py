@@ -1,0 +1,117 @@
+"""World faults of the simulated world, and the ground truth the fault campaign checks.
+
+A world fault changes the physics world behind the robot's back (the planning scene is not told):
+``bt_manip.faults`` triggers it from a node of the tree and applies it through the session
+(:meth:`SimSession.apply_world_fault`). Each is a function ``(world, target, params) -> detail`` in
+:data:`WORLD_FAULTS` (:func:`register_world_fault` adds one); ``target`` is the goal's object.
+
+- ``remove_target``: the object vanishes (its body is removed).
+- ``drop_target``: the object slips out of the hand: it is moved straight down until its lowest
+  point is just above the table, where it falls and settles; the fingers, still closing, close on
+  nothing.
+- ``push_target``: the object is moved by ``offset`` (m, robot frame), keeping its orientation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from bt_manip.errors import choices_text
+from bt_manip.geometry import Pose
+from sim_world.world import SimError, SimWorld
+
+WorldFault = Callable[[SimWorld, "str | None", dict[str, Any]], str]
+
+#: The world faults by name.
+WORLD_FAULTS: dict[str, WorldFault] = {}
+
+#: A dropped object is left this far (m) above the table, to fall and settle.
+DROP_CLEARANCE = 0.002
+
+
+def register_world_fault(name: str) -> Callable[[WorldFault], WorldFault]:
+    """Decorator: add a world fault under ``name``."""
+
+    def add(fn: WorldFault) -> WorldFault:
+        WORLD_FAULTS[name] = fn
+        return fn
+
+    return add
+
+
+def _target(world: SimWorld, target: str | None) -> str:
+    if not target:
+        raise SimError("this world fault needs the goal's object, and the tree has no pickup goal")
+    if target not in world.movable_names:
+        raise SimError(f"no movable object '{target}' in the world; objects: {choices_text(world.movable_names)}")
+    return target
+
+
+@register_world_fault("remove_target")
+def remove_target(world: SimWorld, target: str | None, params: dict[str, Any]) -> str:
+    name = _target(world, target)
+    world.remove_object(name)
+    return f"'{name}' removed from the world"
+
+
+@register_world_fault("drop_target")
+def drop_target(world: SimWorld, target: str | None, params: dict[str, Any]) -> str:
+    name = _target(world, target)
+    pose = world.object_pose(name)
+    low = world.client.getAABB(world.body(name))[0][2]
+    drop = float(low) - (world.scene.table.top_z + DROP_CLEARANCE)
+    if drop <= 0:
+        return f"'{name}' is not above the table: nothing to drop"
+    world.set_object_pose(name, pose.translated([0.0, 0.0, -drop]))
+    return f"'{name}' dropped {drop:.3f} m"
+
+
+@register_world_fault("push_target")
+def push_target(world: SimWorld, target: str | None, params: dict[str, Any]) -> str:
+    name = _target(world, target)
+    offset = np.asarray(params["offset"], dtype=float)
+    base = world.frame_pose(world.robot.hand.robot_frame)
+    shift = base.rotation @ offset
+    world.set_object_pose(name, world.object_pose(name).translated(shift))
+    return f"'{name}' pushed by {np.round(offset, 4).tolist()} m"
+
+
+def apply_world_fault(world: SimWorld, name: str, params: dict[str, Any], target: str | None) -> str:
+    """Apply world fault ``name``; returns what was done.
+
+    Raises:
+        SimError: an unknown fault, or a target the world does not have.
+    """
+    fn = WORLD_FAULTS.get(name)
+    if fn is None:
+        raise SimError(f"no world fault '{name}'; world faults: {choices_text(WORLD_FAULTS)}")
+    return fn(world, target, dict(params))
+
+
+# --------------------------------------------------------------------------- ground truth
+def held_objects(world: SimWorld) -> list[str]:
+    """The movable objects touching both fingertip links (held between the fingers)."""
+    tips = set(world.robot.hand.hand_fingertip_links)
+    touching: dict[str, set[str]] = {}
+    for c in world.robot_contacts():
+        if c.link in tips and c.other in world.specs and not world.specs[c.other].static:
+            touching.setdefault(c.other, set()).add(c.link)
+    return sorted(n for n, links in touching.items() if links >= tips)
+
+
+def arm_report(world: SimWorld, contact_force: float = 0.5) -> dict[str, Any]:
+    """The arm's speed (max |qd|, rad/s) and its contacts beyond the hand's touch links (with more
+    than ``contact_force`` N), as ``[link, other, force]``."""
+    touch = set(world.robot.hand.hand_touch_links)
+    base = world.link_names.get(-1, "")
+    contacts = [[c.link, c.other, round(float(c.normal_force), 3)] for c in world.robot_contacts()
+                if c.link not in touch and c.link != base and c.normal_force > contact_force]
+    return {"arm_speed": float(np.abs(world.arm_velocities()).max()), "contacts": contacts}
+
+
+def object_pose_or_none(world: SimWorld, name: str) -> Pose | None:
+    """An object's pose, or None when it is gone."""
+    return world.object_pose(name) if name in world.bodies else None
