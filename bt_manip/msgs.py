@@ -367,3 +367,139 @@ MESSAGES: tuple[type, ...] = (JointState, Vector3Stamped, GripperTranslation, Co
                               PickupGoal, PickupResult, PlaceGoal, PlaceResult)
 for _cls in MESSAGES:
     _add_from_dict(_cls)
+
+
+# --------------------------------------------------------------------------- code reference
+@dataclass(frozen=True)
+class CodeDoc:
+    """What one result code means here (``docs/result_codes.md`` is generated from :data:`CODE_DOCS`).
+
+    Attributes:
+        when: When bt_manip reports it (or that it never does: codes kept from the original interface).
+        continuation: For candidate codes, whether ``continuation_possible`` is set with it (the next
+            candidate is tried); None for the action-level :class:`ManipulationResult`.
+        remedy: What a user can do about it.
+    """
+
+    when: str
+    continuation: bool | None
+    remedy: str
+
+
+_NEVER = "Not reported by bt_manip; kept for compatibility with the original interface."
+_FEAS = "Feasibility test (`TestGrasps`), before anything moves: "
+_PFEAS = "Feasibility test (`TestPlaceLocations`), before anything moves: "
+
+CODE_DOCS: dict[tuple[str, str], CodeDoc] = {
+    ("ManipulationResult", "SUCCESS"): CodeDoc(
+        "The pickup holds the object after the lift, or the place released it and retreated; with "
+        "`only_perform_feasibility_test`, at least one candidate is feasible.", None, "Nothing."),
+    ("ManipulationResult", "UNFEASIBLE"): CodeDoc(
+        "No candidate was feasible, or every executed attempt failed in a way that allowed continuation and "
+        "the candidates ran out.", None,
+        "Read each attempted candidate's code: collisions point at clutter or the support surface, reach "
+        "codes at a target too far or too near the robot. Move the object or the robot, add place locations "
+        "or a larger region, or allow more grasps."),
+    ("ManipulationResult", "FAILED"): CodeDoc(
+        "An executed attempt failed in a way that does not allow continuation (the approach, the grasp, "
+        "the descent, ...): the world has changed, so the action stops.", None,
+        "Look at the last attempt's code and the node's feedback in the tick log (`bt-manip replay`); the "
+        "object may have moved."),
+    ("ManipulationResult", "ERROR"): CodeDoc(
+        "The goal cannot be served: grasp planning reported an error (for example an unknown target or "
+        "no points in its cluster).", None,
+        "Check the goal: the target's collision name, the scene's objects, the perception output."),
+    ("ManipulationResult", "ARM_MOVEMENT_PREVENTED"): CodeDoc(_NEVER, None, "-"),
+    ("ManipulationResult", "LIFT_FAILED"): CodeDoc(
+        "The object is held but the lift stopped short of its minimum distance.", None,
+        "Lower the lift's `min_distance`, change its direction, or clear what is above the object."),
+    ("ManipulationResult", "RETREAT_FAILED"): CodeDoc(
+        "The object was placed and released, but the retreat stopped short of `min_retreat_distance`.", None,
+        "The object is placed; lower `min_retreat_distance` or clear the space behind the hand."),
+    ("ManipulationResult", "CANCELLED"): CodeDoc(_NEVER, None, "-"),
+    ("GraspResultCode", "SUCCESS"): CodeDoc(
+        "The candidate is feasible (in the feasibility test), or its execution held and lifted the object.",
+        True, "Nothing."),
+    ("GraspResultCode", "GRASP_OUT_OF_REACH"): CodeDoc(
+        _FEAS + "no IK solution for the grasp pose.", True,
+        "Bring the object nearer the robot, or add grasps from other directions."),
+    ("GraspResultCode", "GRASP_IN_COLLISION"): CodeDoc(
+        _FEAS + "the open hand at the grasp pose, or the arm in its IK solution, collides.", True,
+        "Clear neighbours around the object; `allow_gripper_support_collision` when it is the table."),
+    ("GraspResultCode", "GRASP_UNFEASIBLE"): CodeDoc(_NEVER, True, "-"),
+    ("GraspResultCode", "PREGRASP_OUT_OF_REACH"): CodeDoc(
+        _FEAS + "the approach line cannot be followed back to the pregrasp within reach, or the pregrasp "
+        "configuration is invalid for the move there.", True,
+        "Shorten the grasp's approach distances, or move the object nearer."),
+    ("GraspResultCode", "PREGRASP_IN_COLLISION"): CodeDoc(
+        _FEAS + "the open hand at the pregrasp, or on the approach line, collides.", True,
+        "Clear what is behind the grasp direction, or shorten the approach."),
+    ("GraspResultCode", "PREGRASP_UNFEASIBLE"): CodeDoc(
+        _FEAS + "the approach line stopped short of `min_approach_distance` for another reason (an IK jump).",
+        True, "Shorten `min_approach_distance`, or try other grasps."),
+    ("GraspResultCode", "LIFT_OUT_OF_REACH"): CodeDoc(
+        _FEAS + "the lift line leaves the arm's reach before `min_distance`, or its end configuration is "
+        "invalid.", True, "Lower the lift distances, or move the object nearer."),
+    ("GraspResultCode", "LIFT_IN_COLLISION"): CodeDoc(
+        _FEAS + "the closed hand after the lift, or on the lift line, collides.", True,
+        "Clear the space above the object, or change the lift direction."),
+    ("GraspResultCode", "LIFT_UNFEASIBLE"): CodeDoc(
+        _FEAS + "the lift line stopped short of `min_distance` for another reason (an IK jump).", True,
+        "Lower the lift's `min_distance`, or change its direction."),
+    ("GraspResultCode", "MOVE_ARM_FAILED"): CodeDoc(
+        "Execution: the motion planner found no path to the pregrasp (continuation possible: nothing has "
+        "moved), or the approach line stopped short while executing (no continuation).", True,
+        "Give the planner more `time_budget`; check the feedback: a path to the pregrasp fails in tight "
+        "clutter, an approach when the object moved."),
+    ("GraspResultCode", "GRASP_FAILED"): CodeDoc(
+        "Execution: the hand closed on nothing (the fingers closed fully); it opens and retreats.", False,
+        "The object moved or is thinner than the hand can hold; check perception and the grasp's depth."),
+    ("GraspResultCode", "LIFT_FAILED"): CodeDoc(
+        "Execution: the object is held but the lift stopped short of its minimum distance.", False,
+        "Lower the lift's `min_distance`, or clear what is above the object."),
+    ("GraspResultCode", "RETREAT_FAILED"): CodeDoc(_NEVER, False, "-"),
+    ("PlaceLocationResultCode", "SUCCESS"): CodeDoc(
+        "The location is feasible (in the feasibility test), or the object was placed, released and the "
+        "hand retreated.", True, "Nothing."),
+    ("PlaceLocationResultCode", "PLACE_OUT_OF_REACH"): CodeDoc(
+        _PFEAS + "no IK solution for the hand at the location.", True,
+        "Give locations nearer the robot, or a region within reach."),
+    ("PlaceLocationResultCode", "PLACE_IN_COLLISION"): CodeDoc(
+        _PFEAS + "the hand with the object at the location, or the arm in its IK solution, collides.", True,
+        "Choose a free location; raise `place_padding` only if objects should keep more distance."),
+    ("PlaceLocationResultCode", "PLACE_UNFEASIBLE"): CodeDoc(
+        _PFEAS + "the descent to the location stopped short of the approach's `min_distance`.", True,
+        "Lower the approach's `min_distance`, or clear the space above the location."),
+    ("PlaceLocationResultCode", "PREPLACE_OUT_OF_REACH"): CodeDoc(
+        _PFEAS + "the preplace configuration (above the location) is invalid for the move there.", True,
+        "Lower the approach distances, or choose locations nearer the robot."),
+    ("PlaceLocationResultCode", "PREPLACE_IN_COLLISION"): CodeDoc(
+        _PFEAS + "the hand with the object at the preplace pose collides.", True,
+        "Clear the space above the location, or shorten the approach."),
+    ("PlaceLocationResultCode", "PREPLACE_UNFEASIBLE"): CodeDoc(_NEVER, True, "-"),
+    ("PlaceLocationResultCode", "RETREAT_OUT_OF_REACH"): CodeDoc(
+        _PFEAS + "the configuration after the retreat is invalid.", True,
+        "Lower the retreat distances."),
+    ("PlaceLocationResultCode", "RETREAT_IN_COLLISION"): CodeDoc(
+        _PFEAS + "the open hand after the retreat collides.", True,
+        "Clear the space behind the hand, or lower `desired_retreat_distance`."),
+    ("PlaceLocationResultCode", "RETREAT_UNFEASIBLE"): CodeDoc(
+        _PFEAS + "the retreat line stopped short of `min_retreat_distance`.", True,
+        "Lower `min_retreat_distance`, or clear the space behind the hand."),
+    ("PlaceLocationResultCode", "MOVE_ARM_FAILED"): CodeDoc(
+        "Execution: no path to the preplace (continuation possible: nothing has moved).", True,
+        "Give the planner more `time_budget`, or choose locations with free space around them."),
+    ("PlaceLocationResultCode", "PLACE_FAILED"): CodeDoc(
+        "Execution: the descent stopped short while the object was held.", False,
+        "Something is under the location that perception missed; choose another location."),
+    ("PlaceLocationResultCode", "RETREAT_FAILED"): CodeDoc(
+        "Execution: the object was released but the retreat stopped short.", False,
+        "The object is placed; lower `min_retreat_distance` or clear the space behind the hand."),
+}
+"""Every result code of the three enums by ``(enum name, code name)`` (their values overlap), documented
+(a test keeps this complete); :func:`code_doc` looks one up."""
+
+
+def code_doc(code: enum.Enum) -> CodeDoc:
+    """The :class:`CodeDoc` of a result code (raises ``KeyError`` for an undocumented one)."""
+    return CODE_DOCS[(type(code).__name__, code.name)]
