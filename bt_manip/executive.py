@@ -6,7 +6,7 @@ Each :meth:`Executive.tick` ticks the tree once, then advances the world by one 
 *before* the node is ticked or *when its status changes*, in the middle of a tick; the next
 :meth:`~Executive.tick` or :meth:`~Executive.continue_` resumes it.
 
-Tick log (JSON Lines): a ``header`` record (tree name, file, the node table, the initial blackboard)
+Tick log (JSON Lines): a ``header`` record (tree name, file, ``started_us``, the node table, the initial blackboard)
 then one ``tick`` record per completed tick: ``tick``, ``time`` (world time when the tick started,
 seconds, or null), ``status`` (the root's), ``changes`` (each node whose status or feedback changed:
 ``id``, ``name``, ``type``, ``status``, ``feedback``) and ``writes`` (each blackboard write: ``key``,
@@ -25,6 +25,7 @@ import enum
 import json
 import logging
 import os
+import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -148,12 +149,16 @@ class Executive:
         self._logging = bool(log_path) or keep_log
         self.log_path = Path(log_path) if log_path else None
         self._last: list[tuple[Status, str]] = [(n.behaviour.status, n.behaviour.feedback_message) for n in self.nodes]
+        #: Called with the executive after each completed tick (``run -v``, the live viewer).
+        self.tick_hooks: list[Callable[[Executive], None]] = []
+        #: Each returns fields added to every tick record of the log (the world's state for the viewer).
+        self.recorders: list[Callable[[], dict[str, Any]]] = []
         self.tree.blackboard.record = self._logging
         if self.log_path is not None:
             self.log_path.parent.mkdir(parents=True, exist_ok=True)
             self._file = self.log_path.open("w", encoding="utf-8")
         if self._logging:
-            self._emit({"type": "header", "tree": spec.name, "file": spec.file,
+            self._emit({"type": "header", "tree": spec.name, "file": spec.file, "started_us": time.time_ns() // 1000,
                         "nodes": [n.to_dict() for n in self.nodes],
                         "blackboard": {k: summarise(v) for k, v in self.tree.blackboard.items()}})
             self.tree.blackboard.writes.clear()
@@ -214,6 +219,8 @@ class Executive:
             self._record()
         if self.services is not None:
             self.services.clock.step()
+        for hook in self.tick_hooks:
+            hook(self)
         return self.root.status
 
     def run(self, max_ticks: int | None = None) -> Status:
@@ -345,7 +352,14 @@ class Executive:
                   "status": self.root.status.name, "changes": changes, "writes": writes}
         if self._events:
             record["events"], self._events = self._events, []
+        for recorder in self.recorders:
+            record.update(recorder())
         self._emit(record)
+
+    def add_record(self, record: dict[str, Any]) -> None:
+        """Add a record of another ``type`` to the log (kept by :func:`read_log` in ``extras``)."""
+        if self._logging:
+            self._emit(record)
 
     def _emit(self, record: dict[str, Any]) -> None:
         if self._keep:
@@ -380,6 +394,7 @@ class TickLog:
 
     header: dict[str, Any]
     ticks: list[dict[str, Any]]
+    extras: list[dict[str, Any]] = dataclasses.field(default_factory=list)
 
     @property
     def nodes(self) -> list[dict[str, Any]]:
@@ -411,6 +426,7 @@ def read_log(path: str | os.PathLike[str]) -> TickLog:
         raise ExecutiveError(f"{path}: cannot read tick log: {exc}") from None
     header: dict[str, Any] | None = None
     ticks = []
+    extras = []
     for i, line in enumerate(lines, 1):
         if not line.strip():
             continue
@@ -422,9 +438,11 @@ def read_log(path: str | os.PathLike[str]) -> TickLog:
             header = rec
         elif rec.get("type") == "tick":
             ticks.append(rec)
+        else:
+            extras.append(rec)
     if header is None:
         raise ExecutiveError(f"{path}: not a tick log (no header record)")
-    return TickLog(header, ticks)
+    return TickLog(header, ticks, extras)
 
 
 def replay(path: str | os.PathLike[str], tick: int | None = None, style: str = "unicode") -> list[str]:

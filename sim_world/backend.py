@@ -145,6 +145,11 @@ class SimSession:
         """(height, width, 3) uint8 RGB image from the scene camera."""
         return self.camera.with_size(width, height).render_rgb()
 
+    def project(self, points: np.ndarray, width: int = 640, height: int = 480) -> np.ndarray:
+        """Pixel coordinates (N, 2) (column, row) of world points (N, 3) in :meth:`render`'s image of that size
+        (optional for a backend: the demo marks its pictures with it)."""
+        return self.camera.with_size(width, height).project(points)
+
     def close(self) -> None:
         """Release the planning scene's and the world's pybullet clients."""
         scene = self.services.scene

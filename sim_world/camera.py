@@ -57,6 +57,17 @@ class SimCamera:
         proj = c.computeProjectionMatrixFOV(s.fov, s.width / s.height, s.near, s.far)
         return view, proj
 
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Pixel coordinates (N, 2) as (column, row) of world points (N, 3) in :meth:`render_rgb`'s image."""
+        s = self.spec
+        view, proj = self.matrices()
+        m = np.asarray(proj, dtype=float).reshape(4, 4, order="F") @ np.asarray(view, dtype=float).reshape(4, 4, order="F")
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        clip = np.c_[pts, np.ones(len(pts))] @ m.T
+        ndc = clip[:, :2] / clip[:, 3:4]
+        # the inverse of _deproject's pixel <-> NDC mapping
+        return np.c_[(ndc[:, 0] + 1.0) * s.width / 2.0, (1.0 - ndc[:, 1]) * s.height / 2.0 - 1.0]
+
     def capture(self, rng: np.random.Generator | None = None, with_rgb: bool = True) -> Frame:
         """Render a frame; ``rng`` draws depth noise when the spec's ``depth_noise`` > 0."""
         c, s = self.world.client, self.spec

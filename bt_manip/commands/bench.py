@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_manip.commands._progress import is_terminal, progress_bar
 from bt_manip.errors import BtManipError
 
 Configure = Callable[[argparse.ArgumentParser], None]
@@ -155,7 +156,7 @@ def run_planner_bench(args: argparse.Namespace) -> int:
     ctx = CollisionContext(default_padding=0.0)  # the MBM robot is unpadded
     rows: list[dict[str, Any]] = []
     peer_rows: list[dict[str, Any]] = []
-    tty = sys.stderr.isatty()
+    tty = is_terminal()
     peer_name = getattr(args, "peer", None)
     if peer_name is not None:
         from bt_manip.bench.peer import peer_unavailable
@@ -171,6 +172,7 @@ def run_planner_bench(args: argparse.Namespace) -> int:
         planner = OmplMotionPlanner(robot, scene, planner=args.planner, **options)
         current: list[str] = []
         t_all = time.perf_counter()
+        bar = stack.enter_context(progress_bar(len(problems), "problems", "problem"))
         for i, prob in enumerate(problems):
             for name in current:
                 scene.remove_object(name)
@@ -198,10 +200,8 @@ def run_planner_bench(args: argparse.Namespace) -> int:
                                   "path_length": pr.path_length, "checks": None, "cpu_ms": pr.cpu_ms})
             last = i + 1 == len(problems) or problems[i + 1].scenario != prob.scenario
             if tty:
-                print(f"\r[{i + 1:4d}/{len(problems)}] {prob.name} {result.code.value:<24}", end="",
-                      file=sys.stderr, flush=True)
-                if last:
-                    print(file=sys.stderr)
+                bar.set_postfix_str(f"{prob.name} {result.code.value}", refresh=False)
+                bar.update()
             elif last:
                 done = [r for r in rows if r["scenario"] == prob.scenario]
                 also = ""

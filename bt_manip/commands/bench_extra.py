@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bt_manip.commands._progress import progress_bar
 from bt_manip.commands.bench import add_bench
 from bt_manip.errors import BtManipError
 
@@ -57,13 +58,11 @@ def run_tick_bench(args: argparse.Namespace) -> int:
         print(f"recorded {recording.calls()} service answers over {recording.ticks} ticks "
               f"({recording.status.name}) in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 
-    tty = sys.stderr.isatty()
+    with progress_bar(args.runs, "runs", "run") as bar:
+        def progress(k: int, n: int) -> None:
+            bar.update(k - bar.n)
 
-    def progress(k: int, n: int) -> None:
-        if k and (tty or k == n):
-            print(f"\r[{k}/{n}] runs", end="" if k < n else "\n", file=sys.stderr, flush=True)
-
-    figures = measure(spec, recording, runs=args.runs, max_ticks=args.max_ticks, progress=progress)
+        figures = measure(spec, recording, runs=args.runs, max_ticks=args.max_ticks, progress=progress)
     report: dict[str, Any] = {
         "tree": spec.name, "file": _relative(spec.file), "services": args.services,
         "scene": args.scene if recording else None, "goal": str(args.goal) if recording else None,

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from bt_manip.bench.scenes import KINDS
+from bt_manip.commands._progress import progress_bar
 from bt_manip.commands.bench import add_bench
 
 
@@ -28,12 +29,17 @@ def _run(args: argparse.Namespace) -> int:
         print("error: --scenes and --workers must be at least 1", file=sys.stderr)
         return 2
 
-    def progress(done: int, total: int, row: dict[str, Any]) -> None:
-        verdict = "ok" if row["success"] else row["failure"]
-        print(f"[{done}/{total}] scene {row['index']} ({row['shape']}): {verdict}  "
-              f"planning {row['planning_ms']:.0f} ms  wall {row['wall_s']:.1f} s", file=sys.stderr, flush=True)
+    with progress_bar(args.scenes, "scenes", "scene") as bar:
+        def progress(done: int, total: int, row: dict[str, Any]) -> None:
+            verdict = "ok" if row["success"] else row["failure"]
+            if bar.disable:
+                print(f"[{done}/{total}] scene {row['index']} ({row['shape']}): {verdict}  "
+                      f"planning {row['planning_ms']:.0f} ms  wall {row['wall_s']:.1f} s", file=sys.stderr, flush=True)
+            else:
+                bar.set_postfix_str(f"scene {row['index']}: {verdict}", refresh=False)
+                bar.update()
 
-    rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress)
+        rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress)
     figures = summarise(rows)
     lo, hi = figures["ci95"]
     pick_ok = sum(1 for r in rows if r["pickup"] == "SUCCESS")

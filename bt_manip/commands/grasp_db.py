@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_manip.commands._progress import progress_bar
 from bt_manip.errors import BtManipError
 
 
@@ -103,13 +104,20 @@ def _build(args: argparse.Namespace) -> int:
           f"({args.samples} samples, seed {args.seed})", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
 
-    def progress(line: str) -> None:
-        print(line, file=sys.stderr, flush=True)
+    with progress_bar(len(models) * args.samples, "candidates", "candidate") as bar:
+        def progress(line: str) -> None:
+            if bar.disable:
+                print(line, file=sys.stderr, flush=True)
+            else:
+                bar.write(line, file=sys.stderr)
 
-    with GraspDatabase.open(path, writable=True, create=True) as db:
-        written = build(db, list(models.values()), robot, evaluator, args.samples, args.seed, progress,
-                        arguments={"scenes": scenes or [], "models": args.model or [], "robot": robot.name,
-                                   "evaluator": args.evaluator})
+        def on_candidate(i: int, done: int, total: int) -> None:
+            bar.update(i * args.samples + done * args.samples // max(total, 1) - bar.n)
+
+        with GraspDatabase.open(path, writable=True, create=True) as db:
+            written = build(db, list(models.values()), robot, evaluator, args.samples, args.seed, progress,
+                            arguments={"scenes": scenes or [], "models": args.model or [], "robot": robot.name,
+                                       "evaluator": args.evaluator}, on_candidate=on_candidate)
     for mid, n in written.items():
         print(f"{mid:>7}  {models[mid].name:<14} {models[mid].key:<36} {n} grasps")
     print(f"wrote {sum(written.values())} grasps of {len(written)} models to {path} in "

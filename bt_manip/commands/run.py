@@ -28,6 +28,8 @@ def register(sub: Any) -> None:
                    help="grasp database file or sqlite:/// URL for known objects (default: the shipped one)")
     p.add_argument("--faults", metavar="FILE", default=None,
                    help="fault table to inject (see docs/faults.md); the result lists faults_injected")
+    p.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
+                   help="print a line as each task-level node finishes (-vv: debug log too)")
     p.set_defaults(func=run)
 
 
@@ -53,6 +55,10 @@ def run(args: argparse.Namespace) -> int:
     options = {"grasp_db": args.grasp_db} if getattr(args, "grasp_db", None) is not None else None
     with open_task(args.tree, args.scene, args.goal, seed=args.seed, gui=args.gui, log_path=args.log,
                    options=options, faults=getattr(args, "faults", None)) as task:
+        if getattr(args, "verbose", 0):
+            from bt_manip.commands._progress import finish_printer
+
+            task.executive.tick_hooks.append(finish_printer(task.executive))
         outcome = task.run(args.max_ticks)
     result = outcome.to_json()
     if args.json:

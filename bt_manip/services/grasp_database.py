@@ -484,7 +484,8 @@ def hand_record(robot: RobotModel) -> HandRecord:
 
 def build(db: GraspDatabase, models: Sequence[ModelRecord], robot: RobotModel, evaluator: GraspEvaluator,
           samples: int, seed: int, progress: Callable[[str], None] | None = None,
-          arguments: dict[str, Any] | None = None) -> dict[int, int]:
+          arguments: dict[str, Any] | None = None,
+          on_candidate: Callable[[int, int, int], None] | None = None) -> dict[int, int]:
     """Evaluate ``models`` and store their grasps for the robot's hand, all in one transaction.
 
     Evaluation (slow) happens first, then everything is written at once: an interruption at any
@@ -499,6 +500,8 @@ def build(db: GraspDatabase, models: Sequence[ModelRecord], robot: RobotModel, e
         seed: Model ``i`` is evaluated with seed ``[seed, i]``-derived integer ``seed * 1000 + i``.
         progress: Called with a line of text per step.
         arguments: Recorded in the ``builds`` row.
+        on_candidate: Called as ``(model index, candidates done, candidates of the model)`` after
+            each evaluated candidate (for a progress bar).
 
     Returns:
         Grasps written per model id.
@@ -510,6 +513,8 @@ def build(db: GraspDatabase, models: Sequence[ModelRecord], robot: RobotModel, e
         t0 = time.perf_counter()
 
         def step(done: int, total: int, m: ModelRecord = m, i: int = i) -> None:
+            if on_candidate is not None:
+                on_candidate(i, done, total)
             if progress is not None and (done == total or done % max(1, total // 10) == 0):
                 progress(f"[{i + 1}/{len(models)}] {m.name} ({m.key}): {done}/{total} candidates evaluated")
 

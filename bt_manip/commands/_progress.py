@@ -1,0 +1,53 @@
+"""Progress bars of long commands (``bench ...``, ``grasp-db build``): tqdm on standard error with an
+ETA, shown only when standard error is a terminal (quiet in logs, pipes and CI)."""
+
+from __future__ import annotations
+
+import sys
+from typing import IO, Any
+
+from tqdm import tqdm
+
+
+def is_terminal(stream: IO[str] | None = None) -> bool:
+    """Whether ``stream`` (default: standard error) is a terminal."""
+    s = stream if stream is not None else sys.stderr
+    return bool(getattr(s, "isatty", lambda: False)())
+
+
+def progress_bar(total: int, desc: str, unit: str = "it", stream: IO[str] | None = None) -> tqdm[Any]:
+    """A bar over ``total`` steps (elapsed, ETA, rate), disabled when ``stream`` is not a terminal."""
+    s = stream if stream is not None else sys.stderr
+    return tqdm(total=total, desc=desc, unit=unit, file=s, disable=not is_terminal(s), dynamic_ncols=True,
+                smoothing=0.1)
+
+
+DONE = ("SUCCESS", "FAILURE")
+
+
+def is_task_level(node_type: str, registry: Any) -> bool:
+    """A subtree instance or a node of a node package (not a generic composite, decorator or built-in)."""
+    if node_type == "Subtree":
+        return True
+    nt = registry.get(node_type)
+    return nt is not None and not nt.source.startswith(("py_trees", "bt_manip.language"))
+
+
+def finish_printer(executive: Any, stream: IO[str] | None = None) -> Any:
+    """A tick hook (``Executive.tick_hooks``) that prints a line each time a task-level node finishes:
+    ``tick N (t=...): PATH (TYPE) SUCCESS -- feedback``."""
+    watched = [n for n in executive.nodes if is_task_level(n.type, executive.spec.registry)]
+    last = {n.index: n.behaviour.status.name for n in watched}
+
+    def hook(ex: Any) -> None:
+        out = stream if stream is not None else sys.stdout
+        when = f" (t={ex._tick_time:.2f} s)" if ex._tick_time is not None else ""
+        for n in watched:
+            status = n.behaviour.status.name
+            if status != last[n.index] and status in DONE:
+                fb = n.behaviour.feedback_message
+                print(f"tick {ex.tick_count}{when}: {n.path} ({n.type}) {status}" + (f" -- {fb}" if fb else ""),
+                      file=out, flush=True)
+            last[n.index] = status
+
+    return hook
