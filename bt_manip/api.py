@@ -209,6 +209,10 @@ def open_task(tree: str | Path | TreeSpec, scene: str | Path,
             except BaseException:
                 executive.close()
                 raise
+        if log_path or keep_log:  # the world beside the statuses, for bt-manip view
+            from bt_manip.viewer.record import attach
+
+            attach(executive, session)
     except BaseException:
         session.close()
         raise

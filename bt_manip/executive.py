@@ -347,13 +347,13 @@ class Executive:
                                 "feedback": b.feedback_message})
         bb = self.tree.blackboard
         writes = [{"key": k, "value": summarise(v)} for k, v in bb.writes]
-        bb.writes.clear()
         record = {"type": "tick", "tick": self.tick_count, "time": self._tick_time,
                   "status": self.root.status.name, "changes": changes, "writes": writes}
         if self._events:
             record["events"], self._events = self._events, []
-        for recorder in self.recorders:
+        for recorder in self.recorders:  # they may read this tick's blackboard writes
             record.update(recorder())
+        bb.writes.clear()
         self._emit(record)
 
     def add_record(self, record: dict[str, Any]) -> None:

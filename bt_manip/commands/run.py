@@ -28,6 +28,8 @@ def register(sub: Any) -> None:
                    help="grasp database file or sqlite:/// URL for known objects (default: the shipped one)")
     p.add_argument("--faults", metavar="FILE", default=None,
                    help="fault table to inject (see docs/faults.md); the result lists faults_injected")
+    p.add_argument("--view", nargs="?", const="127.0.0.1:8080", metavar="HOST:PORT",
+                   help="show the run live in the browser viewer (default address 127.0.0.1:8080)")
     p.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
                    help="print a line as each task-level node finishes (-vv: debug log too)")
     p.set_defaults(func=run)
@@ -53,13 +55,23 @@ def run(args: argparse.Namespace) -> int:
     from bt_manip.api import open_task
 
     options = {"grasp_db": args.grasp_db} if getattr(args, "grasp_db", None) is not None else None
+    view = getattr(args, "view", None)
     with open_task(args.tree, args.scene, args.goal, seed=args.seed, gui=args.gui, log_path=args.log,
-                   options=options, faults=getattr(args, "faults", None)) as task:
+                   options=options, faults=getattr(args, "faults", None), keep_log=view is not None) as task:
         if getattr(args, "verbose", 0):
             from bt_manip.commands._progress import finish_printer
 
             task.executive.tick_hooks.append(finish_printer(task.executive))
-        outcome = task.run(args.max_ticks)
+        if view is not None:
+            from bt_manip.viewer.server import LiveSource, Viewer, parse_address, wait_for_interrupt
+
+            with Viewer(LiveSource(task.executive), *parse_address(view)) as viewer:
+                print(f"viewer at {viewer.url}", flush=True)
+                outcome = task.run(args.max_ticks)
+                print(summary(outcome.to_json()), flush=True)
+                wait_for_interrupt(viewer)
+        else:
+            outcome = task.run(args.max_ticks)
     result = outcome.to_json()
     if args.json:
         out = Path(args.json)

@@ -41,6 +41,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--log", metavar="FILE", help="also write the tick log to FILE")
     p.add_argument("--ascii", action="store_true", help="ascii tree display")
     p.add_argument("--faults", metavar="FILE", help="fault table to inject (needs --scene; see docs/faults.md)")
+    p.add_argument("--view", nargs="?", const="127.0.0.1:8080", metavar="HOST:PORT",
+                   help="also show the session in the browser viewer, whose buttons and breakpoints step it too "
+                        "(default address 127.0.0.1:8080)")
     p.set_defaults(func=cmd_step)
 
     p = sub.add_parser("replay", help="print a tick log's tree at tick N (default: every tick in turn)")
@@ -259,6 +262,14 @@ def cmd_step(args: argparse.Namespace) -> int:
     ex = make_executive(args.tree, scene=args.scene, goal=args.goal, seed=args.seed, log_path=args.log,
                         keep_log=True, faults=args.faults)
     try:
+        if getattr(args, "view", None) is not None:
+            from bt_manip.viewer.server import LiveSource, PageInput, Viewer, parse_address
+
+            source = LiveSource(ex, stepping=True)
+            with Viewer(source, *parse_address(args.view)) as viewer:
+                print(f"viewer at {viewer.url} (its buttons and breakpoints step this session too)", flush=True)
+                stdin = PageInput(sys.stdin, source, sys.stdout)
+                return StepSession(ex, stdin, sys.stdout, "ascii" if args.ascii else "unicode").run()  # type: ignore[arg-type]
         return StepSession(ex, sys.stdin, sys.stdout, "ascii" if args.ascii else "unicode").run()
     finally:
         ex.close()
