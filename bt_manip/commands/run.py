@@ -62,16 +62,13 @@ def run(args: argparse.Namespace) -> int:
             from bt_manip.commands._progress import finish_printer
 
             task.executive.tick_hooks.append(finish_printer(task.executive))
+        viewer = None
         if view is not None:
-            from bt_manip.viewer.server import LiveSource, Viewer, parse_address, wait_for_interrupt
+            from bt_manip.viewer.server import LiveSource, Viewer, parse_address
 
-            with Viewer(LiveSource(task.executive), *parse_address(view)) as viewer:
-                print(f"viewer at {viewer.url}", flush=True)
-                outcome = task.run(args.max_ticks)
-                print(summary(outcome.to_json()), flush=True)
-                wait_for_interrupt(viewer)
-        else:
-            outcome = task.run(args.max_ticks)
+            viewer = Viewer(LiveSource(task.executive), *parse_address(view))
+            print(f"viewer at {viewer.url}", flush=True)
+        outcome = task.run(args.max_ticks)
     result = outcome.to_json()
     if args.json:
         out = Path(args.json)
@@ -81,4 +78,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(f"result written to {args.json}")
     sys.stdout.flush()
+    if viewer is not None:  # the run is over; the page stays up for its replay
+        from bt_manip.viewer.server import wait_for_interrupt
+
+        wait_for_interrupt(viewer)
+        viewer.close()
     return 0 if outcome.status is Status.SUCCESS else 1

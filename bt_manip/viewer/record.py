@@ -2,7 +2,8 @@
 
 :func:`attach` (called by :func:`bt_manip.api.open_task` whenever a log is written or kept) adds:
 
-- one ``scene`` record when the task opens: the robot's chain link names, the collision objects
+- one ``scene`` record when the task opens: the robot's chain link names, the hand's approach
+  direction (hand frame), the collision objects
   perception reported (shape, dimensions, pose; the support surface flagged) and each perceived
   object's point cluster (at most :data:`MAX_POINTS` points);
 - a ``world`` field in every tick record: arm joints ``q``, finger positions, the chain's link
@@ -79,8 +80,9 @@ class SceneRecorder:
                 if len(pts) > MAX_POINTS:
                     pts = pts[np.linspace(0, len(pts) - 1, MAX_POINTS).astype(int)]
                 clusters.append({"name": obj.collision_name, "points": _r(pts)})
+        approach = _r(self.session.services.robot.hand.hand_approach_direction)
         return {"type": "scene", "links": self.links, "objects": objects, "clusters": clusters,
-                "support": support}
+                "support": support, "approach": approach}
 
     def __call__(self) -> dict[str, Any]:
         s = self.session.services

@@ -242,5 +242,5 @@ def wait_for_interrupt(viewer: Viewer, say: Callable[[str], None] = print, strea
             threading.Event().wait()
         else:
             stream.read()
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, OSError, ValueError):  # Ctrl-C, or an input that cannot be read
         pass

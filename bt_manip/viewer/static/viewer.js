@@ -202,9 +202,9 @@ const scene3 = new THREE.Scene();
 scene3.background = new THREE.Color(0xdde3ea);
 const camera = new THREE.PerspectiveCamera(45, 1, 0.01, 50);
 camera.up.set(0, 0, 1);
-camera.position.set(1.35, -1.0, 0.95);
+camera.position.set(1.05, -0.8, 0.75);
 const controls = new OrbitControls(camera, canvas);
-controls.target.set(0.45, 0, 0.2);
+controls.target.set(0.45, 0, 0.12);
 controls.update();
 scene3.add(new THREE.AmbientLight(0xffffff, 0.6));
 const sun = new THREE.DirectionalLight(0xffffff, 1.6);
@@ -238,7 +238,10 @@ function buildScene() {
   const sc = st.scene;
   sc.objects.forEach((o, k) => {
     const colour = o.support ? 0x8b6a4a : PALETTE[k % PALETTE.length];
-    const mesh = new THREE.Mesh(shapeGeometry(o), new THREE.MeshStandardMaterial({ color: colour, roughness: 0.8 }));
+    // objects see-through, so that their perceived points show
+    const mat = new THREE.MeshStandardMaterial({ color: colour, roughness: 0.8, transparent: !o.support,
+                                                 opacity: o.support ? 1 : 0.6 });
+    const mesh = new THREE.Mesh(shapeGeometry(o), mat);
     setPose(mesh, o.pose);
     mesh.name = o.name;
     scene3.add(mesh);
@@ -247,7 +250,7 @@ function buildScene() {
   for (const c of sc.clusters) {
     const geom = new THREE.BufferGeometry();
     geom.setAttribute('position', new THREE.Float32BufferAttribute(c.points.flat(), 3));
-    scene3.add(new THREE.Points(geom, new THREE.PointsMaterial({ color: 0x1f5fff, size: 0.007 })));
+    scene3.add(new THREE.Points(geom, new THREE.PointsMaterial({ color: 0x1f5fff, size: 0.008 })));
   }
   const armMat = new THREE.MeshStandardMaterial({ color: 0xf2f2f2, roughness: 0.5, metalness: 0.1 });
   const jointMat = new THREE.MeshStandardMaterial({ color: 0x555555 });
@@ -315,14 +318,21 @@ function drawWorld() {
   for (const list of lists) {
     for (const c of list.items) {
       const attempt = list.stage === 'attempt';
-      const m = new THREE.Mesh(new THREE.SphereGeometry(attempt ? 0.016 : 0.011, 14, 10),
+      const m = new THREE.Mesh(new THREE.SphereGeometry(attempt ? 0.02 : 0.013, 14, 10),
         new THREE.MeshStandardMaterial({ color: codeColour(c.code), emissive: codeColour(c.code), emissiveIntensity: 0.3 }));
-      setPose(m, c.pose);
+      // a grasp is drawn where its approach starts (the grasp point is inside the object), with a line
+      // to the grasp point; a place location at the object's position
+      const at = new THREE.Vector3(c.pose[0], c.pose[1], c.pose[2]);
+      let from = at;
+      if (c.kind === 'grasp') {
+        const a = st.scene.approach || [0, 0, 1];
+        const q = new THREE.Quaternion(c.pose[3], c.pose[4], c.pose[5], c.pose[6]);
+        from = at.clone().add(new THREE.Vector3(a[0], a[1], a[2]).applyQuaternion(q).multiplyScalar(-0.09));
+        dyn.candidates.add(new THREE.Line(new THREE.BufferGeometry().setFromPoints([from, at]),
+          new THREE.LineBasicMaterial({ color: codeColour(c.code) })));
+      }
+      m.position.copy(from);
       dyn.candidates.add(m);
-      const axis = new THREE.Vector3(0, 0, -0.06).applyQuaternion(m.quaternion); // the approach, back
-      const line = new THREE.Line(new THREE.BufferGeometry().setFromPoints([m.position, m.position.clone().add(axis)]),
-        new THREE.LineBasicMaterial({ color: codeColour(c.code) }));
-      dyn.candidates.add(line);
     }
   }
   showCandidates(lists);
