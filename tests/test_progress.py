@@ -45,3 +45,13 @@ def test_bench_tick_progress(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, te
                     "--json", str(tmp_path / "tick.json")]) == 0
     text = err.getvalue()
     assert ("2/2" in text and re.search(r"<\d\d:\d\d", text)) if terminal else ("run/s" not in text and "\r" not in text)
+
+
+def test_grasp_db_build_progress_on_a_terminal(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    err = Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+    assert cli.run(["grasp-db", "build", "--db", str(tmp_path / "g.sqlite"), "--model", "box:0.06x0.03x0.05",
+                    "--samples", "10", "--seed", "1"]) == 0
+    text = err.getvalue()
+    assert "candidates" in text and "10/10" in text and re.search(r"<\d\d:\d\d", text)
+    assert "grasps held" in text  # the step lines still show, above the bar
