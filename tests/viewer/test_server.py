@@ -117,3 +117,12 @@ def test_run_view_serves_the_live_run(monkeypatch: pytest.MonkeyPatch, capsys: p
     records, status = seen["data"]["records"], seen["data"]["status"]
     assert status["finished"] and [r["type"] for r in records[:2]] == ["header", "scene"]
     assert records[-1]["type"] == "tick" and records[-1]["status"] == "SUCCESS" and "world" in records[-1]
+
+
+def test_step_view_cli_runs_the_terminal_commands(monkeypatch: pytest.MonkeyPatch,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setattr("sys.stdin", io.StringIO("tick 2\nbreak accept\ncontinue\nquit\n"))
+    assert run(["step", str(VALID / "pick_and_place.yaml"), "--view", "127.0.0.1:0"]) == 0
+    out = capsys.readouterr().out
+    assert "viewer at http://127.0.0.1:" in out and "> tick 2" in out and "tick 2: RUNNING" in out
+    assert "paused before 'task/pickup/pick/try_candidates/attempt/attempt_seq/accept'" in out
