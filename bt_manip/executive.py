@@ -149,8 +149,6 @@ class Executive:
         self._logging = bool(log_path) or keep_log
         self.log_path = Path(log_path) if log_path else None
         self._last: list[tuple[Status, str]] = [(n.behaviour.status, n.behaviour.feedback_message) for n in self.nodes]
-        #: Called with the executive after each completed tick (``run -v``, the live viewer).
-        self.tick_hooks: list[Callable[[Executive], None]] = []
         #: Each returns fields added to every tick record of the log (the world's state for the viewer).
         self.recorders: list[Callable[[], dict[str, Any]]] = []
         self.tree.blackboard.record = self._logging
@@ -219,8 +217,6 @@ class Executive:
             self._record()
         if self.services is not None:
             self.services.clock.step()
-        for hook in self.tick_hooks:
-            hook(self)
         return self.root.status
 
     def run(self, max_ticks: int | None = None) -> Status:

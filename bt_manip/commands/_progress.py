@@ -33,21 +33,27 @@ def is_task_level(node_type: str, registry: Any) -> bool:
     return nt is not None and not nt.source.startswith(("py_trees", "bt_manip.language"))
 
 
-def finish_printer(executive: Any, stream: IO[str] | None = None) -> Any:
-    """A tick hook (``Executive.tick_hooks``) that prints a line each time a task-level node finishes:
-    ``tick N (t=...): PATH (TYPE) SUCCESS -- feedback``."""
-    watched = [n for n in executive.nodes if is_task_level(n.type, executive.spec.registry)]
-    last = {n.index: n.behaviour.status.name for n in watched}
+class FinishPrinter:
+    """An executive observer (:meth:`Executive.add_observer`) that prints a line each time a task-level
+    node finishes: ``tick N (t=...): PATH (TYPE) SUCCESS -- feedback``."""
 
-    def hook(ex: Any) -> None:
-        out = stream if stream is not None else sys.stdout
-        when = f" (t={ex._tick_time:.2f} s)" if ex._tick_time is not None else ""
-        for n in watched:
+    def __init__(self, executive: Any, stream: IO[str] | None = None) -> None:
+        self.ex = executive
+        self.stream = stream
+        self.watched = [n for n in executive.nodes if is_task_level(n.type, executive.spec.registry)]
+        self.last = {n.index: n.behaviour.status.name for n in self.watched}
+
+    def node_entered(self, node: Any) -> None:
+        """Entries are not printed (only completions)."""
+
+    def tick_ended(self, tick: int) -> None:
+        out = self.stream if self.stream is not None else sys.stdout
+        t = self.ex._tick_time
+        when = f" (t={t:.2f} s)" if t is not None else ""
+        for n in self.watched:
             status = n.behaviour.status.name
-            if status != last[n.index] and status in DONE:
+            if status != self.last[n.index] and status in DONE:
                 fb = n.behaviour.feedback_message
-                print(f"tick {ex.tick_count}{when}: {n.path} ({n.type}) {status}" + (f" -- {fb}" if fb else ""),
+                print(f"tick {tick}{when}: {n.path} ({n.type}) {status}" + (f" -- {fb}" if fb else ""),
                       file=out, flush=True)
-            last[n.index] = status
-
-    return hook
+            self.last[n.index] = status

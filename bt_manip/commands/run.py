@@ -59,9 +59,9 @@ def run(args: argparse.Namespace) -> int:
     with open_task(args.tree, args.scene, args.goal, seed=args.seed, gui=args.gui, log_path=args.log,
                    options=options, faults=getattr(args, "faults", None), keep_log=view is not None) as task:
         if getattr(args, "verbose", 0):
-            from bt_manip.commands._progress import finish_printer
+            from bt_manip.commands._progress import FinishPrinter
 
-            task.executive.tick_hooks.append(finish_printer(task.executive))
+            task.executive.add_observer(FinishPrinter(task.executive))
         viewer = None
         if view is not None:
             from bt_manip.viewer.server import LiveSource, Viewer, parse_address

@@ -17,7 +17,12 @@ def test_recorders_add_fields_and_extra_records_are_kept(tmp_path: Path) -> None
         ex.add_record({"type": "note", "text": "hello"})
         ex.recorders.append(lambda: (seen.append([k for k, _ in ex.blackboard.writes]), {"extra": ex.tick_count})[1])
         hooks: list[int] = []
-        ex.tick_hooks.append(lambda e: hooks.append(e.tick_count))
+
+        class Ends:
+            def tick_ended(self, tick: int) -> None:
+                hooks.append(tick)
+
+        ex.add_observer(Ends())
         ex.run(max_ticks=3)
     tl = read_log(log)
     assert [t["extra"] for t in tl.ticks] == [t["tick"] for t in tl.ticks] == hooks
