@@ -113,7 +113,7 @@ def run_one(job: tuple[int, str, str, int, str, str, str]) -> dict[str, Any]:
         path = Path(tmp) / f"{scene}_{index}.yaml"
         path.write_text(yaml.safe_dump(data, sort_keys=False))
         t0 = time.perf_counter()
-        options = {"grasp_db": "default" if planner == "database" else None}
+        options = {"grasp_db": "default" if planner == "database" else None, "warm_up": True}
         with open_task(task_name, path, goal, seed=seed + index, options=options) as task:
             start = task.session.object_poses()[target]
             out = task.run()

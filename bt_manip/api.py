@@ -104,6 +104,58 @@ class Task:
         self.goal_file = goal_file
         self.faults = faults
         self.wall_time = 0.0
+        #: What :meth:`reload` re-reads: (tree, goal, faults, seed, inputs, log_path, keep_log); set by
+        #: :func:`open_task`, with the fault table in force.
+        self._source: tuple[Any, ...] | None = None
+        self._table = FaultTable()
+        #: Re-opens the world when the backend's session has no ``reset()``; set by :func:`open_task`.
+        self._reopen: Any = None
+
+    def reload(self) -> None:
+        """Re-read and validate the tree, goal and fault files, reset the world to the scene, and restart the
+        task (a new executive; the world's own ``reset()`` when the backend has one, else a new session).
+
+        The files are validated (and the goal's target looked up among the perceived objects) before
+        the world is touched: an invalid tree or goal file raises its located error and leaves this
+        task as it was (its executive, its world), usable. Should the new tree then refuse the
+        goal's inputs or the fault table's nodes, the previous tree, goal and faults are restarted on
+        the reset world and the error raised. The tick log, if any, starts again. The scene file itself is not re-read.
+
+        Raises:
+            TreeError, GoalError, FaultError: the edited files are invalid (every problem, located).
+            BtManipError: the task was not made by :func:`open_task`.
+        """
+        if self._source is None:
+            raise BtManipError("reload: this task was not opened by open_task(), so it has no files to re-read")
+        tree, goal, faults, seed, inputs, log_path, keep_log = self._source
+        if isinstance(tree, TreeSpec):  # a spec loaded from a file is read again
+            spec = load_tree(tree.file) if tree.file and Path(tree.file).is_file() else tree
+        else:
+            spec = load_tree(str(tree_path(tree)))
+        goal_file = _read_goal(goal, self.session)
+        table = table_of(faults)
+        if goal_file is not None and goal_file.pickup is not None:
+            goal_inputs(goal_file, self.session)  # the target must be among the objects perceived
+        old = (self.executive.spec, self.goal_file, self._table)
+        self.executive.close()
+        if self.faults is not None:
+            self.faults.uninstall()  # the world's own services back, for the reset
+        reset = getattr(self.session, "reset", None)
+        if callable(reset):
+            reset()
+        else:
+            fresh = self._reopen()
+            self.session.close()
+            self.session = fresh
+        self.wall_time = 0.0
+        try:
+            self.executive, self.faults = _start(spec, self.session, goal_file, table, seed, inputs, log_path,
+                                                 keep_log)
+        except BtManipError:  # the new tree does not take the goal or the faults: restart the previous task
+            self.executive, self.faults = _start(old[0], self.session, old[1], old[2], seed, inputs, log_path,
+                                                 keep_log)
+            raise
+        self.goal_file, self._table = goal_file, table
 
     def run(self, max_ticks: int | None = None) -> TaskOutcome:
         """Tick until the root finishes (or ``max_ticks``; default: 5 simulated minutes)."""
@@ -188,35 +240,52 @@ def open_task(tree: str | Path | TreeSpec, scene: str | Path,
         options = {**(options or {}), "grasp_db": str(grasp_db)}
     session = factory(scene, seed=seed, gui=gui, options=options)
     try:
-        injector = FaultInjector(table, session.services, session) if table else None
-        if injector is not None:
-            injector.install()  # before the goal is resolved: a perception fault re-perceives
-        robot_frame = session.services.robot.hand.robot_frame
-        if isinstance(goal, dict):
-            goal_file: GoalFile | None = goal_from_doc(YamlDoc("<goal>", goal), robot_frame)
-        elif isinstance(goal, (str, Path)):
-            goal_file = load_goal(goal, robot_frame)
-        else:
-            goal_file = goal
-        values = goal_inputs(goal_file, session) if goal_file is not None else {}
-        values.update(inputs or {})
-        if "seed" in spec.inputs and "seed" not in values:
-            values["seed"] = seed
-        executive = Executive(spec, services=session.services, inputs=values, log_path=log_path, keep_log=keep_log)
-        if injector is not None:
-            try:
-                injector.attach(executive)
-            except BaseException:
-                executive.close()
-                raise
-        if log_path or keep_log:  # the world beside the statuses, for bt-manip view
-            from bt_manip.viewer.record import attach
-
-            attach(executive, session)
+        goal_file = _read_goal(goal, session)
+        executive, injector = _start(spec, session, goal_file, table, seed, inputs, log_path, keep_log)
     except BaseException:
         session.close()
         raise
-    return Task(executive, session, goal_file, injector)
+    task = Task(executive, session, goal_file, injector)
+    task._source = (tree, goal, faults, seed, inputs, log_path, keep_log)
+    task._table = table
+    task._reopen = lambda: factory(scene, seed=seed, gui=gui, options=options)
+    return task
+
+
+def _read_goal(goal: str | Path | GoalFile | dict[str, Any] | None, session: Session) -> GoalFile | None:
+    """The goal file (read and validated), from a path, plain data or as given."""
+    robot_frame = session.services.robot.hand.robot_frame
+    if isinstance(goal, dict):
+        return goal_from_doc(YamlDoc("<goal>", goal), robot_frame)
+    if isinstance(goal, (str, Path)):
+        return load_goal(goal, robot_frame)
+    return goal
+
+
+def _start(spec: TreeSpec, session: Session, goal_file: GoalFile | None, table: FaultTable, seed: int,
+           inputs: dict[str, Any] | None, log_path: str | Path | None,
+           keep_log: bool) -> tuple[Executive, FaultInjector | None]:
+    """The task's executive on an open world: the fault table's services wrapped first (a perception
+    fault re-perceives before the goal is resolved), the goal's inputs, the executive observed."""
+    injector = FaultInjector(table, session.services, session) if table else None
+    if injector is not None:
+        injector.install()  # before the goal is resolved: a perception fault re-perceives
+    values = goal_inputs(goal_file, session) if goal_file is not None else {}
+    values.update(inputs or {})
+    if "seed" in spec.inputs and "seed" not in values:
+        values["seed"] = seed
+    executive = Executive(spec, services=session.services, inputs=values, log_path=log_path, keep_log=keep_log)
+    if injector is not None:
+        try:
+            injector.attach(executive)
+        except BaseException:
+            executive.close()
+            raise
+    if log_path or keep_log:  # the world beside the statuses, for bt-manip view
+        from bt_manip.viewer.record import attach
+
+        attach(executive, session)
+    return executive, injector
 
 
 def _run(tree: str, scene: str | Path, goal: dict[str, Any], key: str, seed: int, faults: Any = None) -> Any:

@@ -513,6 +513,14 @@ class FaultInjector:
             if refresh is not None:
                 refresh()
 
+    def uninstall(self) -> None:
+        """Put the wrapped services back in the services bundle (before the world is reset for a reload)."""
+        for name, p in self._proxies.items():
+            if getattr(self.services, name) is p:
+                setattr(self.services, name, p.inner)
+        self._proxies.clear()
+        self.services.extras.pop("feasibility_tester", None)  # built with the proxies
+
     def attach(self, executive: Executive) -> None:
         """Check the node names against the executive's tree and observe it.
 

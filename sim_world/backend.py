@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import time
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,7 @@ OPTIONS: dict[str, Any] = {
     "tracking_tolerance": 0.05,   # rad, arm controller
     "perceive": True,             # perceive once and fill the planning scene on opening
     "grasp_db": "default",        # grasp database path or sqlite:/// URL; "default": the shipped one; None: none
+    "warm_up": False,             # pay the one-off first-call costs (toppra, the collision kernel) on opening
 }
 
 #: The default service implementations: (Services field, module, class, constructor arguments).
@@ -80,6 +82,8 @@ class SimSession:
         camera: The scene camera.
         models: Known object models (stand-in object database).
         last_perception: The last result of :meth:`refresh_planning_scene`.
+        startup: Seconds each step of opening took (``world``, each service by its field,
+            ``database_planner``, ``perception``, ``warm_up``), for ``bt-manip bench startup``.
     """
 
     def __init__(self, scene: Scene, robot: RobotModel, world: SimWorld, services: Services, camera: SimCamera,
@@ -93,6 +97,51 @@ class SimSession:
         self.models = models
         self.last_perception: PerceptionResult | None = None
         self._perceived: set[str] = set()
+        self.startup: dict[str, float] = {}
+        self._opened: tuple[int, bool, dict[str, Any]] = (0, False, dict(OPTIONS))
+
+    def reset(self) -> None:
+        """Put everything back as :func:`open_session` left it, in this process and without rebuilding
+        the planning services: a new physics world of the same scene (settled), new controllers,
+        camera, perception and generators of the same seeds, the planning scene emptied (objects
+        detached and removed, the fingers open) and filled again from a new perception, the database
+        planner re-seeded, the timings and executed trajectories cleared."""
+        seed, gui, opts = self._opened
+        s = self.services
+        scene = s.scene
+        if not isinstance(scene, UnavailableService):
+            for name in list(scene.attached_objects()):
+                scene.detach(name, self.robot.home)
+            for name in list(scene.object_names()):
+                scene.remove_object(name)
+            if hasattr(scene, "set_fingers"):
+                scene.set_fingers(self.robot.hand_posture("open"))
+        if s.database_planner is not None and hasattr(s.database_planner, "close"):
+            s.database_planner.close()
+        s.database_planner = None
+        self.world.close()
+        self.world = SimWorld(self.scene, self.robot, seed=seed, gui=gui)
+        parts = _world_parts(self.scene, self.world, seed, opts)
+        self.camera, self.models = parts["camera"], parts["models"]
+        s.perception, s.arm, s.hand, s.clock, s.rng = (parts["perception"], parts["arm"], parts["hand"],
+                                                       parts["clock"], parts["rng"])
+        s.extras["models"] = self.models
+        s.database_planner = build_database_planner(self.robot, opts["grasp_db"], seed)
+        s.timings.clear()
+        s.executed.clear()
+        self.last_perception = None
+        self._perceived = set()
+        if opts["perceive"]:
+            self.refresh_planning_scene()
+
+    def warm_up(self) -> None:
+        """Pay the services' one-off first-call costs now (toppra's imports and first solve, the
+        collision kernel's load), so that they do not fall into the first task's planning time."""
+        robot = self.robot
+        if not isinstance(self.services.scene, UnavailableService):
+            self.services.scene.valid(robot.home)
+        if not isinstance(self.services.retimer, UnavailableService):
+            self.services.retimer.retime(np.stack([robot.home, robot.home + 0.1 * (robot.upper - robot.home)]))
 
     def refresh_planning_scene(self) -> PerceptionResult:
         """Perceive and make the planning scene match what was seen (the robot's belief).
@@ -167,6 +216,23 @@ class SimSession:
         self.close()
 
 
+def _world_parts(sc: Scene, world: SimWorld, seed: int, opts: dict[str, Any]) -> dict[str, Any]:
+    """What a session builds on its physics world: camera, models, perception, controllers, clock, rng."""
+    spec = sc.camera
+    if opts["depth_noise"] is not None:
+        from dataclasses import replace
+
+        spec = replace(spec, depth_noise=float(opts["depth_noise"]))
+    camera = SimCamera(world, spec)
+    models = ModelRegistry.from_scene(sc)
+    perception = SimPerception(world, camera, np.random.default_rng([seed, 1]),
+                               position_noise=float(opts["position_noise"]), yaw_noise=float(opts["yaw_noise"]),
+                               box_padding=float(opts["box_padding"]), registry=models)
+    return {"camera": camera, "models": models, "perception": perception,
+            "arm": SimArmController(world, tracking_tolerance=float(opts["tracking_tolerance"])),
+            "hand": SimHandController(world), "clock": SimClock(world), "rng": np.random.default_rng(seed)}
+
+
 def _check_options(options: dict[str, Any] | None) -> dict[str, Any]:
     opts = dict(OPTIONS)
     for key, value in (options or {}).items():
@@ -176,11 +242,13 @@ def _check_options(options: dict[str, Any] | None) -> dict[str, Any]:
     return opts
 
 
-def build_default_services(robot: RobotModel) -> dict[str, Any]:
+def build_default_services(robot: RobotModel, times: dict[str, float] | None = None) -> dict[str, Any]:
     """The default planning services, by :class:`Services` field; a module not installed yet gives an
-    :class:`UnavailableService` (logged), any other import or construction error propagates."""
+    :class:`UnavailableService` (logged), any other import or construction error propagates. ``times``
+    receives the seconds each one took (its module's import included)."""
     built: dict[str, Any] = {"robot": robot}
     for field, module_name, cls_name, args in DEFAULT_SERVICES:
+        t0 = time.perf_counter()
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
@@ -194,6 +262,8 @@ def build_default_services(robot: RobotModel) -> dict[str, Any]:
             built[field] = UnavailableService(field, f"{module_name} (needs {dep})")
             continue
         built[field] = getattr(module, cls_name)(*(built[a] for a in args))
+        if times is not None:
+            times[field] = time.perf_counter() - t0
     del built["robot"]
     return built
 
@@ -248,36 +318,36 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
         SimError: ``gui`` without a display.
     """
     opts = _check_options(options)
+    t0 = time.perf_counter()
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
     model = robot if isinstance(robot, RobotModel) else load_robot(robot if robot is not None else sc.robot)
     world = SimWorld(sc, model, seed=seed, gui=gui)
+    startup = {"world": time.perf_counter() - t0}
     planning: dict[str, Any] = {}
     try:
-        spec = sc.camera
-        if opts["depth_noise"] is not None:
-            from dataclasses import replace
-
-            spec = replace(spec, depth_noise=float(opts["depth_noise"]))
-        camera = SimCamera(world, spec)
-        rng = np.random.default_rng(seed)
-        perception_rng = np.random.default_rng([seed, 1])
-        models = ModelRegistry.from_scene(sc)
-        perception = SimPerception(world, camera, perception_rng, position_noise=float(opts["position_noise"]),
-                                   yaw_noise=float(opts["yaw_noise"]), box_padding=float(opts["box_padding"]),
-                                   registry=models)
-        arm = SimArmController(world, tracking_tolerance=float(opts["tracking_tolerance"]))
-        hand = SimHandController(world)
-        clock = SimClock(world)
-        planning = build_default_services(model)
+        parts = _world_parts(sc, world, seed, opts)
+        camera, models, perception = parts["camera"], parts["models"], parts["perception"]
+        arm, hand, clock, rng = parts["arm"], parts["hand"], parts["clock"], parts["rng"]
+        planning = build_default_services(model, startup)
+        t0 = time.perf_counter()
         database_planner = build_database_planner(model, opts["grasp_db"], seed)
+        startup["database_planner"] = time.perf_counter() - t0
         services = Services(robot=model, kinematics=planning["kinematics"], scene=planning["scene"],
                             motion_planner=planning["motion_planner"], cartesian=planning["cartesian"],
                             retimer=planning["retimer"], arm=arm, hand=hand, perception=perception, clock=clock,
                             cluster_planner=planning["cluster_planner"], database_planner=database_planner, rng=rng,
                             extras={"models": models})
         session = SimSession(sc, model, world, services, camera, models)
+        session.startup = startup
+        session._opened = (seed, gui, opts)
         if opts["perceive"]:
+            t0 = time.perf_counter()
             session.refresh_planning_scene()
+            startup["perception"] = time.perf_counter() - t0
+        if opts["warm_up"]:
+            t0 = time.perf_counter()
+            session.warm_up()
+            startup["warm_up"] = time.perf_counter() - t0
     except BaseException:
         ps = planning.get("scene")
         if ps is not None and not isinstance(ps, UnavailableService) and hasattr(ps, "close"):

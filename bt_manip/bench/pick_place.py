@@ -59,7 +59,8 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False) -> dict[str, An
         path = Path(tmp) / f"bench_{seed}.yaml"
         path.write_text(yaml.safe_dump(data, sort_keys=False))
         t0 = time.perf_counter()
-        with open_task("pick_and_place", path, goal_for(scene), seed=seed) as task:
+        # warm_up: the one-off first-call costs (toppra, the collision kernel) stay out of the planning times
+        with open_task("pick_and_place", path, goal_for(scene), seed=seed, options={"warm_up": True}) as task:
             start = task.session.object_poses()
             out = task.run()
             perceived_start = task.executive.get("object_pose")

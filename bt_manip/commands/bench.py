@@ -164,7 +164,7 @@ def run_planner_bench(args: argparse.Namespace) -> int:
         if why:
             raise BtManipError(f"--peer {peer_name}: {why}")
     with contextlib.ExitStack() as stack:
-        scene = stack.enter_context(PybulletPlanningScene(robot))
+        scene = stack.enter_context(PybulletPlanningScene(robot, warm_up=True))
         peer = None
         if peer_name is not None:
             from bt_manip.bench.peer import PeerProcess, peer_setup

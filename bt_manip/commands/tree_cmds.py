@@ -6,6 +6,8 @@ import argparse
 import json
 import shutil
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
@@ -137,6 +139,8 @@ HELP = """commands:
   tree              print the tree with statuses and feedback
   bb [KEY]          print the blackboard (or one key)
   log               print this session's tick log records
+  reload            re-read and validate the tree, goal (and fault) files, reset the world to the scene,
+                    restart the task (breakpoints kept); an invalid file leaves the task as it was
   help              this text
   quit              leave (also: q, exit, end of input)"""
 
@@ -145,8 +149,9 @@ class StepSession:
     """The interactive stepping session of ``bt-manip step`` (reads commands from ``stdin``)."""
 
     def __init__(self, executive: Executive, stdin: IO[str], stdout: IO[str], style: str = "unicode",
-                 max_continue: int = 100000) -> None:
+                 max_continue: int = 100000, reloader: Callable[[], Executive] | None = None) -> None:
         self.ex = executive
+        self.reloader = reloader
         self.stdin = stdin
         self.out = stdout
         self.style = style
@@ -228,6 +233,8 @@ class StepSession:
             elif cmd == "log":
                 for rec in self.ex.records:
                     self.say(json.dumps(rec, default=str))
+            elif cmd == "reload":
+                self.reload()
             elif cmd in ("help", "h", "?"):
                 self.say(HELP)
             else:
@@ -239,6 +246,29 @@ class StepSession:
         except BtManipError as exc:  # a node failed at run time: report it, the session goes on
             self.say(f"error during tick {self.ex.tick_count}: {exc}")
         return True
+
+    def reload(self) -> None:
+        """The ``reload`` command: a new executive from ``reloader``, the breakpoints carried over by name."""
+        if self.reloader is None:
+            self.say("reload: this session cannot reload its tree")
+            return
+        marks = [(self.ex.nodes[i].name, when) for i, when in sorted(self.ex.breakpoints.items())]
+        t0 = time.perf_counter()
+        try:
+            ex = self.reloader()
+        except BtManipError as exc:
+            self.say(f"reload failed; the task is as it was:\n{exc}")
+            return
+        self.ex = ex
+        dropped = []
+        for name, when in dict.fromkeys(marks):
+            try:
+                ex.add_breakpoint(name, when)
+            except ExecutiveError:
+                dropped.append(name)
+        self.say(f"reloaded tree '{ex.spec.name}' ({len(ex.nodes)} nodes) in {1e3 * (time.perf_counter() - t0):.0f} ms"
+                 + (f"; breakpoints dropped (no such node now): {', '.join(dropped)}" if dropped else ""))
+        self.say(ex.render(self.style, statuses=False))
 
     def blackboard(self, key: str | None) -> None:
         bb = self.ex.blackboard
@@ -259,17 +289,47 @@ class StepSession:
 def cmd_step(args: argparse.Namespace) -> int:
     from bt_manip.commands._common import make_executive
 
-    ex = make_executive(args.tree, scene=args.scene, goal=args.goal, seed=args.seed, log_path=args.log,
-                        keep_log=True, faults=args.faults)
-    try:
-        if getattr(args, "view", None) is not None:
-            from bt_manip.viewer.server import LiveSource, PageInput, Viewer, parse_address
+    faults = getattr(args, "faults", None)
+    if args.scene is None:
+        ex = make_executive(args.tree, goal=args.goal, log_path=args.log, keep_log=True, faults=faults)
+        current = [ex]
 
-            source = LiveSource(ex, stepping=True)
-            with Viewer(source, *parse_address(args.view)) as viewer:
-                print(f"viewer at {viewer.url} (its buttons and breakpoints step this session too)", flush=True)
-                stdin = PageInput(sys.stdin, source, sys.stdout)
-                return StepSession(ex, stdin, sys.stdout, "ascii" if args.ascii else "unicode").run()  # type: ignore[arg-type]
-        return StepSession(ex, sys.stdin, sys.stdout, "ascii" if args.ascii else "unicode").run()
-    finally:
-        ex.close()
+        def rebuild() -> Executive:  # a tree of generic nodes: nothing but the files to re-read
+            make_executive(args.tree, goal=args.goal, keep_log=True)  # validates; the old one stays on error
+            current.pop().close()  # its tick log file is then written anew
+            current.append(make_executive(args.tree, goal=args.goal, log_path=args.log, keep_log=True))
+            return current[0]
+
+        try:
+            return _step(args, ex, rebuild)
+        finally:
+            current[0].close()
+    from bt_manip.api import open_task
+
+    with open_task(args.tree, args.scene, args.goal, seed=args.seed, log_path=args.log, keep_log=True,
+                   faults=faults) as task:
+        def reload() -> Executive:
+            task.reload()
+            return task.executive
+
+        return _step(args, task.executive, reload)
+
+
+def _step(args: argparse.Namespace, ex: Executive, reloader: Callable[[], Executive]) -> int:
+    """The stepping session on the terminal, and on the viewer's page with ``--view``."""
+    style = "ascii" if args.ascii else "unicode"
+    if getattr(args, "view", None) is None:
+        return StepSession(ex, sys.stdin, sys.stdout, style, reloader=reloader).run()
+    from bt_manip.viewer.server import LiveSource, PageInput, Viewer, parse_address
+
+    source = LiveSource(ex, stepping=True)
+
+    def reload() -> Executive:
+        fresh = reloader()
+        source.ex, source.records = fresh, fresh.records  # the page follows the restarted task
+        return fresh
+
+    with Viewer(source, *parse_address(args.view)) as viewer:
+        print(f"viewer at {viewer.url} (its buttons and breakpoints step this session too)", flush=True)
+        stdin = PageInput(sys.stdin, source, sys.stdout)
+        return StepSession(ex, stdin, sys.stdout, style, reloader=reload).run()  # type: ignore[arg-type]

@@ -9,6 +9,11 @@ machine (torch overhead per frame); the compiled kernel costs ~0.5 ms, which is 
 batched IK of ~100 targets with 8 seeds take tens of milliseconds. The chain object stays
 available as :attr:`TorchKinematics.chain` for torch users (autograd, GPU).
 
+The compiled tables are cached on disk (:mod:`bt_manip.services.disk_cache`), keyed by the URDF's
+hash, the chain's ends and joints, this module's code and pytorch-kinematics' version: with a
+cached entry neither torch nor pytorch-kinematics is imported until :attr:`TorchKinematics.chain`
+is asked for (importing them costs seconds).
+
 IK is Levenberg-Marquardt (damping ``0.1 E + 1e-3``, after Sugihara 2011) on the geometric
 Jacobian, with joint-limit projection after every step (a joint at a limit that the step pushes
 further out is dropped from that step's Jacobian, so the other joints move instead of the clipped
@@ -25,12 +30,15 @@ import contextlib
 import io
 import logging
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from bt_manip.errors import ServiceError, choices_text
 from bt_manip.geometry import FloatArray, Pose, quat_to_matrix
 from bt_manip.robot import RobotModel
+from bt_manip.services import disk_cache
 from bt_manip.services.base import IKResult
 
 log = logging.getLogger(__name__)
@@ -38,6 +46,8 @@ log = logging.getLogger(__name__)
 #: Convergence thresholds of an IK answer (checked by FK).
 POSITION_TOLERANCE = 1e-3  # m
 ORIENTATION_TOLERANCE = 1e-2  # rad
+#: The arrays of a cached chain entry.
+_TABLES = ("static", "tail_name", "tail_joint", "tail_mat")
 #: IK iterations over which a problem must make progress (5% less error) to keep iterating.
 STALL_WINDOW = 8
 
@@ -97,20 +107,48 @@ class TorchKinematics:
         max_iterations: LM iterations of the second round of seeds.
         first_round_iterations: LM iterations of the first round (most targets converge there).
         first_round_seeds: Seeds of the first round without ``q_near`` (home + random ones).
+        cache: Read and write the compiled tables in the disk cache (also off with
+            ``BT_MANIP_NO_CACHE=1``); a bad entry is logged and rebuilt.
 
     Raises:
         ServiceError: the URDF's chain does not match the robot model.
     """
 
     def __init__(self, robot: RobotModel, max_iterations: int = 60, first_round_iterations: int = 30,
-                 first_round_seeds: int = 2) -> None:
-        import pytorch_kinematics as pk
-        import torch
-
+                 first_round_seeds: int = 2, cache: bool = True) -> None:
         self.robot = robot
         self.max_iterations = max_iterations
         self.first_round_iterations = first_round_iterations
         self.first_round_seeds = max(1, first_round_seeds)
+        self.dof = len(robot.arm_joints)
+        self.lower = np.asarray(robot.lower, dtype=float)
+        self.upper = np.asarray(robot.upper, dtype=float)
+        self._chain: Any = None
+        key = self._cache_key() if cache and disk_cache.enabled() else None
+        tables = None if key is None else disk_cache.load("chain", key, _TABLES)
+        if tables is not None and not self._use_tables(tables):
+            log.warning("cached chain tables of %s do not fit the robot: rebuilding them", robot.urdf_path.name)
+            tables = None
+        if tables is None:
+            self._compile()
+            if key is not None:
+                disk_cache.store("chain", key, self._tables())
+        self._tip_joint, self._tip_tail = self._tails[robot.hand.hand_frame]
+
+    # ------------------------------------------------------------------ the chain and its tables
+    @property
+    def chain(self) -> Any:
+        """The pytorch-kinematics chain ``robot_frame -> hand_frame`` (float64, CPU), built (and torch
+        imported) on first use: the kernels here run on the compiled tables alone."""
+        if self._chain is None:
+            self._chain = self._build_chain()
+        return self._chain
+
+    def _build_chain(self) -> Any:
+        import pytorch_kinematics as pk
+        import torch
+
+        robot = self.robot
         root, tip = robot.hand.robot_frame, robot.hand.hand_frame
         noise = io.StringIO()
         try:
@@ -121,19 +159,35 @@ class TorchKinematics:
                                f"{robot.urdf_path.name}: {exc}") from exc
         if noise.getvalue():
             log.debug("URDF parser output: %s", noise.getvalue().strip())
-        self.chain = chain.to(dtype=torch.float64, device="cpu")
-        names = tuple(self.chain.get_joint_parameter_names())
+        chain = chain.to(dtype=torch.float64, device="cpu")
+        names = tuple(chain.get_joint_parameter_names())
         if names != tuple(robot.arm_joints):
             raise ServiceError(f"the chain {root} -> {tip} of {robot.urdf_path.name} has the movable "
                                f"joints {list(names)}, but the robot's arm_joints are {list(robot.arm_joints)}")
-        self.dof = len(names)
-        self.lower = np.asarray(robot.lower, dtype=float)
-        self.upper = np.asarray(robot.upper, dtype=float)
+        return chain
 
-        # Compile: each joint frame is re-expressed with its z along the joint axis (frame' =
-        # frame @ align), so a joint is a static transform S[i] followed by a rotation about z;
-        # every fixed frame is composed into S. A link is (index of the last joint before it, or
-        # -1, and a tail transform from that joint's frame').
+    def _cache_key(self) -> dict[str, Any]:
+        """What the compiled tables depend on: the URDF, the chain's ends and joints, this module's
+        code and the URDF parser's version."""
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            pk_version = version("pytorch-kinematics")
+        except PackageNotFoundError:
+            pk_version = "none"
+        robot = self.robot
+        return {"urdf": disk_cache.file_digest(robot.urdf_path), "root": robot.hand.robot_frame,
+                "tip": robot.hand.hand_frame, "joints": list(robot.arm_joints),
+                "code": disk_cache.file_digest(Path(__file__)), "pytorch_kinematics": pk_version}
+
+    def _compile(self) -> None:
+        """Build the chain with pytorch-kinematics and compile it into the kernels' tables.
+
+        Each joint frame is re-expressed with its z along the joint axis (frame' = frame @ align),
+        so a joint is a static transform S[i] followed by a rotation about z; every fixed frame is
+        composed into S. A link is (index of the last joint before it, or -1, and a tail transform
+        from that joint's frame').
+        """
         static: list[FloatArray] = []
         tails: dict[str, tuple[int, FloatArray]] = {}
         acc = np.eye(4)
@@ -157,7 +211,24 @@ class TorchKinematics:
             tails[frame.name.strip()] = (joint, prev_align_t @ acc if joint >= 0 else acc.copy())
         self._static = np.stack(static)  # (dof, 4, 4)
         self._tails = tails
-        self._tip_joint, self._tip_tail = tails[tip]
+
+    def _tables(self) -> dict[str, np.ndarray]:
+        return {"static": self._static, "tail_name": np.array(list(self._tails)),
+                "tail_joint": np.array([j for j, _ in self._tails.values()], dtype=np.int64),
+                "tail_mat": np.stack([t for _, t in self._tails.values()])}
+
+    def _use_tables(self, t: dict[str, np.ndarray]) -> bool:
+        """Take cached tables; False when their shapes do not fit this robot."""
+        static, names, joints, mats = t["static"], t["tail_name"], t["tail_joint"], t["tail_mat"]
+        n = len(names)
+        if (static.shape != (self.dof, 4, 4) or joints.shape != (n,) or mats.shape != (n, 4, 4)
+                or self.robot.hand.hand_frame not in set(names.tolist())
+                or joints.size and (joints.min() < -1 or joints.max() >= self.dof)):
+            return False
+        self._static = np.asarray(static, dtype=float)
+        self._tails = {str(name): (int(j), np.asarray(m, dtype=float)) for name, j, m in zip(names, joints, mats,
+                                                                                           strict=True)}
+        return True
 
     # ------------------------------------------------------------------ kernels
     @property

@@ -617,12 +617,14 @@ class PybulletPlanningScene:
         compiled: Arm and floating-hand queries run the broad phase and the proofs in the compiled kernel of
             :mod:`bt_manip.services.collision_kernel` (the same verdicts, much less overhead per
             call); ``False`` runs them in numpy (the reference the kernel is tested against).
+        warm_up: Load the compiled kernel (numba, ~0.5 s) now rather than at the first query.
 
     Raises:
         ServiceError: the URDF cannot be loaded or the hand description does not match it.
     """
 
-    def __init__(self, robot: RobotModel, fingers: Sequence[float] | None = None, compiled: bool = True) -> None:
+    def __init__(self, robot: RobotModel, fingers: Sequence[float] | None = None, compiled: bool = True,
+                 warm_up: bool = False) -> None:
         from bt_manip.services.native import pybullet_module
 
         pb = pybullet_module()
@@ -632,7 +634,7 @@ class PybulletPlanningScene:
         self._cid: int | None = pb.connect(pb.DIRECT)
         try:
             self._setup(fingers)
-            if self.compiled:  # loads the kernel (compiled once, then cached on disk) before any query is timed
+            if self.compiled and warm_up:  # loads the kernel (compiled once, then cached on disk) now
                 self.valid(robot.home)
         except BaseException:
             self.close()
@@ -732,7 +734,7 @@ class PybulletPlanningScene:
         self._hand_only_pairs = {(ka, kb) for ka, kb in self._self_pairs if frozenset((ka, kb)) in hand_only}
         log.debug("planning scene: %d self-collision pairs; excluded %s", len(self._self_pairs),
                   self.excluded_self_pairs)
-        self._grids = self._self_grids(body, urdf, idx_to_key)
+        self._grids = self._cached_self_grids(body, urdf, idx_to_key)
 
         # the floating hand: the attach_link sub-tree as a body of its own
         self._hand_body, self._hand = self._load_hand(urdf)
@@ -757,6 +759,37 @@ class PybulletPlanningScene:
         self._qframe_cache: tuple[Any, ...] | None = None
         self._last_q = robot.home.copy()
         self._last_fingers = self._fingers
+
+    def _cached_self_grids(self, body: int, urdf: Path, idx_to_key: dict[int, int]) -> dict[tuple[int, int], _Grid]:
+        """:meth:`_self_grids` through the disk cache (:mod:`bt_manip.services.disk_cache`), keyed by
+        the URDF and its collision meshes, the joints, limits, home and fingers, the self pairs and
+        this module's code (the grids cost tens of thousands of pybullet queries)."""
+        from bt_manip.services import disk_cache
+
+        if not disk_cache.enabled():
+            return self._self_grids(body, urdf, idx_to_key)
+        robot = self.robot
+        key = {"urdf": disk_cache.urdf_digest(urdf), "code": disk_cache.file_digest(Path(__file__)),
+               "joints": [*robot.arm_joints, *robot.hand.hand_joints], "lower": robot.lower, "upper": robot.upper,
+               "home": robot.home, "fingers": self._fingers, "pairs": self._self_pairs}
+        t = disk_cache.load("self_grids", key, ("pairs", "joints", "lo", "width"))
+        if t is not None:
+            try:
+                return {(int(ka), int(kb)): _Grid(int(j1), int(j2), lo, w, t[f"state_{i}"])
+                        for i, ((ka, kb), (j1, j2), lo, w) in enumerate(zip(t["pairs"], t["joints"], t["lo"],
+                                                                            t["width"], strict=True))}
+            except (KeyError, ValueError, TypeError) as exc:
+                log.warning("the cached self-collision grids of %s are incomplete (%s): rebuilding them",
+                            urdf.name, exc)
+        grids = self._self_grids(body, urdf, idx_to_key)
+        items = list(grids.items())
+        disk_cache.store("self_grids", key, {
+            "pairs": np.array([p for p, _ in items], dtype=np.int64).reshape(-1, 2),
+            "joints": np.array([(g.j1, g.j2) for _, g in items], dtype=np.int64).reshape(-1, 2),
+            "lo": np.array([g.lo for _, g in items], dtype=float).reshape(-1, 2),
+            "width": np.array([g.width for _, g in items], dtype=float).reshape(-1, 2),
+            **{f"state_{i}": g.maybe for i, (_, g) in enumerate(items)}})
+        return grids
 
     def _self_grids(self, body: int, urdf: Path, idx_to_key: dict[int, int]) -> dict[tuple[int, int], _Grid]:
         """Distance grids of the self pairs whose relative pose depends on exactly two arm joints."""

@@ -51,14 +51,16 @@ class ToppraRetimer:
             waypoints' polyline.
         tolerance: Relative excess over a limit that triggers slowing down (0.01 = 1%).
         duplicate_tolerance: Consecutive waypoints closer than this (rad, max norm) are merged.
-        warm_up: Solve one small path at construction, so toppra's one-off start-up cost (~1 s) is
-            paid when the services are built, not in the first task's planning time.
+        warm_up: Solve one small path at construction, so toppra's one-off start-up cost (~1 s:
+            importing it, matplotlib and scipy, and its first solve) is paid when the services are
+            built, not in the first task's planning time. Off by default, so that a process that
+            never times a trajectory never pays it (benchmarks that time planning turn it on).
     """
 
     def __init__(self, robot: RobotModel, gridpoints: int | None = None, max_grid_error: float = 2e-4,
                  min_gridpoints: int = 40, max_segment: float = 0.2, refinements: int = 4,
                  max_deviation: float = 0.02, tolerance: float = 0.01, duplicate_tolerance: float = 1e-8,
-                 warm_up: bool = True) -> None:
+                 warm_up: bool = False) -> None:
         self.robot = robot
         self.gridpoints = gridpoints
         self.max_grid_error = max_grid_error
