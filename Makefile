@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,bench,ray]'
 	$(BIN)/python -c "import torch, sys; sys.exit(0 if '+cpu' in torch.__version__ or not torch.cuda.is_available() else 1)"
 	touch $(STAMP)
 
@@ -37,7 +37,7 @@ SMOKE := out/bench-smoke
 MBM_PROBLEMS ?= tests/fixtures/mbm/problems
 
 $(BENCH_STAMP): $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,bench,ray]'
 	touch $(BENCH_STAMP)
 
 bench-smoke: $(BENCH_STAMP)
@@ -45,6 +45,7 @@ bench-smoke: $(BENCH_STAMP)
 	$(BIN)/bt-manip bench planner --problems $(MBM_PROBLEMS) --limit 2 --timeout 0.5 --peer pybullet-planning --json $(SMOKE)/planner.json
 	$(BIN)/bt-manip bench pick-place --scenes 2 --kind single --json $(SMOKE)/pick_place.json
 	$(BIN)/bt-manip bench tick --runs 2 --json $(SMOKE)/tick.json
+	$(BIN)/bt-manip bench startup --repeats 1 --json $(SMOKE)/startup.json
 	$(BIN)/bt-manip bench report --inputs $(SMOKE) --out $(SMOKE)/benchmarks.md
 	$(BIN)/python benchmarks/bench_tick.py --ticks 100 --repeats 2
 	$(BIN)/python benchmarks/bench_ik.py --targets 10 --repeats 1

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_manip.bench.scale_out import add_ray_argument
 from bt_manip.commands._progress import is_terminal, progress_bar
 from bt_manip.errors import BtManipError
 
@@ -99,6 +100,7 @@ def _configure_planner(p: argparse.ArgumentParser) -> None:
     p.add_argument("--peer", choices=("pybullet-planning",), default=None,
                    help="also solve every problem with this peer planner in the same run (same geometry and "
                         "budget; needs the 'bench' extra); figures under \"peer\" in --json")
+    add_ray_argument(p)
 
 
 def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -132,17 +134,19 @@ def _fmt(x: float | None, spec: str) -> str:
 def run_planner_bench(args: argparse.Namespace) -> int:
     """Plan every MBM problem; print per-scenario and overall figures (stdout), progress (stderr)."""
     from bt_manip.bench.mbm import load_problems
+    from bt_manip.bench.planner import plan_problem, planner_setup
     from bt_manip.bench.report import command_from_args, machine_info
     from bt_manip.robot import load_robot
-    from bt_manip.services.base import CollisionContext, PlanCode
-    from bt_manip.services.motion_planner import OmplMotionPlanner, path_length
-    from bt_manip.services.planning_scene import PybulletPlanningScene
 
     if not args.timeout > 0:
         raise BtManipError(f"--timeout must be positive, got {args.timeout}")
     if args.limit is not None and args.limit < 1:
         raise BtManipError(f"--limit must be at least 1, got {args.limit}")
     robot = load_robot(args.robot)
+    if getattr(args, "ray", None) is not None:
+        from bt_manip.bench.scale_out import check_ray
+
+        check_ray()  # before the problems are loaded
     t_load = time.perf_counter()
     problems = load_problems(args.problems, robot, scenario=args.scenario, limit=args.limit)
     print(f"loaded {len(problems)} problems in {time.perf_counter() - t_load:.1f} s", file=sys.stderr)
@@ -153,7 +157,6 @@ def run_planner_bench(args: argparse.Namespace) -> int:
         options["resolution"] = args.resolution
     if args.planner_range is not None:
         options["planner_range"] = args.planner_range
-    ctx = CollisionContext(default_padding=0.0)  # the MBM robot is unpadded
     rows: list[dict[str, Any]] = []
     peer_rows: list[dict[str, Any]] = []
     tty = is_terminal()
@@ -163,36 +166,36 @@ def run_planner_bench(args: argparse.Namespace) -> int:
         why = peer_unavailable(peer_name)
         if why:
             raise BtManipError(f"--peer {peer_name}: {why}")
+    ray_address = getattr(args, "ray", None)
+    if ray_address is not None and peer_name is not None:
+        raise BtManipError("--peer runs in this process only; leave out --ray to compare with the peer")
     with contextlib.ExitStack() as stack:
-        scene = stack.enter_context(PybulletPlanningScene(robot, warm_up=True))
+        state = planner_setup(args.robot, args.planner, options)
+        scene, planner = state["scene"], state["planner"]
+        stack.callback(scene.close)
         peer = None
         if peer_name is not None:
             from bt_manip.bench.peer import PeerProcess, peer_setup
             peer = stack.enter_context(PeerProcess(peer_setup(robot, scene.excluded_self_pairs)))
-        planner = OmplMotionPlanner(robot, scene, planner=args.planner, **options)
-        current: list[str] = []
+        jobs = [(i, prob, args.seed, args.timeout, args.fingers) for i, prob in enumerate(problems)]
         t_all = time.perf_counter()
         bar = stack.enter_context(progress_bar(len(problems), "problems", "problem"))
-        for i, prob in enumerate(problems):
-            for name in current:
-                scene.remove_object(name)
-            for obj in prob.objects:
-                scene.add_object(obj)
-            current = [obj.name for obj in prob.objects]
+        if ray_address is not None:
+            from bt_manip.bench.scale_out import gather
+
+            def finished(index: int, row: dict[str, Any]) -> None:
+                if tty:
+                    bar.set_postfix_str(f"{row['problem']} {row['code']}", refresh=False)
+                    bar.update()
+                else:
+                    print(f"[{index + 1:4d}/{len(problems)}] {row['problem']} {row['code']}", file=sys.stderr,
+                          flush=True)
+
+            rows = gather(ray_address, plan_problem, jobs, progress=finished, setup=planner_setup,
+                          setup_args=(args.robot, args.planner, options))
+        for i, prob in enumerate(problems if ray_address is None else ()):
+            rows.append(plan_problem(state, jobs[i]))
             fingers = prob.fingers if args.fingers == "clip" else prob.request_fingers
-            cpu0 = time.process_time()
-            result = planner.plan(prob.start, prob.goal, ctx, time_budget=args.timeout, seed=args.seed + i,
-                                  fingers=fingers)
-            cpu = time.process_time() - cpu0
-            valid = result.code not in (PlanCode.START_STATE_IN_COLLISION, PlanCode.GOAL_IN_COLLISION,
-                                        PlanCode.INVALID_GOAL)
-            rows.append({
-                "scenario": prob.scenario, "problem": prob.name, "code": result.code.value,
-                "message": result.message, "valid": valid, "solved": result.success,
-                "time_ms": 1e3 * (result.planning_time + result.simplification_time),
-                "path_length": path_length(result.path) if result.success else None,
-                "checks": result.validity_checks, "cpu_ms": 1e3 * cpu,
-            })
             if peer is not None:
                 pr = peer.solve(prob.objects, prob.start, prob.goal, fingers, args.timeout, args.seed + i)
                 peer_rows.append({"scenario": prob.scenario, "problem": prob.name, "code": pr.code, "message": "",
@@ -200,7 +203,7 @@ def run_planner_bench(args: argparse.Namespace) -> int:
                                   "path_length": pr.path_length, "checks": None, "cpu_ms": pr.cpu_ms})
             last = i + 1 == len(problems) or problems[i + 1].scenario != prob.scenario
             if tty:
-                bar.set_postfix_str(f"{prob.name} {result.code.value}", refresh=False)
+                bar.set_postfix_str(f"{prob.name} {rows[-1]['code']}", refresh=False)
                 bar.update()
             elif last:
                 done = [r for r in rows if r["scenario"] == prob.scenario]

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
+from bt_manip.bench.scale_out import add_ray_argument
 from bt_manip.bench.scenes import KINDS
 from bt_manip.commands._progress import progress_bar
 from bt_manip.commands.bench import add_bench
@@ -20,6 +22,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--known", action="store_true", help="the target is a known (recognised) object")
     p.add_argument("--workers", type=int, default=1, help="scenes run in this many processes")
     p.add_argument("--json", metavar="OUT", help="write the figures (and the per-scene rows) here")
+    add_ray_argument(p)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -39,7 +42,9 @@ def _run(args: argparse.Namespace) -> int:
                 bar.set_postfix_str(f"scene {row['index']}: {verdict}", refresh=False)
                 bar.update()
 
-        rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress)
+        t0 = time.perf_counter()
+        rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress, ray=args.ray)
+        total = time.perf_counter() - t0
     figures = summarise(rows)
     lo, hi = figures["ci95"]
     pick_ok = sum(1 for r in rows if r["pickup"] == "SUCCESS")
@@ -54,6 +59,9 @@ def _run(args: argparse.Namespace) -> int:
     err = figures["place_error_m"]
     if err["median"] is not None:
         print(f"  placement error: median {1e3 * err['median']:.1f} mm, max {1e3 * err['max']:.1f} mm")
+    where = f"Ray {args.ray}" if args.ray else f"{args.workers} process{'es' if args.workers > 1 else ''}"
+    print(f"  throughput: {figures['scenes']} scenes in {total:.1f} s = {figures['scenes'] / total:.3f} scenes per "
+          f"second ({where}, start-up included)")
     for name, st in figures["stages"].items():
         print(f"  stage {name:<16} median {st['median_ms']:7.1f} ms  p95 {st['p95_ms']:7.1f} ms  (n={st['count']})")
     if args.json:

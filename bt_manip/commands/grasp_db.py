@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_manip.bench.scale_out import add_ray_argument
 from bt_manip.commands._progress import progress_bar
 from bt_manip.errors import BtManipError
 
@@ -45,6 +46,9 @@ def register(sub: Any) -> None:
     b.add_argument("--samples", type=int, default=120, help="candidates per model (default 120)")
     b.add_argument("--seed", type=int, default=0, help="seed of the sampling (default 0)")
     b.add_argument("--evaluator", default="sim", help="grasp evaluator entry point (default sim)")
+    add_ray_argument(b)
+    b.add_argument("--workers", type=int, default=None,
+                   help="with --ray: at most this many actors (default one per CPU; a local instance gets this many CPUs)")
     b.set_defaults(func=_build)
 
     ls = g.add_parser("list", help="the models with their grasp counts per hand")
@@ -82,6 +86,8 @@ def _build(args: argparse.Namespace) -> int:
 
     if args.samples < 1:
         raise BtManipError(f"--samples must be at least 1, got {args.samples}")
+    if getattr(args, "workers", None) is not None and args.workers < 1:
+        raise BtManipError(f"--workers must be at least 1, got {args.workers}")
     robot = load_robot(args.robot)
     if args.hand is not None and args.hand != robot.hand.hand_database_name:
         raise BtManipError(f"--hand {args.hand}: robot '{robot.name}' has hand_database_name "
@@ -114,10 +120,20 @@ def _build(args: argparse.Namespace) -> int:
         def on_candidate(i: int, done: int, total: int) -> None:
             bar.update(i * args.samples + done * args.samples // max(total, 1) - bar.n)
 
+        evaluated = None
+        todo = list(models.values())
+        if getattr(args, "ray", None) is not None:
+            from bt_manip.bench.scale_out import check_ray, run_jobs
+            from bt_manip.services.grasp_database import evaluate_job, evaluator_setup, model_seed
+
+            check_ray()  # before the database is opened
+            jobs = [(m, args.samples, model_seed(args.seed, i)) for i, m in enumerate(todo)]
+            evaluated = run_jobs(args.ray, evaluate_job, jobs, setup=evaluator_setup,
+                                 setup_args=(args.evaluator, args.robot), workers=args.workers)
         with GraspDatabase.open(path, writable=True, create=True) as db:
-            written = build(db, list(models.values()), robot, evaluator, args.samples, args.seed, progress,
+            written = build(db, todo, robot, evaluator, args.samples, args.seed, progress,
                             arguments={"scenes": scenes or [], "models": args.model or [], "robot": robot.name,
-                                       "evaluator": args.evaluator}, on_candidate=on_candidate)
+                                       "evaluator": args.evaluator}, on_candidate=on_candidate, evaluated=evaluated)
     for mid, n in written.items():
         print(f"{mid:>7}  {models[mid].name:<14} {models[mid].key:<36} {n} grasps")
     print(f"wrote {sum(written.values())} grasps of {len(written)} models to {path} in "

@@ -439,6 +439,11 @@ class GraspDatabase:
                             (started, time.time(), json.dumps(arguments, sort_keys=True), models, grasps))
             return int(cur.lastrowid or 0)
 
+    def finish_build(self, build_id: int, grasps: int) -> None:
+        """Set a ``builds`` row's finishing time and grasp count (a build written model by model)."""
+        with self.transaction() as c:
+            c.execute("UPDATE builds SET finished = ?, grasps = ? WHERE id = ?", (time.time(), grasps, build_id))
+
 
 # --------------------------------------------------------------------------- the builder
 @runtime_checkable
@@ -482,14 +487,39 @@ def hand_record(robot: RobotModel) -> HandRecord:
     return HandRecord(robot.hand.hand_database_name, tuple(robot.hand.hand_joints), robot.gripper.max_opening)
 
 
-def build(db: GraspDatabase, models: Sequence[ModelRecord], robot: RobotModel, evaluator: GraspEvaluator,
+def model_seed(seed: int, index: int) -> int:
+    """The evaluation seed of model ``index`` of a build with ``seed``."""
+    return seed * 1000 + index
+
+
+def evaluator_setup(name: str, robot: str) -> tuple[GraspEvaluator, RobotModel]:
+    """A scale-out worker's state for :func:`evaluate_job`: the evaluator and the robot."""
+    from bt_manip.robot import load_robot
+
+    return load_evaluator(name), load_robot(robot)
+
+
+def evaluate_job(state: tuple[GraspEvaluator, RobotModel], job: tuple[ModelRecord, int, int]) -> list[GraspRecord]:
+    """One model's grasps, ``job = (model, samples, model seed)``, in a worker's state."""
+    evaluator, robot = state
+    model, samples, seed = job
+    return evaluator.evaluate(model, robot, samples, seed)
+
+
+def build(db: GraspDatabase, models: Sequence[ModelRecord], robot: RobotModel, evaluator: GraspEvaluator | None,
           samples: int, seed: int, progress: Callable[[str], None] | None = None,
           arguments: dict[str, Any] | None = None,
-          on_candidate: Callable[[int, int, int], None] | None = None) -> dict[int, int]:
+          on_candidate: Callable[[int, int, int], None] | None = None,
+          evaluated: Iterable[tuple[int, list[GraspRecord]]] | None = None) -> dict[int, int]:
     """Evaluate ``models`` and store their grasps for the robot's hand, all in one transaction.
 
     Evaluation (slow) happens first, then everything is written at once: an interruption at any
     point leaves the database as it was.
+
+    With ``evaluated`` (``(index into models, grasps)`` pairs as workers elsewhere finish them, e.g.
+    :func:`evaluate_job` on Ray), nothing is evaluated here: the ``builds`` row is written first,
+    then each model in a transaction of its own as it arrives (an interruption keeps the models
+    written so far), then the row's grasp count.
 
     Args:
         db: Open for writing.
@@ -508,6 +538,10 @@ def build(db: GraspDatabase, models: Sequence[ModelRecord], robot: RobotModel, e
     """
     started = time.time()
     hand = hand_record(robot)
+    if evaluated is not None:
+        return _write_as_evaluated(db, models, hand, evaluated, started, dict(arguments or {}, samples=samples,
+                                                                               seed=seed), progress, on_candidate)
+    assert evaluator is not None, "build() evaluates with an evaluator unless given the evaluated grasps"
     results: list[tuple[ModelRecord, list[GraspRecord]]] = []
     for i, m in enumerate(models):
         t0 = time.perf_counter()
@@ -518,7 +552,7 @@ def build(db: GraspDatabase, models: Sequence[ModelRecord], robot: RobotModel, e
             if progress is not None and (done == total or done % max(1, total // 10) == 0):
                 progress(f"[{i + 1}/{len(models)}] {m.name} ({m.key}): {done}/{total} candidates evaluated")
 
-        grasps = evaluator.evaluate(m, robot, samples, seed * 1000 + i, step)
+        grasps = evaluator.evaluate(m, robot, samples, model_seed(seed, i), step)
         reps = sum(1 for g in grasps if g.cluster_rep)
         if progress is not None:
             progress(f"[{i + 1}/{len(models)}] {m.name}: {len(grasps)} grasps held ({reps} cluster representatives) "
@@ -531,6 +565,25 @@ def build(db: GraspDatabase, models: Sequence[ModelRecord], robot: RobotModel, e
         for m, grasps in results:
             written[m.model_id] = db.replace_grasps(m, hand, grasps, build_id)
     return written
+
+
+def _write_as_evaluated(db: GraspDatabase, models: Sequence[ModelRecord], hand: HandRecord,
+                        evaluated: Iterable[tuple[int, list[GraspRecord]]], started: float,
+                        arguments: dict[str, Any], progress: Callable[[str], None] | None,
+                        on_candidate: Callable[[int, int, int], None] | None) -> dict[int, int]:
+    build_id = db.record_build(started, arguments, len(models), 0)
+    written: dict[int, int] = {}
+    for n, (i, grasps) in enumerate(evaluated, 1):
+        m = models[i]
+        written[m.model_id] = db.replace_grasps(m, hand, grasps, build_id)  # one transaction per model
+        if progress is not None:
+            reps = sum(1 for g in grasps if g.cluster_rep)
+            progress(f"[{n}/{len(models)}] {m.name}: {len(grasps)} grasps held ({reps} cluster representatives), "
+                     f"written")
+        if on_candidate is not None:  # the n models arrived so far count as done
+            on_candidate(n - 1, 1, 1)
+    db.finish_build(build_id, sum(written.values()))
+    return {m.model_id: written[m.model_id] for m in models if m.model_id in written}
 
 
 # --------------------------------------------------------------------------- the planner
