@@ -21,7 +21,7 @@ TIMES = {"wall_s", "planning_ms", "stages", "time_ms", "cpu_ms"}
 @pytest.fixture(scope="session")
 def local_ray() -> Iterator[Any]:
     ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()
 
@@ -36,7 +36,8 @@ def test_pick_place_bench_on_ray_equals_serial(local_ray: Any) -> None:
 
     seen: list[int] = []
     serial = run_bench(4, seed=5, kind="single")
-    scaled = run_bench(4, seed=5, kind="single", ray="local", progress=lambda d, n, row: seen.append(row["index"]))
+    scaled = run_bench(4, seed=5, kind="single", workers=None, ray="local",
+                       progress=lambda d, n, row: seen.append(row["index"]))
     assert sorted(seen) == [0, 1, 2, 3]
     assert untimed(scaled) == untimed(serial)
     assert all(r["status"] in ("SUCCESS", "FAILURE") for r in scaled)

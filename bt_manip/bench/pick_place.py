@@ -116,13 +116,14 @@ def _actor_job(state: None, args: tuple[int, int, str, bool]) -> dict[str, Any]:
     return _job(args)
 
 
-def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = False, workers: int = 1,
+def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = False, workers: int | None = 1,
               progress: Callable[[int, int, dict[str, Any]], None] | None = None,
               ray: str | None = None) -> list[dict[str, Any]]:
     """Run ``scenes`` randomised scenes (scene i from seed ``[seed, i]``); rows in scene order.
 
-    ``ray``: run the scenes on Ray actors (:mod:`bt_manip.bench.scale_out`; ``"local"`` or a cluster
-    address; a local instance gets ``workers`` CPUs when ``workers > 1``, else all of them).
+    ``workers``: processes (None: 1); with ``ray``, the scenes run on Ray actors instead
+    (:mod:`bt_manip.bench.scale_out`; ``"local"`` or a cluster address), at most ``workers`` of
+    them (None: one per CPU; a local instance gets ``workers`` CPUs).
     """
     jobs = [(i, seed, kind, known) for i in range(scenes)]
     rows: list[dict[str, Any]] = []
@@ -130,9 +131,9 @@ def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = Fa
     if ray is not None:
         from bt_manip.bench.scale_out import run_jobs
 
-        results = (row for _, row in run_jobs(ray, _actor_job, jobs, workers=workers if workers > 1 else None))
+        results = (row for _, row in run_jobs(ray, _actor_job, jobs, workers=workers))
         pool = None
-    elif workers > 1:
+    elif workers is not None and workers > 1:
         import multiprocessing
 
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))

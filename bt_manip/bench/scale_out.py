@@ -61,8 +61,9 @@ def _connect(ray: Any, address: str, workers: int | None) -> bool:
     kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
     try:
         if address == LOCAL:
-            # a local instance serves on the loopback interface only
-            ray.init(num_cpus=workers, _node_ip_address="127.0.0.1", **kwargs)
+            # No dashboard. Ray 2.60's own servers listen on every interface (it has no loopback-only
+            # setting); its token authentication, on by default, keeps others from using them.
+            ray.init(num_cpus=workers, **kwargs)
         else:
             ray.init(address=address, **kwargs)
     except (ConnectionError, RuntimeError, ValueError) as exc:

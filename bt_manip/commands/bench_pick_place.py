@@ -20,7 +20,9 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the scene generator and the runs")
     p.add_argument("--kind", choices=KINDS, default="single", help="scene distribution (default single)")
     p.add_argument("--known", action="store_true", help="the target is a known (recognised) object")
-    p.add_argument("--workers", type=int, default=1, help="scenes run in this many processes")
+    p.add_argument("--workers", type=int, default=None,
+                   help="scenes run in this many processes (default 1); with --ray: at most this many actors "
+                        "(default one per CPU)")
     p.add_argument("--json", metavar="OUT", help="write the figures (and the per-scene rows) here")
     add_ray_argument(p)
 
@@ -28,7 +30,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
 def _run(args: argparse.Namespace) -> int:
     from bt_manip.bench.pick_place import run_bench, summarise
 
-    if args.scenes < 1 or args.workers < 1:
+    if args.scenes < 1 or (args.workers is not None and args.workers < 1):
         print("error: --scenes and --workers must be at least 1", file=sys.stderr)
         return 2
 
@@ -59,7 +61,8 @@ def _run(args: argparse.Namespace) -> int:
     err = figures["place_error_m"]
     if err["median"] is not None:
         print(f"  placement error: median {1e3 * err['median']:.1f} mm, max {1e3 * err['max']:.1f} mm")
-    where = f"Ray {args.ray}" if args.ray else f"{args.workers} process{'es' if args.workers > 1 else ''}"
+    n = args.workers or 1
+    where = f"Ray {args.ray}" if args.ray else f"{n} process{'es' if n > 1 else ''}"
     print(f"  throughput: {figures['scenes']} scenes in {total:.1f} s = {figures['scenes'] / total:.3f} scenes per "
           f"second ({where}, start-up included)")
     for name, st in figures["stages"].items():

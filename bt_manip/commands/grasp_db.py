@@ -33,7 +33,9 @@ def register(sub: Any) -> None:
                                  "approach directions), evaluate each with a free-floating hand in physics "
                                  "(close with the gripper's effort, lift, shake), score them, keep the cluster "
                                  "representatives of near-duplicates, and store them for the robot's hand. "
-                                 "All writes happen in one transaction at the end.")
+                                 "All writes happen in one transaction at the end; with --ray the models are "
+                                 "evaluated on Ray actors and each is written in its own transaction as it "
+                                 "arrives (docs/scale_out.md).")
     _db_arg(b)
     b.add_argument("--scene", action="append", default=None, metavar="SCENE",
                    help="a scene whose known objects to build (repeatable; default: every shipped scene "
