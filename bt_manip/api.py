@@ -27,7 +27,7 @@ from bt_manip.errors import BtManipError
 from bt_manip.executive import Executive
 from bt_manip.faults import FaultInjector, FaultTable, table_of
 from bt_manip.goals import GoalFile, goal_from_doc, load_goal, resolve_pickup
-from bt_manip.language import TreeSpec, load_tree
+from bt_manip.language import TreeSpec, build, load_tree
 from bt_manip.yamlio import YamlDoc
 
 log = logging.getLogger(__name__)
@@ -115,11 +115,12 @@ class Task:
         """Re-read and validate the tree, goal and fault files, reset the world to the scene, and restart the
         task (a new executive; the world's own ``reset()`` when the backend has one, else a new session).
 
-        The files are validated (and the goal's target looked up among the perceived objects) before
+        The files are validated (the goal's target looked up among the perceived objects, the fault
+        table's nodes in the new tree) before
         the world is touched: an invalid tree or goal file raises its located error and leaves this
         task as it was (its executive, its world), usable. Should the new tree then refuse the
-        goal's inputs or the fault table's nodes, the previous tree, goal and faults are restarted on
-        the reset world and the error raised. The tick log, if any, starts again. The scene file itself is not re-read.
+        goal's inputs, the previous tree, goal and faults are restarted on the reset world and the
+        error raised. The tick log, if any, starts again. The scene file itself is not re-read.
 
         Raises:
             TreeError, GoalError, FaultError: the edited files are invalid (every problem, located).
@@ -136,6 +137,9 @@ class Task:
         table = table_of(faults)
         if goal_file is not None and goal_file.pickup is not None:
             goal_inputs(goal_file, self.session)  # the target must be among the objects perceived
+        if table:  # the faults' nodes must be the new tree's
+            shape = build(spec, None, strict_inputs=False)
+            table.check_nodes(shape.find, (n.name for n in shape.nodes))
         old = (self.executive.spec, self.goal_file, self._table)
         self.executive.close()
         if self.faults is not None:

@@ -132,3 +132,30 @@ def test_step_reload_without_a_scene(tmp_path: Path, monkeypatch: pytest.MonkeyP
     assert "reload failed; the task is as it was:" in out and f"{tree}:" in out
     assert "reloaded tree" in out
     assert (tmp_path / "log.jsonl").read_text().count('"type": "header"') == 1  # the log started again
+
+
+def test_reload_with_a_fault_table(files: tuple[Path, Path], tmp_path: Path) -> None:
+    from bt_manip.faults import FaultError, ServiceProxy
+
+    tree, goal = files
+    table = tmp_path / "faults.yaml"
+    good = ("faults:\n  - {service: motion_planner, call: 1, fail: true}\n"
+            "  - {service: perception, bias: {position: [0.01, 0.0, 0.0], yaw: 0.05}}\n")
+    table.write_text(good)
+    with open_task(tree, "tabletop", goal, seed=1, keep_log=True, faults=table) as task:
+        first = ticks(task)
+        fired = task.outcome().faults_injected
+        assert fired
+        old_perception = task.session.services.perception.inner
+        table.write_text(good + "  - {node: move_to_pregrasp_typo, status: FAILURE}\n")
+        with pytest.raises(FaultError) as err:
+            task.reload()
+        assert f"{table}:4:" in str(err.value) and "move_to_pregrasp" in str(err.value)  # located, suggested
+        assert task.session.services.perception.inner is old_perception  # untouched
+        table.write_text(good)
+        task.reload()
+        s = task.session.services
+        assert isinstance(s.perception, ServiceProxy) and s.perception.inner is not old_perception
+        assert not isinstance(s.perception.inner, ServiceProxy)  # wrapped once, not twice
+        assert ticks(task) == first
+        assert task.outcome().faults_injected == fired
