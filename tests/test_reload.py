@@ -159,3 +159,31 @@ def test_reload_with_a_fault_table(files: tuple[Path, Path], tmp_path: Path) -> 
         assert not isinstance(s.perception.inner, ServiceProxy)  # wrapped once, not twice
         assert ticks(task) == first
         assert task.outcome().faults_injected == fired
+
+
+def test_step_view_follows_a_reload(monkeypatch: pytest.MonkeyPatch,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+    import urllib.request
+
+    import bt_manip.viewer.server as server
+
+    seen: dict[str, object] = {}
+
+    class Recording(server.Viewer):  # what the page reads just before the session's viewer closes
+        def __exit__(self, *exc: object) -> None:
+            with urllib.request.urlopen(self.url + "api/records?since=0", timeout=10) as r:
+                seen["data"] = json.loads(r.read())
+            super().__exit__(*exc)
+
+    monkeypatch.setattr(server, "Viewer", Recording)
+    tree = ROOT / "tests" / "fixtures" / "trees" / "valid" / "pick_and_place.yaml"  # reloaded unchanged
+    monkeypatch.setattr("sys.stdin", io.StringIO("tick 3\nreload\ntick\nquit\n"))
+    args = argparse.Namespace(tree=str(tree), scene=None, goal=None, seed=0, log=None, ascii=True,
+                              view="127.0.0.1:0")
+    assert cmd_step(args) == 0
+    assert "reloaded tree" in capsys.readouterr().out
+    data = seen["data"]
+    assert isinstance(data, dict)
+    assert [r["tick"] for r in data["records"] if r["type"] == "tick"] == [1]  # the restarted task's
+    assert data["status"]["tick"] == 1
