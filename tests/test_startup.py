@@ -73,3 +73,29 @@ def test_bench_startup_reports_a_failing_child() -> None:
     assert proc.returncode == 2
     assert "start-up run of pickup in no_such_scene failed" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+#: A first retiming, then pyplot used the ways the project and toppra use it.
+PYPLOT = """
+import sys
+import numpy as np
+from bt_manip.robot import load_robot
+from bt_manip.services.retimer import ToppraRetimer
+robot = load_robot("panda")
+ToppraRetimer(robot).retime(np.stack([robot.home, robot.home + 0.1 * (robot.upper - robot.home)]))
+print("after retime:", "toppra" in sys.modules, "matplotlib.figure" in sys.modules)
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import toppra.algorithm.algorithm as algorithm
+fig, ax = plt.subplots()
+algorithm.plt.plot([0, 1], [1, 0])
+print("plots:", type(fig).__name__, len(ax.lines) + len(plt.gca().lines) > 0, sys.modules["matplotlib.pyplot"] is plt)
+"""
+
+
+def test_toppra_leaves_pyplot_unloaded_until_used() -> None:
+    proc = subprocess.run([sys.executable, "-c", PYPLOT], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert "after retime: True False" in proc.stdout
+    assert "plots: Figure True True" in proc.stdout

@@ -17,9 +17,13 @@ Checks on every output:
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import math
 import numbers
+import sys
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +33,41 @@ from bt_manip.robot import RobotModel
 from bt_manip.services.base import Trajectory
 
 log = logging.getLogger(__name__)
+
+
+class _DeferredPyplot(ModuleType):
+    """Stands in for ``matplotlib.pyplot`` until one of its attributes is used, then imports it and
+    hands that over (the import system finds this module's ``__spec__`` and takes it as imported)."""
+
+    def __init__(self, spec: Any) -> None:
+        super().__init__("matplotlib.pyplot")
+        self.__spec__ = spec
+
+    def __getattr__(self, name: str) -> Any:
+        if sys.modules.get("matplotlib.pyplot") is self:
+            del sys.modules["matplotlib.pyplot"]
+        real = importlib.import_module("matplotlib.pyplot")
+        return getattr(real, name)
+
+
+def _toppra() -> ModuleType:
+    """toppra, imported without executing ``matplotlib.pyplot``.
+
+    toppra imports pyplot at import time for its plotting helpers only; executing pyplot (figures,
+    axes, backends) costs about as much as the rest of toppra. So unless pyplot is loaded already,
+    a stand-in (:class:`_DeferredPyplot`) takes its place first: the first use of one of its
+    attributes (a plot, ``matplotlib.use`` switching the backend) imports the real one.
+    """
+    if "toppra" not in sys.modules and "matplotlib.pyplot" not in sys.modules:
+        try:
+            spec = importlib.util.find_spec("matplotlib.pyplot")  # imports the matplotlib package only
+        except ImportError:
+            spec = None
+        if spec is not None:
+            sys.modules["matplotlib.pyplot"] = _DeferredPyplot(spec)
+    import toppra
+
+    return toppra
 
 
 class RetimeError(ServiceError, ValueError):
@@ -95,8 +134,7 @@ class ToppraRetimer:
 
     @staticmethod
     def _spline(points: FloatArray):  # -> (toppra.SplineInterpolator, ss)
-        import toppra as ta
-
+        ta = _toppra()
         ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
         return ta.SplineInterpolator(ss, points, bc_type="not-a-knot"), ss
 
@@ -171,6 +209,7 @@ class ToppraRetimer:
         if len(points) == 1:
             return points
 
+        _toppra()
         import toppra.algorithm as algo
         import toppra.constraint as constraint
 
