@@ -14,6 +14,7 @@ from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, GraspResult, GraspResultCode, ManipulationResult, PickupGoal, PickupResult
 from bt_manip.services.base import Services
 from bt_manip.services.feasibility import FeasibilityTester
+from bt_manip.services.grasp_planning import support_height
 
 log = logging.getLogger(__name__)
 
@@ -25,6 +26,15 @@ def feasibility_tester(s: Services) -> FeasibilityTester:
         tester = FeasibilityTester(s.robot, s.kinematics, s.scene, s.cartesian)
         s.extras["feasibility_tester"] = tester
     return tester
+
+
+def _support_z(s: Services, goal: PickupGoal) -> float | None:
+    """The top of the goal's support surface in the planning scene (robot_frame), when known."""
+    name = goal.collision_support_surface_name
+    scene = getattr(s, "scene", None)
+    if not name or scene is None or name not in scene.object_names():
+        return None
+    return support_height(scene.object(name), s.robot.base_pose)
 
 
 def unsupported_options(goal: PickupGoal) -> str:
@@ -69,7 +79,7 @@ class PlanGrasps(BtNode):
                                      else "no cluster grasp planner is configured")
             return Status.FAILURE
         t0 = time.perf_counter()
-        grasps = s.cluster_planner.plan(target)
+        grasps = s.cluster_planner.plan(target, support_z=_support_z(s, goal))
         s.record("grasp_planning", time.perf_counter() - t0)
         log.info("cluster planner for '%s': %d grasps", target.collision_name, len(grasps))
         self.write("grasps", grasps)
@@ -107,7 +117,7 @@ class PlanGrasps(BtNode):
             if not grasps and target.cluster.points:
                 if s.cluster_planner is None:
                     return self._error("no cluster grasp planner is configured")
-                grasps, source = s.cluster_planner.plan(target), "cluster"
+                grasps, source = s.cluster_planner.plan(target, support_z=_support_z(s, goal)), "cluster"
             s.record("grasp_planning", time.perf_counter() - t0)
         self.write("grasps", grasps)
         self.write("source", source or "none")

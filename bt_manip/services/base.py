@@ -376,9 +376,13 @@ class Perception(Protocol):
 
 @runtime_checkable
 class GraspPlanner(Protocol):
-    """Grasp candidates for one object, best first (hand_frame poses in robot_frame)."""
+    """Grasp candidates for one object, best first (hand_frame poses in robot_frame).
 
-    def plan(self, target: GraspableObject) -> list[Grasp]: ...
+    ``support_z`` is the height (robot_frame, m) of the surface the object stands on, when known:
+    a cluster seen only from above (its sides hidden by a wall) reaches down to it.
+    """
+
+    def plan(self, target: GraspableObject, support_z: float | None = None) -> list[Grasp]: ...
 
 
 @dataclass

@@ -18,11 +18,17 @@ place      descent preplace -> place: as lift (the held object may touch the sup
 retreat    after release: the object may touch the touch links; the hand unpadded
 ========== ============================================================================
 
+The arm links are padded :data:`NEAR_PADDING` (5 mm) instead of the robot's default (2 cm) at
+the grasp, lift, place and retreat stages: those are short straight-line moves next to the object,
+every step checked, where the wrist just above the hand must pass a wall or a taller neighbour 1 to
+2 cm away (a 5 x 5 cm block 3 cm from a 28 cm wall: the Panda's ``panda_link7`` stands 1 cm from
+the wall at the grasp). The free-space stages (``move``: the pregrasp and the planner's paths)
+keep the default.
+
 The hand is unpadded (padding 0 on ``hand_touch_links`` and ``hand_fingertip_links``) wherever
 it works next to the object, as the original's ``gripperPadding(arm, 0.0)`` in its grasp, lift
 and place testers: the Panda hand is 20 cm wide across its fingers, and a 2 cm padding on its
-palm made a neighbour 3 cm away block every grasp of a small object. The arm links keep the
-default padding.
+palm made a neighbour 3 cm away block every grasp of a small object.
 
 ``ignore_collisions`` makes every stage valid; ``additional_link_padding`` overrides per link.
 """
@@ -35,6 +41,8 @@ from bt_manip.robot import RobotModel
 from bt_manip.services.base import CollisionContext
 
 STAGES = ("move", "pregrasp", "grasp", "lift", "place", "retreat")
+#: Padding (m) of the arm links at the stages next to the object (grasp, lift, place, retreat).
+NEAR_PADDING = 0.005
 
 
 def object_name(goal: Any) -> str:
@@ -73,9 +81,10 @@ def stage_context(robot: RobotModel, goal: Any, stage: str) -> CollisionContext:
         # The floating hand's cheap pre-check: unpadded, nothing allowed.
         link_padding.update({link: 0.0 for link in robot.links})
     link_padding.update(dict(extra))
+    near = stage in ("grasp", "lift", "place", "retreat")
     return CollisionContext(
         allowed=frozenset(pairs),
-        default_padding=None,
+        default_padding=min(robot.default_padding, NEAR_PADDING) if near else None,
         link_padding=tuple(sorted(link_padding.items())),
         attached_padding=attached_padding,
         ignore_all=bool(getattr(goal, "ignore_collisions", False)),

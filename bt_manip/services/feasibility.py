@@ -157,15 +157,21 @@ class FeasibilityTester:
         scene: The planning scene (the robot's belief).
         cartesian: Interpolated-IK paths.
         num_seeds: IK seeds per target (the last round of :meth:`solve_ik`).
+        collision_seeds, collision_rounds: Random seeds per round and rounds of
+            :meth:`resolve_in_collision` for a target whose first IK solution collides (0 seeds:
+            none, the first solution's collision is final).
     """
 
     def __init__(self, robot: RobotModel, kinematics: Kinematics, scene: PlanningScene,
-                 cartesian: CartesianPlanner, num_seeds: int = 8) -> None:
+                 cartesian: CartesianPlanner, num_seeds: int = 8, collision_seeds: int = 16,
+                 collision_rounds: int = 2) -> None:
         self.robot = robot
         self.kinematics = kinematics
         self.scene = scene
         self.cartesian = cartesian
         self.num_seeds = num_seeds
+        self.collision_seeds = collision_seeds
+        self.collision_rounds = collision_rounds
 
     # ------------------------------------------------------------------ IK
     def solve_ik(self, targets: Sequence[Pose], q_near: FloatArray | None,
@@ -212,6 +218,43 @@ class FeasibilityTester:
         if len(left) and self.num_seeds > 1:
             attempt(left, near, self.num_seeds)
         return sol, conv
+
+    def resolve_in_collision(self, targets: Sequence[Pose], ctx: CollisionContext, fingers: Sequence[float],
+                             q_near: FloatArray | None, rng: np.random.Generator | None = None
+                             ) -> list[FloatArray | None]:
+        """Collision-aware IK for targets whose first solution collides (the original's
+        constraint-aware IK): ``collision_rounds`` rounds of ``collision_seeds`` uniform random
+        seeds per target, solved in one batch per round; of the collision-free solutions, the one
+        nearest ``q_near`` (L2). An arm at the grasp next to a wall or a taller neighbour needs
+        its wrist turned away from it, which the seeds near ``q_near`` do not find.
+
+        Returns:
+            Per target a collision-free solution, or None.
+        """
+        n, dof = len(targets), self.robot.dof
+        out: list[FloatArray | None] = [None] * n
+        if n == 0 or self.collision_seeds < 1:
+            return out
+        rng = np.random.default_rng(0) if rng is None else rng
+        lo, hi = np.asarray(self.robot.lower, dtype=float), np.asarray(self.robot.upper, dtype=float)
+        near = np.asarray(self.robot.home if q_near is None else q_near, dtype=float)
+        m = self.collision_seeds
+        for _ in range(self.collision_rounds):
+            left = [i for i in range(n) if out[i] is None]
+            if not left:
+                break
+            seeds = rng.uniform(lo, hi, size=(len(left) * m, dof))
+            res = self.kinematics.ik([targets[i] for i in left for _ in range(m)], q_near=seeds, num_seeds=1,
+                                     rng=rng)
+            sol = np.asarray(res.solutions, dtype=float).reshape(-1, dof)
+            conv = np.asarray(res.converged, dtype=bool).reshape(-1)
+            free = np.zeros(len(sol), dtype=bool)
+            free[conv] = self._valid(sol[conv], ctx, fingers)
+            for k, i in enumerate(left):
+                rows = np.flatnonzero(free[k * m:(k + 1) * m]) + k * m
+                if len(rows):
+                    out[i] = sol[rows[np.argmin(np.linalg.norm(sol[rows] - near, axis=1))]]
+        return out
 
     def _valid(self, qs: FloatArray, ctx: CollisionContext, fingers: Sequence[float]) -> np.ndarray:
         """``scene.valid`` of (N, dof) configurations as an (N,) bool array (N may be 0)."""
@@ -272,6 +315,11 @@ class FeasibilityTester:
             sol, conv = self.solve_ik([grasps[i].grasp_pose for i in idx], q_near, rng)
             free = np.zeros(len(idx), dtype=bool)
             free[conv] = self._valid(sol[conv], grasp_ctx, opened)
+            hit = np.flatnonzero(conv & ~free)
+            for k, q in zip(hit, self.resolve_in_collision([grasps[idx[k]].grasp_pose for k in hit], grasp_ctx,
+                                                            opened, q_near, rng), strict=True):
+                if q is not None:
+                    sol[k], free[k] = q, True
             for k, i in enumerate(idx):
                 if not conv[k]:
                     codes[i] = GraspResultCode.GRASP_OUT_OF_REACH
@@ -374,6 +422,11 @@ class FeasibilityTester:
             sol, conv = self.solve_ik([hand_at[i] for i in idx], q_near, rng)
             free = np.zeros(len(idx), dtype=bool)
             free[conv] = self._valid(sol[conv], place_ctx, held)
+            hit = np.flatnonzero(conv & ~free)
+            for k, q in zip(hit, self.resolve_in_collision([hand_at[idx[k]] for k in hit], place_ctx, held,
+                                                            q_near, rng), strict=True):
+                if q is not None:
+                    sol[k], free[k] = q, True
             for k, i in enumerate(idx):
                 if not conv[k]:
                     codes[i] = PlaceLocationResultCode.PLACE_OUT_OF_REACH

@@ -730,8 +730,9 @@ class DatabaseGraspPlanner:
         if self._owns_db:
             self.db.close()
 
-    def plan(self, target: GraspableObject) -> list[Grasp]:
-        """The grasps of the target's first potential model that has any, in ``robot_frame``.
+    def plan(self, target: GraspableObject, support_z: float | None = None) -> list[Grasp]:
+        """The grasps of the target's first potential model that has any, in ``robot_frame``
+        (``support_z`` is not needed: the model's pose says where it stands).
 
         Returns:
             Grasps (hand_frame poses ``T_robot_model @ T_model_hand``), ordered as configured; empty

@@ -6,7 +6,11 @@
 1. A z-up bounding box of the cloud (:func:`fit_bounding_box`): outliers trimmed along each axis,
    yaw by PCA of the horizontal coordinates (refined by a minimum-area search, which settles the
    yaw of nearly square footprints), bounds from the 0.5 / 99.5 percentiles along each axis and z
-   (sensor noise does not inflate the box). The table top is taken to be at the lowest point.
+   (sensor noise does not inflate the box). The table top is taken to be at the lowest point, or
+   at ``support_z`` when the caller knows the support's height and the cluster's lowest point is
+   above it by at most :data:`RESTING_GAP` (a cluster seen only from above, its sides hidden by a
+   wall or a taller neighbour: the object is taken to stand on the support, as perception's
+   collision box does).
 2. Candidates: overhead grasps (approach straight down) closing across each horizontal box axis,
    at several offsets along the other axis of long objects; side grasps (approach horizontal, from
    the robot's side, within ``side_cone`` of the direction from the robot base to the object)
@@ -40,14 +44,14 @@ from __future__ import annotations
 import logging
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from bt_manip.errors import ServiceError
-from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, rot_x, rot_y, rot_z
-from bt_manip.msgs import Grasp, GraspableObject, GripperTranslation, JointState
+from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, quat_to_matrix, rot_x, rot_y, rot_z
+from bt_manip.msgs import CollisionObject, Grasp, GraspableObject, GripperTranslation, JointState
 from bt_manip.robot import RobotModel
 
 log = logging.getLogger(__name__)
@@ -56,6 +60,9 @@ log = logging.getLogger(__name__)
 OVERHEAD, SIDE, HIGH_POINT = 0, 1, 2
 KIND_NAMES = ("overhead", "side", "high_point")
 
+
+#: A cluster whose lowest point is at most this high (m) above a known support is taken to stand on it.
+RESTING_GAP = 0.25
 
 #: Overhead closing directions tried on a round footprint (over half a turn: this many / 2).
 ROUND_YAWS = 12
@@ -377,6 +384,23 @@ def _hand_from_urdf(robot: RobotModel, approach: FloatArray) -> dict[str, object
 
 
 # --------------------------------------------------------------------------- helpers for callers
+def support_height(support: CollisionObject, base: Pose) -> float | None:
+    """The top (robot_frame z, m) of a support surface's box or cylinder standing upright, else None.
+
+    Args:
+        support: The support's collision object (world frame).
+        base: The robot base in the world.
+    """
+    if support.shape not in ("box", "cylinder"):
+        return None
+    T = base.inverse() @ support.pose
+    R = quat_to_matrix(T.orientation)
+    if abs(R[2, 2]) < 1.0 - 1e-6:
+        return None
+    half = support.dimensions[2] / 2 if support.shape == "box" else support.dimensions[1] / 2
+    return float(T.position[2] + half)
+
+
 def pregrasp_pose(robot: RobotModel, grasp: Grasp, distance: float | None = None) -> Pose:
     """The pregrasp: the grasp pose backed off along ``-hand_approach_direction``.
 
@@ -441,6 +465,7 @@ class ClusterGraspPlanner:
         max_scored_points: The cloud is subsampled (deterministic stride) to this many points for
             scoring.
         min_points: Clusters with fewer points (after trimming) get no grasps.
+        tilt: Tilt (rad) of the leaning overhead candidates (0: none).
     """
 
     #: Score weights: contact, centring, margin, balance, orthogonality, depth (sum 1).
@@ -451,7 +476,8 @@ class ClusterGraspPlanner:
     def __init__(self, robot: RobotModel, desired_approach_distance: float = 0.10,
                  min_approach_distance: float = 0.05, max_grasps: int = 40, *, fit_margin: float = 0.01,
                  palm_clearance: float = 0.006, table_clearance: float = 0.005, side_min_height: float = 0.05,
-                 side_cone: float = math.radians(60.0), max_scored_points: int = 1500, min_points: int = 10) -> None:
+                 side_cone: float = math.radians(60.0), max_scored_points: int = 1500, min_points: int = 10,
+                 tilt: float = math.radians(25.0)) -> None:
         if not 0 < min_approach_distance <= desired_approach_distance:
             raise ServiceError(f"need 0 < min_approach_distance ({min_approach_distance}) <= "
                                f"desired_approach_distance ({desired_approach_distance})")
@@ -469,6 +495,7 @@ class ClusterGraspPlanner:
         self.side_cone = float(side_cone)
         self.max_scored_points = int(max_scored_points)
         self.min_points = int(min_points)
+        self.tilt = float(tilt)
         self._basis_t = self.hand.basis.T
         self._pre = JointState(robot.hand.hand_joints, robot.hand_posture("open"))
         self._closed = JointState(robot.hand.hand_joints, robot.hand_posture("closed"),
@@ -476,8 +503,9 @@ class ClusterGraspPlanner:
         log.debug("cluster planner hand geometry (%s): %s", self.hand.source, self.hand)
 
     # ------------------------------------------------------------------ public
-    def plan(self, target: GraspableObject) -> list[Grasp]:
-        """Grasps for ``target`` from ``target.cluster``, best first (at most ``max_grasps``).
+    def plan(self, target: GraspableObject, support_z: float | None = None) -> list[Grasp]:
+        """Grasps for ``target`` from ``target.cluster``, best first (at most ``max_grasps``);
+        ``support_z``: the height of the surface it stands on, when known (robot_frame, m).
 
         Returns:
             Grasps whose ``grasp_pose`` is the hand_frame in robot_frame; empty when the cluster
@@ -492,17 +520,18 @@ class ClusterGraspPlanner:
             raise ServiceError(f"cluster of '{target.collision_name}' is in frame '{frame}'; the cluster planner "
                                f"needs points in the robot frame '{self.robot.hand.robot_frame}'")
         points = np.asarray(cluster.points, dtype=float).reshape(-1, 3)
-        return self.plan_points(points, name=target.collision_name)
+        return self.plan_points(points, name=target.collision_name, support_z=support_z)
 
-    def plan_points(self, points: FloatArray, name: str = "") -> list[Grasp]:
+    def plan_points(self, points: FloatArray, name: str = "", support_z: float | None = None) -> list[Grasp]:
         """As :meth:`plan`, from an (N, 3) array of points in robot_frame."""
-        poses, scores, _ = self.candidates(points, name)
+        poses, scores, _ = self.candidates(points, name, support_z)
         return [Grasp(pre_grasp_posture=self._pre, grasp_posture=self._closed, grasp_pose=pose,
                       success_probability=float(s), desired_approach_distance=self.desired_approach_distance,
                       min_approach_distance=self.min_approach_distance)
                 for pose, s in zip(poses, scores, strict=True)]
 
-    def candidates(self, points: FloatArray, name: str = "") -> tuple[list[Pose], FloatArray, np.ndarray]:
+    def candidates(self, points: FloatArray, name: str = "", support_z: float | None = None,
+                   ) -> tuple[list[Pose], FloatArray, np.ndarray]:
         """The ranked grasp poses, their scores in (0, 1] and their kinds (see :data:`KIND_NAMES`)."""
         p = np.asarray(points, dtype=float).reshape(-1, 3)
         p = p[np.isfinite(p).all(axis=1)]
@@ -515,6 +544,9 @@ class ClusterGraspPlanner:
         if len(q) < self.min_points:
             log.warning("cluster of '%s': %d points left after trimming: no grasps", name, len(q))
             return [], np.zeros(0), np.zeros(0, dtype=int)
+        if support_z is not None and 1e-3 < box.z_min - support_z <= RESTING_GAP:
+            z0 = float(support_z)
+            box = replace(box, z_min=z0, center=np.array([box.center[0], box.center[1], (z0 + box.z_max) / 2]))
         if len(q) > self.max_scored_points:
             q = q[np.linspace(0, len(q) - 1, self.max_scored_points).astype(int)]
         cand = self._generate(q, box)
@@ -571,7 +603,8 @@ class ClusterGraspPlanner:
             ang = math.acos(min(1.0, m))
             return max(0.0, 1.0 - ang / (math.pi / 4))
 
-        def add(c_vec: FloatArray, a_vec: FloatArray, origin: FloatArray, kind: int, bal: float) -> None:
+        def add(c_vec: FloatArray, a_vec: FloatArray, origin: FloatArray, kind: int, bal: float,
+                penalty: float = 0.0) -> None:
             b_vec = _cross(c_vec, a_vec)
             frames.append(np.stack([b_vec, c_vec, a_vec], axis=1))
             origins.append(origin)
@@ -584,7 +617,7 @@ class ClusterGraspPlanner:
                 bonus = 0.02 * float(a_vec @ radial3) + (0.02 if float(b_vec[2]) < -1e-6 else 0.0)
             else:
                 bonus = 0.02 if float(b_vec @ radial3) > 1e-6 else 0.0
-            prior.append(self.KIND_PRIOR[kind] + bonus)
+            prior.append(self.KIND_PRIOR[kind] + bonus - penalty)
             balance.append(bal)
             orth.append(orthogonality(c_vec))
             if kind == SIDE:
@@ -610,6 +643,19 @@ class ClusterGraspPlanner:
                 bal = 1.0 - min(1.0, abs(off) / max(half_o, 1e-6))
                 for sign in (1.0, -1.0):
                     add(sign * c_axis, down, o, OVERHEAD, bal)
+        # overhead grasps tilted about the closing axis, both ways: next to a wall or a taller
+        # neighbour the vertical grasp puts the wrist (15 to 25 cm above the grasp, offset towards
+        # the robot) into it; leaning away from it moves the wrist clear. Ranked after the vertical ones.
+        if self.tilt > 0:
+            centre = np.array([box.center[0], box.center[1], z_low + h.pad_width / 2 * math.sin(self.tilt)])
+            for k in (0, 1):
+                c_axis = box.axes[k]
+                for tilt in (self.tilt, -self.tilt):
+                    b_axis = _cross(c_axis, down)
+                    a_vec = math.cos(tilt) * down + math.sin(tilt) * b_axis
+                    for sign in (1.0, -1.0):
+                        add(sign * c_axis, a_vec, centre, OVERHEAD, 1.0, penalty=0.04)
+
         if box.is_round:
             # a round footprint can be closed across any direction: more yaws, so that one of them
             # leaves the fingers clear of close neighbours

@@ -2144,6 +2144,36 @@ class PybulletPlanningScene:
         out.sort(key=lambda c: c.distance)
         return out
 
+    def hand_contacts(self, hand_pose: Pose, fingers: Sequence[float],
+                      ctx: CollisionContext | None = None) -> list[Contact]:
+        """The disallowed contacts of the floating hand (as :meth:`hand_valid` checks it): one per
+        pair below its padding, with its true distance (m, negative = penetration), closest first.
+
+        Every pair is asked (no broad phase): for explaining a rejection, not for testing.
+        """
+        ctx = ctx or CollisionContext()
+        f = self._check_fingers(fingers)
+        if ctx.ignore_all:
+            return []
+        T_att = self._T_world_rf @ hand_pose.matrix() @ self._T_hf_att
+        pairs = self._pairs("hand", ctx)
+        fr = self._frame("hand")
+        out: list[Contact] = []
+        with self._hand_placed():
+            self._set_base(self._hand_body, self._hand.inertial, T_att)
+            self._pb.resetJointStatesMultiDof(self._hand_body, self._hand_joint_ids, [[float(v)] for v in f],
+                                              physicsClientId=self.cid)
+            if fr.attached:
+                self._place_attached(T_att)
+            gcp = self._pb.getClosestPoints
+            for p in range(len(pairs.a)):
+                ba, bb, thr, kw = pairs.calls[p]
+                ds = [pt[8] for pt in gcp(ba, bb, thr, physicsClientId=self.cid, **kw) or () if pt[8] < thr]
+                if ds:
+                    out.append(Contact(pairs.names[p][0], pairs.names[p][1], float(min(ds))))
+        out.sort(key=lambda c: c.distance)
+        return out
+
     # ------------------------------------------------------------------ reference and helpers
     def valid_reference(self, q: FloatArray, ctx: CollisionContext | None = None,
                         fingers: Sequence[float] | None = None) -> bool:

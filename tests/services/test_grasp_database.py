@@ -280,7 +280,7 @@ class StubPlanner:
         self.grasps = grasps
         self.calls = 0
 
-    def plan(self, target: GraspableObject) -> list[Grasp]:
+    def plan(self, target: GraspableObject, support_z: float | None = None) -> list[Grasp]:
         self.calls += 1
         return list(self.grasps)
 

@@ -269,7 +269,9 @@ def test_grasp_messages(planner, robot):
         assert isinstance(g, Grasp)
         assert np.linalg.norm(g.grasp_pose.q) == pytest.approx(1.0, abs=1e-9)
         a = approach_world(robot, g.grasp_pose)
-        assert np.allclose(a, [0, 0, -1], atol=1e-9) or abs(a[2]) < 1e-9
+        # straight down, horizontal (side grasps) or leaning by the planner's tilt
+        assert (np.allclose(a, [0, 0, -1], atol=1e-9) or abs(a[2]) < 1e-9
+                or a[2] == pytest.approx(-math.cos(planner.tilt), abs=1e-9))
         assert g.pre_grasp_posture.name == robot.hand.hand_joints
         assert g.pre_grasp_posture.position == (robot.gripper.open_position,) * 2
         assert g.grasp_posture.position == (robot.gripper.closed_position,) * 2
