@@ -169,19 +169,57 @@ class Grasp:
 
 
 @dataclass(frozen=True)
+class ContactPair:
+    """A colliding pair of a rejection: a robot link (or the held object) and what it hit.
+
+    ``depth_mm`` is the penetration depth (mm); negative when the pair is apart but closer than its
+    padding (then ``-depth_mm`` is the clearance left)."""
+
+    link: str
+    object: str
+    depth_mm: float
+
+
+@dataclass(frozen=True)
+class FailureReason:
+    """Why a candidate was rejected or its execution failed (not in the original messages).
+
+    Attributes:
+        stage: The check or node that failed (e.g. ``floating_hand_grasp``, ``ik``, ``approach``,
+            ``lift``, ``pregrasp_configuration``, or the executed node's name).
+        contacts: Collisions: the colliding pairs, deepest first.
+        ik_position_error_m, ik_angle_error_rad: IK: the best residual over the seeds tried.
+        fraction: Cartesian paths: the fraction of the desired distance achieved (0 to 1).
+        stop: Cartesian paths: why the path stopped: ``collision``, ``joint_jump``, ``joint_limit``,
+            ``no_ik`` (a waypoint without an IK solution), ``anchor_outside_limits``.
+        message: Free text: the planner's or the controller's message.
+    """
+
+    stage: str = ""
+    contacts: tuple[ContactPair, ...] = ()
+    ik_position_error_m: float | None = None
+    ik_angle_error_rad: float | None = None
+    fraction: float | None = None
+    stop: str = ""
+    message: str = ""
+
+
+@dataclass(frozen=True)
 class GraspResult:
-    """object_manipulation_msgs/GraspResult."""
+    """object_manipulation_msgs/GraspResult (``reason`` added: why it was rejected or failed)."""
 
     result_code: GraspResultCode
     continuation_possible: bool = False
+    reason: FailureReason | None = None
 
 
 @dataclass(frozen=True)
 class PlaceLocationResult:
-    """object_manipulation_msgs/PlaceLocationResult."""
+    """object_manipulation_msgs/PlaceLocationResult (``reason`` added, as GraspResult's)."""
 
     result_code: PlaceLocationResultCode
     continuation_possible: bool = False
+    reason: FailureReason | None = None
 
 
 @dataclass(frozen=True)
@@ -363,7 +401,7 @@ def _add_from_dict(cls: type) -> None:
 
 
 MESSAGES: tuple[type, ...] = (JointState, Vector3Stamped, GripperTranslation, CollisionObject, ObjectModelPose,
-                              PointCluster, GraspableObject, Grasp, GraspResult, PlaceLocationResult, LinkPadding,
+                              PointCluster, GraspableObject, Grasp, ContactPair, FailureReason, GraspResult, PlaceLocationResult, LinkPadding,
                               PickupGoal, PickupResult, PlaceGoal, PlaceResult)
 for _cls in MESSAGES:
     _add_from_dict(_cls)

@@ -23,7 +23,8 @@ def test_run_pickup_succeeds_and_writes_the_result(tmp_path: Path, capsys: pytes
     assert {"ticks", "sim_time_s", "wall_time_s", "planning_time_s", "pickup", "objects"} <= set(result)
     pick = result["pickup"]
     assert pick["manipulation_result"] == "SUCCESS"
-    assert pick["attempted_grasp_results"][-1] == {"result_code": "SUCCESS", "continuation_possible": True}
+    assert pick["attempted_grasp_results"][-1] == {"result_code": "SUCCESS", "continuation_possible": True,
+                                                   "reason": None}
     assert len(pick["attempted_grasps"]) == len(pick["attempted_grasp_results"])
     assert result["objects"]["box1"]["position"][2] > 0.1
     assert "pickup: SUCCESS" in capsys.readouterr().out

@@ -46,7 +46,7 @@ def test_round_trip_through_json(msg: object) -> None:
 
 def test_codes_are_written_by_name() -> None:
     d = m.to_dict(m.GraspResult(m.GraspResultCode.GRASP_IN_COLLISION, False))
-    assert d == {"result_code": "GRASP_IN_COLLISION", "continuation_possible": False}
+    assert d == {"result_code": "GRASP_IN_COLLISION", "continuation_possible": False, "reason": None}
     assert m.GraspResult.from_dict({"result_code": 3}).result_code is m.GraspResultCode.GRASP_IN_COLLISION
 
 

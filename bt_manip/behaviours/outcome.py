@@ -15,7 +15,7 @@ import py_trees
 from py_trees.common import Status
 
 from bt_manip.language import BtDecorator, BtNode, Port, register_node
-from bt_manip.msgs import GraspResult, GraspResultCode, PlaceLocationResult, PlaceLocationResultCode
+from bt_manip.msgs import FailureReason, GraspResult, GraspResultCode, PlaceLocationResult, PlaceLocationResultCode
 
 #: Every code name a node may report: the GraspResult and PlaceLocationResult codes.
 CODE_NAMES = tuple(dict.fromkeys([*GraspResultCode.__members__, *PlaceLocationResultCode.__members__]))
@@ -125,26 +125,29 @@ class Attempt(BtDecorator):
         """Called by a failing descendant (the last report wins)."""
         self._outcome = outcome
 
-    def _result(self, code: str, continuation: bool) -> Any:
+    def _result(self, code: str, continuation: bool, reason: FailureReason | None = None) -> Any:
         if self.read("kind") == "place":
-            return PlaceLocationResult(PlaceLocationResultCode[code], continuation)
-        return GraspResult(GraspResultCode[code], continuation)
+            return PlaceLocationResult(PlaceLocationResultCode[code], continuation, reason)
+        return GraspResult(GraspResultCode[code], continuation, reason)
 
     def update(self) -> Status:
         status = self.decorated.status
         if status in (Status.SUCCESS, Status.FAILURE) and not self._recorded:
             self._recorded = True
+            reason = None
             if status is Status.SUCCESS:
                 code, cont = "SUCCESS", True
             elif self._outcome is not None:
                 code, cont = self._outcome.code, self._outcome.continuation
                 self.feedback_message = f"{code} at {self._outcome.node}: {self._outcome.message}"
+                # execution: the failing node and its (planner's or controller's) message
+                reason = FailureReason(stage=self._outcome.node, message=self._outcome.message)
             else:
                 code = self.read("default_code") or ("MOVE_ARM_FAILED")
                 cont = False
             key = self.bound_key("attempts")
             attempts = list(self.blackboard.get(key, []) or []) if key else []
-            attempts.append((self.read("item"), self._result(code, cont)))
+            attempts.append((self.read("item"), self._result(code, cont, reason)))
             self.write("attempts", attempts)
             self.write("continuation", cont)
         return status

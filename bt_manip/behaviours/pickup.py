@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.behaviours.outcome import attempt_history, code_counts
+from bt_manip.behaviours.outcome import attempt_history
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, GraspResult, GraspResultCode, ManipulationResult, PickupGoal, PickupResult
+from bt_manip.reasons import summarise_results
 from bt_manip.services.base import Services
 from bt_manip.services.feasibility import FeasibilityTester
 from bt_manip.services.grasp_planning import support_height
@@ -153,7 +154,8 @@ class TestGrasps(BtNode):
         self.write("plans", report.plans)
         self.write("tested", before + list(zip(grasps, report.results, strict=True)))
         self.write("feasible", len(report.plans))
-        self.feedback_message = f"{len(report.plans)} of {len(grasps)} feasible " + str(code_counts(report.results))
+        # the tick log's record of why each candidate was rejected
+        self.feedback_message = f"{len(report.plans)} feasible; {summarise_results(report.results)}"
         return Status.SUCCESS
 
 

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.behaviours.outcome import attempt_history, code_counts
+from bt_manip.behaviours.outcome import attempt_history
 from bt_manip.behaviours.pickup import feasibility_tester
 from bt_manip.errors import ServiceError
 from bt_manip.goals import PlaceGoalSpec
@@ -22,6 +22,7 @@ from bt_manip.msgs import (
     PlaceLocationResultCode,
     PlaceResult,
 )
+from bt_manip.reasons import summarise_results
 from bt_manip.services.contexts import object_name
 from bt_manip.services.place_locations import resolve_locations
 
@@ -90,7 +91,7 @@ class TestPlaceLocations(BtNode):
         s.record("feasibility", time.perf_counter() - t0)
         self.write("plans", report.plans)
         self.write("tested", list(zip(goal.place_locations, report.results, strict=True)))
-        self.feedback_message = f"{len(report.plans)} of {len(goal.place_locations)} feasible {code_counts(report.results)}"
+        self.feedback_message = f"{len(report.plans)} feasible; {summarise_results(report.results)}"
         return Status.SUCCESS
 
 

@@ -74,6 +74,10 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False) -> dict[str, An
     row["pickup"] = pick.manipulation_result.name if pick else None
     row["place"] = place.manipulation_result.name if place else None
     row["attempts"] = len(pick.attempted_grasps) if pick else 0
+    # how far the other objects moved (m), whatever the outcome
+    moved = max((float(np.linalg.norm(np.subtract(out.objects[n].position, start[n].position)))
+                 for n in start if n != scene.target and n in out.objects), default=0.0)
+    row["others_moved_m"] = moved
     failure = None
     if pick is None or pick.manipulation_result.name != "SUCCESS":
         failure = f"PICKUP_{pick.manipulation_result.name if pick else 'NONE'}"
@@ -92,9 +96,7 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False) -> dict[str, An
         expected = place.place_location @ perceived_start.inverse() @ start[scene.target]
         dxy = float(np.hypot(final.position[0] - expected.position[0], final.position[1] - expected.position[1]))
         ang = orientation_error(expected, final, scene.symmetry)
-        moved = max((float(np.linalg.norm(np.subtract(out.objects[n].position, start[n].position)))
-                     for n in start if n != scene.target), default=0.0)
-        row.update(place_error_m=dxy, place_angle_rad=ang, others_moved_m=moved)
+        row.update(place_error_m=dxy, place_angle_rad=ang)
         if dxy > POSITION_TOLERANCE or ang > ANGLE_TOLERANCE:
             failure = "PLACEMENT_OFF"
         elif moved > DISTURBANCE_TOLERANCE:
@@ -192,4 +194,6 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "attempts": {"mean": float(np.mean([r["attempts"] for r in rows])) if rows else 0.0},
         "place_error_m": {"median": pct([r["place_error_m"] for r in rows if "place_error_m" in r], 50),
                           "max": max((r["place_error_m"] for r in rows if "place_error_m" in r), default=None)},
+        "others_moved_m": {"max": max((r["others_moved_m"] for r in rows if "others_moved_m" in r), default=None),
+                           "over_tolerance": sum(1 for r in rows if r.get("others_moved_m", 0.0) > DISTURBANCE_TOLERANCE)},
     }

@@ -13,8 +13,21 @@ The distribution (all positions in the robot frame, metres; yaws uniform in [-pi
 - ``clutter``: 2 to 4 distractors (boxes and cylinders of the same sizes) anywhere in x in
   [0.3, 0.66], y in [-0.32, 0.32], and with probability 0.5 a low wall (0.02 x 0.3 x 0.06 m) beyond
   x = 0.72.
-- No two footprints (bounding circles + 1.5 cm) overlap. Every size fits the hand's 8 cm opening
-  across at least one horizontal axis.
+- ``tight``: the target (a box or a cylinder as above, or one of pybullet_data's ``random_urdfs``
+  meshes from :data:`MESHES`, scaled so that its narrower horizontal side is 3 to 5.5 cm and its
+  wider at most 9 cm) at x in [0.42, 0.58], y in [-0.18, 0.18], each obstacle 2 to 4 cm from it
+  (the true distance between the footprints) and, next to a box or a mesh, facing one of its
+  sides within 10 degrees (at 45 degrees neither closing direction fits beside a taller obstacle
+  2 to 4 cm away: the palm would reach 9.6 cm towards it): a wall (0.02 m thick, 0.3 to 0.4 m long, 0.2 to
+  0.3 m high; probability 0.5) on a side not facing the robot (its normal at least 60 degrees
+  from the direction to the robot base), else a neighbour taller than the target by 3 to 10 cm
+  (a box whose face looks at the target, 4 to 7 cm wide, 3 to 5 cm deep) in any direction; with
+  probability 0.5 a second taller neighbour on the opposite side (within 30 degrees), making a
+  slot. Not two obstacles at an angle (a corner): the Panda's palm is 20 cm long across the
+  closing direction and 6 cm thick, so a hand between two taller obstacles 2 to 4 cm away must
+  close parallel to both. The place location as above, 12 cm clear of every obstacle.
+- No two footprints (bounding circles + 1.5 cm) overlap (``tight``: the footprint polygons keep
+  the stated gaps). Every size fits the hand's 8 cm opening across at least one horizontal axis.
 """
 
 from __future__ import annotations
@@ -25,7 +38,27 @@ from typing import Any
 
 import numpy as np
 
-KINDS = ("single", "mixed", "clutter")
+KINDS = ("single", "mixed", "clutter", "tight")
+#: pybullet_data ``random_urdfs`` meshes of the ``tight`` kind: index -> (x_lo, x_hi, y_lo, y_hi, height)
+#: of the collision mesh's bounds at scale 1 (m, about the base origin).
+MESHES = {
+    0: (-0.0488, 0.0476, -0.0674, 0.0588, 0.0376), 7: (-0.0492, 0.0497, -0.0563, 0.0727, 0.0381),
+    21: (-0.0197, 0.0186, -0.0429, 0.0562, 0.0977), 28: (-0.0557, 0.0723, -0.034, 0.0654, 0.0994),
+    35: (-0.0488, 0.0493, -0.0526, 0.0761, 0.0966), 42: (-0.0455, 0.0516, -0.0622, 0.0637, 0.0976),
+    49: (-0.0608, 0.068, -0.051, 0.0767, 0.0985), 56: (-0.0561, 0.0429, -0.0376, 0.0609, 0.098),
+    63: (-0.0495, 0.0494, -0.0631, 0.0653, 0.0984), 70: (-0.0439, 0.0522, -0.0736, 0.0526, 0.0381),
+    77: (-0.0776, 0.0511, -0.0497, 0.0485, 0.0983), 91: (-0.0541, 0.0727, -0.0364, 0.061, 0.0373),
+    105: (-0.0494, 0.0497, -0.0587, 0.0393, 0.098), 126: (-0.048, 0.0483, -0.0649, 0.0622, 0.0364),
+    147: (-0.0479, 0.0487, -0.0522, 0.0748, 0.0361), 154: (-0.045, 0.0543, -0.061, 0.0681, 0.0392),
+    161: (-0.0495, 0.0498, -0.0553, 0.0737, 0.0394), 175: (-0.0494, 0.0492, -0.0451, 0.054, 0.0982),
+    182: (-0.0493, 0.0494, -0.0528, 0.0446, 0.0381), 189: (-0.0401, 0.0562, -0.0531, 0.0741, 0.0969),
+}
+#: The ``tight`` kind's gap range (m) between the target and each obstacle.
+TIGHT_GAP = (0.02, 0.04)
+#: A ``tight`` obstacle next to a box or a mesh faces one of its sides within this angle (rad).
+FACE_ANGLE = math.radians(10.0)
+#: A ``tight`` scene's place location keeps this far (m) from every obstacle (the palm is 20 cm long).
+TIGHT_PLACE_CLEARANCE = 0.12
 TABLE = {"center": [0.55, 0.0], "size": [0.8, 1.2], "top_z": 0.0}
 
 
@@ -77,6 +110,142 @@ def _free(xy: np.ndarray, r: float, placed: list[tuple[float, float, float]], ga
     return all(math.hypot(xy[0] - x, xy[1] - y) >= r + rr + gap for x, y, rr in placed)
 
 
+def _rect(cx: float, cy: float, yaw: float, x_lo: float, x_hi: float, y_lo: float, y_hi: float) -> np.ndarray:
+    """The corners (4, 2) of a rectangle given in its own frame, placed at (cx, cy) rotated by yaw."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    local = np.array([[x_lo, y_lo], [x_hi, y_lo], [x_hi, y_hi], [x_lo, y_hi]])
+    return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
+
+
+def footprint_polygon(obj: dict[str, Any]) -> np.ndarray:
+    """An object's (or a z-up obstacle box's) footprint as a convex polygon (K, 2): a box's
+    rectangle, a cylinder's 32-gon, a ``random_urdfs`` mesh's bounds (see :data:`MESHES`)."""
+    if "position" in obj:
+        x, y = obj["position"][0], obj["position"][1]
+    else:
+        x, y = obj["xy"]
+    yaw = float(obj.get("yaw", 0.0))
+    if obj["shape"] == "box":
+        hx, hy = obj["size"][0] / 2, obj["size"][1] / 2
+        return _rect(x, y, yaw, -hx, hx, -hy, hy)
+    if obj["shape"] in ("cylinder", "sphere"):
+        t = np.linspace(0, 2 * math.pi, 32, endpoint=False)
+        return np.stack([x + obj["radius"] * np.cos(t), y + obj["radius"] * np.sin(t)], axis=1)
+    index = int(obj["urdf"].split("/")[1])
+    s = float(obj.get("scale", 1.0))
+    b = MESHES[index]
+    return _rect(x, y, yaw, s * b[0], s * b[1], s * b[2], s * b[3])
+
+
+def polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance (m) between two convex polygons (K, 2); 0 when they overlap."""
+    def axes(p: np.ndarray) -> np.ndarray:
+        e = np.roll(p, -1, axis=0) - p
+        return np.stack([-e[:, 1], e[:, 0]], axis=1)
+
+    for ax in (*axes(a), *axes(b)):  # separating axis test
+        pa, pb = a @ ax, b @ ax
+        if pa.max() < pb.min() or pb.max() < pa.min():
+            break
+    else:
+        return 0.0
+
+    def to_edges(p: np.ndarray, q: np.ndarray) -> float:
+        e0, e1 = q, np.roll(q, -1, axis=0)
+        d = e1 - e0
+        t = np.clip(np.einsum("mkj,kj->mk", p[:, None] - e0[None], d) / np.einsum("kj,kj->k", d, d), 0.0, 1.0)
+        closest = e0[None] + t[..., None] * d[None]
+        return float(np.linalg.norm(p[:, None] - closest, axis=2).min())
+
+    return min(to_edges(a, b), to_edges(b, a))
+
+
+def _tight_target(rng: np.random.Generator) -> tuple[dict[str, Any], str, float]:
+    """The ``tight`` kind's target (without position), its shape name and height."""
+    shape = str(rng.choice(("box", "cylinder", "mesh")))
+    if shape != "mesh":
+        obj, _ = _object(rng, "target", shape)
+        return obj, shape, float(obj["size"][2] if shape == "box" else obj["height"])
+    keys = sorted(MESHES)
+    while True:
+        index = int(keys[int(rng.integers(len(keys)))])
+        b = MESHES[index]
+        narrow, wide = sorted((b[1] - b[0], b[3] - b[2]))
+        lo, hi = 0.03 / narrow, min(0.055 / narrow, 0.09 / wide)
+        if lo <= hi:
+            break
+    scale = round(float(rng.uniform(lo, hi)), 3)
+    return ({"name": "target", "shape": "urdf", "urdf": f"random_urdfs/{index:03d}/{index:03d}.urdf",
+             "scale": scale, "mass": 0.1}, "mesh", b[4] * scale)
+
+
+def _tight_obstacles(rng: np.random.Generator, target: dict[str, Any], height: float,
+                     ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]] | None:
+    """Walls (static obstacles) and taller neighbours (objects) 2 to 4 cm from the target, or None
+    when the draw does not fit (the caller draws again)."""
+    tp = footprint_polygon(target)
+    centre = np.array(target["xy"], dtype=float)
+    to_robot = -centre / np.linalg.norm(centre)
+    walls: list[dict[str, Any]] = []
+    others: list[dict[str, Any]] = []
+    polys: list[np.ndarray] = []
+    first_dir: list[np.ndarray] = []
+
+    round_target = target["shape"] == "cylinder"
+
+    def place(make: Any, allowed: Any) -> bool:
+        for _ in range(50):
+            if round_target:
+                ang = float(rng.uniform(-math.pi, math.pi))
+            else:  # facing a side of the target, within FACE_ANGLE
+                ang = float(target["yaw"] + int(rng.integers(4)) * math.pi / 2 + rng.uniform(-FACE_ANGLE, FACE_ANGLE))
+                ang = math.atan2(math.sin(ang), math.cos(ang))
+            u = np.array([math.cos(ang), math.sin(ang)])
+            if not allowed(u):
+                continue
+            gap = float(rng.uniform(*TIGHT_GAP))
+            reach = float(np.max((tp - centre) @ u))
+            item, depth = make(ang)
+            at = centre + (reach + gap + depth / 2) * u
+            if "position" in item:
+                item["position"][:2] = [round(float(at[0]), 4), round(float(at[1]), 4)]
+            else:
+                item["xy"] = [round(float(at[0]), 4), round(float(at[1]), 4)]
+            poly = footprint_polygon(item)
+            d = polygon_distance(tp, poly)
+            if not TIGHT_GAP[0] <= d <= TIGHT_GAP[1] or any(polygon_distance(poly, p) < 0.015 for p in polys):
+                continue
+            if not all(0.2 <= v[0] <= 0.9 and -0.55 <= v[1] <= 0.55 for v in poly):
+                continue  # on the table
+            polys.append(poly)
+            first_dir.append(u)
+            (walls if "position" in item else others).append(item)
+            return True
+        return False
+
+    def wall(ang: float) -> tuple[dict[str, Any], float]:
+        h = round(float(rng.uniform(0.2, 0.3)), 3)
+        return ({"name": f"wall{len(walls)}", "shape": "box",
+                 "size": [0.02, round(float(rng.uniform(0.3, 0.4)), 3), h], "position": [0.0, 0.0, h / 2],
+                 "yaw": round(ang, 4)}, 0.02)
+
+    def neighbour(ang: float) -> tuple[dict[str, Any], float]:
+        depth = float(rng.uniform(0.03, 0.05))
+        size = [round(depth, 4), round(float(rng.uniform(0.04, 0.07)), 4),
+                round(float(min(0.22, height + rng.uniform(0.03, 0.10))), 4)]
+        return {"name": f"neighbour{len(others)}", "shape": "box", "size": size, "mass": 0.3,
+                "yaw": round(ang, 4)}, depth
+
+    first = wall if rng.random() < 0.5 else neighbour
+    if not place(first, (lambda u: float(u @ to_robot) <= 0.5) if first is wall else (lambda u: True)):
+        return None
+    if rng.random() < 0.5:  # a slot: a taller neighbour on the opposite side
+        back = np.array(first_dir[0])
+        if not place(neighbour, lambda u: float(u @ back) <= -math.cos(math.radians(30))):
+            return None
+    return walls, others
+
+
 def random_scene(rng: np.random.Generator, kind: str = "single", index: int = 0) -> BenchScene:
     """One scene of the distribution above.
 
@@ -85,6 +254,8 @@ def random_scene(rng: np.random.Generator, kind: str = "single", index: int = 0)
     """
     if kind not in KINDS:
         raise ValueError(f"unknown scene kind '{kind}'; valid: {', '.join(KINDS)}")
+    if kind == "tight":
+        return _tight_scene(rng, index)
     shapes = ("box", "cylinder") if kind != "mixed" else ("box", "cylinder", "sphere", "duck")
     shape = str(rng.choice(shapes))
     target, r = _object(rng, "target", shape)
@@ -107,14 +278,46 @@ def random_scene(rng: np.random.Generator, kind: str = "single", index: int = 0)
         if rng.random() < 0.5:
             obstacles.append({"name": "wall", "shape": "box", "size": [0.02, 0.3, 0.06],
                               "position": [0.74, round(float(rng.uniform(-0.2, 0.2)), 3), 0.03]})
-    for _ in range(1000):
-        p = np.array([rng.uniform(0.38, 0.62), rng.uniform(-0.25, 0.25)])
-        if math.hypot(*(p - xy)) >= 0.12 and _free(p, r, placed[1:], gap=0.06):
-            break
-    else:  # pragma: no cover - the distribution always leaves room
-        raise RuntimeError("no free place location")
+    p = _place_location(rng, xy, r, placed[1:])
     data = {"description": f"bench scene {index} ({kind})", "robot": "panda", "table": dict(TABLE),
             "objects": objects, "obstacles": obstacles}
+    return BenchScene(data, "target", (round(float(p[0]), 4), round(float(p[1]), 4)),
+                      round(float(rng.uniform(-math.pi, math.pi)), 4), shape)
+
+
+def _place_location(rng: np.random.Generator, xy: np.ndarray, r: float,
+                    others: list[tuple[float, float, float]]) -> np.ndarray:
+    for _ in range(1000):
+        p = np.array([rng.uniform(0.38, 0.62), rng.uniform(-0.25, 0.25)])
+        if math.hypot(*(p - xy)) >= 0.12 and _free(p, r, others, gap=0.06):
+            return p
+    raise RuntimeError("no free place location")  # pragma: no cover - the distribution always leaves room
+
+
+def _tight_scene(rng: np.random.Generator, index: int) -> BenchScene:
+    while True:
+        target, shape, height = _tight_target(rng)
+        xy = np.array([rng.uniform(0.42, 0.58), rng.uniform(-0.18, 0.18)])
+        target.update(xy=[round(float(xy[0]), 4), round(float(xy[1]), 4)],
+                      yaw=round(float(rng.uniform(-math.pi, math.pi)), 4))
+        got = _tight_obstacles(rng, target, height)
+        if got is not None:
+            break
+    walls, others = got
+    poly = footprint_polygon(target)
+    r = float(np.linalg.norm(poly - xy, axis=1).max())
+    polys = [footprint_polygon(item) for item in (*walls, *others)]
+    t = np.linspace(0, 2 * math.pi, 16, endpoint=False)
+    for _ in range(1000):  # the place's footprint circle clear of every obstacle's polygon
+        p = np.array([rng.uniform(0.38, 0.62), rng.uniform(-0.25, 0.25)])
+        circle = np.stack([p[0] + r * np.cos(t), p[1] + r * np.sin(t)], axis=1)
+        if math.hypot(*(p - xy)) >= 0.12 and all(polygon_distance(circle, q) >= TIGHT_PLACE_CLEARANCE
+                                                 for q in polys):
+            break
+    else:
+        return _tight_scene(rng, index)
+    data = {"description": f"bench scene {index} (tight)", "robot": "panda", "table": dict(TABLE),
+            "objects": [target, *others], "obstacles": walls}
     return BenchScene(data, "target", (round(float(p[0]), 4), round(float(p[1]), 4)),
                       round(float(rng.uniform(-math.pi, math.pi)), 4), shape)
 

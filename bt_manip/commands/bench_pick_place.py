@@ -65,6 +65,9 @@ def _run(args: argparse.Namespace) -> int:
     where = f"Ray {args.ray}" if args.ray else f"{n} process{'es' if n > 1 else ''}"
     print(f"  throughput: {figures['scenes']} scenes in {total:.1f} s = {figures['scenes'] / total:.3f} scenes per "
           f"second ({where}, start-up included)")
+    moved = figures["others_moved_m"]
+    if moved["max"] is not None:
+        print(f"  other objects moved: max {1e3 * moved['max']:.1f} mm; {moved['over_tolerance']} scenes over 10 mm")
     for name, st in figures["stages"].items():
         print(f"  stage {name:<16} median {st['median_ms']:7.1f} ms  p95 {st['p95_ms']:7.1f} ms  (n={st['count']})")
     if args.json:

@@ -164,6 +164,11 @@ class PlanningScene(Protocol):
         """The disallowed contacts at q, for explanations."""
         ...
 
+    def hand_contacts(self, hand_pose: Pose, fingers: Sequence[float],
+                      ctx: CollisionContext | None = None) -> list[Contact]:
+        """The disallowed contacts of the floating hand at ``hand_pose``, for explanations."""
+        ...
+
 
 # --------------------------------------------------------------------------- motion planning
 class PlanCode(enum.Enum):
@@ -235,6 +240,9 @@ class CartesianResult:
         requested: Distance asked for (m).
         reason: Why it stopped.
         message: Detail (e.g. the colliding pair).
+        stop: The stop in detail: ``""`` (complete), ``collision``, ``joint_jump``, ``joint_limit``,
+            ``no_ik``, ``anchor_outside_limits``.
+        contacts: At a ``collision`` stop, the contacts of the first colliding waypoint.
     """
 
     path: FloatArray
@@ -243,6 +251,8 @@ class CartesianResult:
     requested: float
     reason: StopReason
     message: str = ""
+    stop: str = ""
+    contacts: tuple[Contact, ...] = ()
 
 
 @runtime_checkable

@@ -30,7 +30,7 @@ import numpy as np
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import FloatArray, Pose, matrix_to_quat
 from bt_manip.robot import RobotModel
-from bt_manip.services.base import CartesianResult, CollisionContext, Kinematics, PlanningScene, StopReason
+from bt_manip.services.base import CartesianResult, CollisionContext, Contact, Kinematics, PlanningScene, StopReason
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +84,7 @@ ANCHOR_LIMIT_TOLERANCE = 0.03
 class _Line:
     """The state of one line of a batch while it is advanced."""
 
-    __slots__ = ("i", "q0", "distance", "n", "poses", "qs", "k", "reason", "message")
+    __slots__ = ("i", "q0", "distance", "n", "poses", "qs", "k", "reason", "message", "stop")
 
     def __init__(self, i: int, q0: FloatArray, distance: float, n: int, poses: list[Pose]) -> None:
         self.i = i
@@ -96,6 +96,7 @@ class _Line:
         self.k = 1
         self.reason = StopReason.COMPLETE
         self.message = ""
+        self.stop = ""
 
     def here(self) -> str:
         return f"at {self.distance * self.k / self.n:.3f} m of {self.distance:.3f} m"
@@ -186,21 +187,21 @@ class InterpolatedIK:
             here = ln.here()
             if not conv[j]:
                 if at_limit[j]:
-                    ln.reason, ln.message = StopReason.OUT_OF_REACH, (
+                    ln.reason, ln.stop, ln.message = StopReason.OUT_OF_REACH, "joint_limit", (
                         f"joint limit of {', '.join(at_limit[j])} reached {here}")
                 else:
-                    ln.reason, ln.message = StopReason.UNFEASIBLE, (
+                    ln.reason, ln.stop, ln.message = StopReason.UNFEASIBLE, "no_ik", (
                         f"no IK solution {here} (position error {1e3 * float(pe[j]):.1f} mm, "
                         f"orientation error {float(oe[j]):.3f} rad)")
                 continue
             jump = np.abs(sol[j] - prev[j])
             if float(jump.max()) > self.max_joint_step:
                 if at_limit[j]:
-                    ln.reason, ln.message = StopReason.OUT_OF_REACH, (
+                    ln.reason, ln.stop, ln.message = StopReason.OUT_OF_REACH, "joint_limit", (
                         f"joint limit of {', '.join(at_limit[j])} reached {here}")
                 else:
                     w = int(np.argmax(jump))
-                    ln.reason, ln.message = StopReason.UNFEASIBLE, (
+                    ln.reason, ln.stop, ln.message = StopReason.UNFEASIBLE, "joint_jump", (
                         f"joint '{robot.arm_joints[w]}' would jump {jump[w]:.3f} rad "
                         f"(limit {self.max_joint_step:.3f}) {here}")
                 continue
@@ -317,7 +318,7 @@ class InterpolatedIK:
                                                                    (q0 > robot.upper + 1e-9))]
                 results[i] = self._result(np.zeros((0, dof)), [], float(dist[i]), StopReason.OUT_OF_REACH,
                                           f"the anchor configuration is outside the joint limits of "
-                                          f"{', '.join(bad)}", 1, reverse)
+                                          f"{', '.join(bad)}", 1, reverse, "anchor_outside_limits")
                 continue
             n = int(math.ceil(dist[i] / self.step - 1e-9)) if dist[i] > 0 else 0
             pts = t0[i, :3, 3] + np.outer(np.linspace(0.0, dist[i], n + 1), d[i])
@@ -384,14 +385,16 @@ class InterpolatedIK:
                     "unknown contact"
                 where = "the anchor" if cut == 0 else f"{ln.distance * cut / n_steps:.3f} m of {ln.distance:.3f} m"
                 results[ln.i] = self._result(path, poses, ln.distance, StopReason.COLLISION,
-                                             f"collision at {where}: {pairs}", n_steps, reverse)
+                                             f"collision at {where}: {pairs}", n_steps, reverse, "collision",
+                                             tuple(contacts))
             else:
-                results[ln.i] = self._result(path, poses, ln.distance, ln.reason, ln.message, n_steps, reverse)
+                results[ln.i] = self._result(path, poses, ln.distance, ln.reason, ln.message, n_steps, reverse,
+                                             ln.stop)
         return [r for r in results if r is not None]
 
     @staticmethod
     def _result(path: FloatArray, poses: list[Pose], distance: float, reason: StopReason, message: str,
-                n_steps: int, reverse: bool) -> CartesianResult:
+                n_steps: int, reverse: bool, stop: str = "", contacts: tuple[Contact, ...] = ()) -> CartesianResult:
         m = len(path)
         achieved = distance * (m - 1) / n_steps if m and n_steps else 0.0
         if reason is StopReason.COMPLETE:
@@ -402,4 +405,5 @@ class InterpolatedIK:
             log.debug("interpolated IK stopped after %.3f of %.3f m: %s (%s)", achieved, distance,
                       reason.value, message)
         return CartesianResult(path=path, poses=poses, distance=float(achieved), requested=float(distance),
-                               reason=reason, message=message)
+                               reason=reason, message=message, stop=stop if reason is not StopReason.COMPLETE else "",
+                               contacts=contacts)

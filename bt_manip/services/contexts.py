@@ -6,7 +6,8 @@ and how much each link is padded, at each stage:
 ========== ============================================================================
 stage      rules
 ========== ============================================================================
-move       default padding everywhere; an attached object padded by ``place_padding``
+move       default padding on the arm, :data:`NEAR_PADDING` on the hand; an attached object
+           padded by ``place_padding``
 pregrasp   the floating hand before the approach: the target may *not* touch the hand
 grasp      approach pregrasp -> grasp: the target may touch the touch links, the hand
            (touch links and fingertips) unpadded; the support surface too when
@@ -23,7 +24,8 @@ the grasp, lift, place and retreat stages: those are short straight-line moves n
 every step checked, where the wrist just above the hand must pass a wall or a taller neighbour 1 to
 2 cm away (a 5 x 5 cm block 3 cm from a 28 cm wall: the Panda's ``panda_link7`` stands 1 cm from
 the wall at the grasp). The free-space stages (``move``: the pregrasp and the planner's paths)
-keep the default.
+keep the default on the arm links; their hand links get :data:`NEAR_PADDING` too (a move starts
+where a lift ended, the hand still beside the wall, and ends at a pregrasp next to the object).
 
 The hand is unpadded (padding 0 on ``hand_touch_links`` and ``hand_fingertip_links``) wherever
 it works next to the object, as the original's ``gripperPadding(arm, 0.0)`` in its grasp, lift
@@ -77,6 +79,11 @@ def stage_context(robot: RobotModel, goal: Any, stage: str) -> CollisionContext:
         pairs |= {(support, link) for link in hand.hand_touch_links}
     if stage in ("grasp", "lift", "retreat", "place"):
         link_padding.update({link: 0.0 for link in (*hand.hand_fingertip_links, *hand.hand_touch_links)})
+    if stage == "move":
+        # a free-space move starts where a lift or a retreat ended (the hand beside a wall) and
+        # ends at a pregrasp next to the object: the hand keeps only NEAR_PADDING
+        link_padding.update({link: min(robot.default_padding, NEAR_PADDING)
+                             for link in (*hand.hand_fingertip_links, *hand.hand_touch_links)})
     if stage == "pregrasp":
         # The floating hand's cheap pre-check: unpadded, nothing allowed.
         link_padding.update({link: 0.0 for link in robot.links})

@@ -30,6 +30,8 @@ import numpy as np
 
 from bt_manip.geometry import FloatArray, Pose
 from bt_manip.msgs import (
+    ContactPair,
+    FailureReason,
     Grasp,
     GraspResult,
     GraspResultCode,
@@ -40,7 +42,15 @@ from bt_manip.msgs import (
     PlaceLocationResultCode,
 )
 from bt_manip.robot import RobotModel
-from bt_manip.services.base import CartesianPlanner, CollisionContext, Kinematics, PlanningScene, StopReason
+from bt_manip.services.base import (
+    CartesianPlanner,
+    CartesianResult,
+    CollisionContext,
+    Contact,
+    Kinematics,
+    PlanningScene,
+    StopReason,
+)
 from bt_manip.services.contexts import stage_context
 
 log = logging.getLogger(__name__)
@@ -160,11 +170,13 @@ class FeasibilityTester:
         collision_seeds, collision_rounds: Random seeds per round and rounds of
             :meth:`resolve_in_collision` for a target whose first IK solution collides (0 seeds:
             none, the first solution's collision is final).
+        reasons: Give every rejected candidate its :class:`~bt_manip.msgs.FailureReason`,
+            gathered after the batched pass for the rejected candidates only (see :func:`explain`).
     """
 
     def __init__(self, robot: RobotModel, kinematics: Kinematics, scene: PlanningScene,
                  cartesian: CartesianPlanner, num_seeds: int = 8, collision_seeds: int = 16,
-                 collision_rounds: int = 2) -> None:
+                 collision_rounds: int = 2, reasons: bool = True) -> None:
         self.robot = robot
         self.kinematics = kinematics
         self.scene = scene
@@ -172,6 +184,8 @@ class FeasibilityTester:
         self.num_seeds = num_seeds
         self.collision_seeds = collision_seeds
         self.collision_rounds = collision_rounds
+        self.reasons = reasons
+        self.last_ik_residuals: tuple[FloatArray, FloatArray] = (np.zeros(0), np.zeros(0))
 
     # ------------------------------------------------------------------ IK
     def solve_ik(self, targets: Sequence[Pose], q_near: FloatArray | None,
@@ -184,24 +198,32 @@ class FeasibilityTester:
         ``num_seeds`` search around ``q_near``. Without ``q_near``, one ``num_seeds`` search.
 
         Returns:
-            solutions (N, dof) and converged (N,) bool.
+            solutions (N, dof) and converged (N,) bool. :attr:`last_ik_residuals` holds the best
+            (smallest position) residual of each target over the rounds: (N,) m and (N,) rad.
         """
         n, dof = len(targets), self.robot.dof
         sol = np.zeros((n, dof))
         conv = np.zeros(n, dtype=bool)
+        pos_err = np.full(n, np.inf)
+        ang_err = np.full(n, np.inf)
+        self.last_ik_residuals = (pos_err, ang_err)
         if n == 0:
             return sol, conv
-        if q_near is None:
-            res = self.kinematics.ik(list(targets), q_near=None, num_seeds=self.num_seeds, rng=rng)
-            return (np.asarray(res.solutions, dtype=float).reshape(n, dof),
-                    np.asarray(res.converged, dtype=bool).reshape(n))
-        near = np.asarray(q_near, dtype=float)
 
-        def attempt(idx: np.ndarray, seeds: FloatArray, num_seeds: int) -> None:
+        def attempt(idx: np.ndarray, seeds: FloatArray | None, num_seeds: int) -> None:
             res = self.kinematics.ik([targets[i] for i in idx], q_near=seeds, num_seeds=num_seeds, rng=rng)
             ok = np.asarray(res.converged, dtype=bool).reshape(len(idx))
             sol[idx] = np.asarray(res.solutions, dtype=float).reshape(len(idx), dof)
             conv[idx] = ok
+            pe = np.asarray(res.position_error, dtype=float).reshape(len(idx))
+            better = pe < pos_err[idx]
+            pos_err[idx[better]] = pe[better]
+            ang_err[idx[better]] = np.asarray(res.orientation_error, dtype=float).reshape(len(idx))[better]
+
+        if q_near is None:
+            attempt(np.arange(n), None, self.num_seeds)
+            return sol, conv
+        near = np.asarray(q_near, dtype=float)
 
         attempt(np.arange(n), near, 1)
         left = np.flatnonzero(~conv)
@@ -256,6 +278,12 @@ class FeasibilityTester:
                     out[i] = sol[rows[np.argmin(np.linalg.norm(sol[rows] - near, axis=1))]]
         return out
 
+    def _explain(self, why: dict[int, _Evidence]) -> dict[int, FailureReason]:
+        """The reasons of the rejected candidates (none when ``reasons`` is off)."""
+        if not self.reasons:
+            return {}
+        return {i: explain(self.scene, ev) for i, ev in why.items()}
+
     def _valid(self, qs: FloatArray, ctx: CollisionContext, fingers: Sequence[float]) -> np.ndarray:
         """``scene.valid`` of (N, dof) configurations as an (N,) bool array (N may be 0)."""
         if not len(qs):
@@ -296,16 +324,22 @@ class FeasibilityTester:
         def alive() -> list[int]:
             return [i for i in range(n) if codes[i] is None]
 
+        why: dict[int, _Evidence] = {}
         for i, g in enumerate(grasps):
             pose = g.grasp_pose
             if not self.scene.hand_valid(pose, opened, grasp_ctx):
                 codes[i] = GraspResultCode.GRASP_IN_COLLISION
-            elif not self.scene.hand_valid(translation_pose(r, pose, goal.lift, goal.lift.desired_distance),
-                                           closed, lift_ctx):
+                why[i] = _Evidence("floating_hand_grasp", pose, None, grasp_ctx, opened)
+                continue
+            lift_pose = translation_pose(r, pose, goal.lift, goal.lift.desired_distance)
+            if not self.scene.hand_valid(lift_pose, closed, lift_ctx):
                 codes[i] = GraspResultCode.LIFT_IN_COLLISION
-            elif not self.scene.hand_valid(hand_offset(pose, -approach, g.desired_approach_distance),
-                                           opened, pre_ctx):
+                why[i] = _Evidence("floating_hand_lift", lift_pose, None, lift_ctx, closed)
+                continue
+            pre_pose = hand_offset(pose, -approach, g.desired_approach_distance)
+            if not self.scene.hand_valid(pre_pose, opened, pre_ctx):
                 codes[i] = GraspResultCode.PREGRASP_IN_COLLISION
+                why[i] = _Evidence("floating_hand_pregrasp", pre_pose, None, pre_ctx, opened)
         t1 = time.perf_counter()
         report.timings["floating_hand"] = t1 - t0
 
@@ -313,18 +347,22 @@ class FeasibilityTester:
         grasp_q: dict[int, FloatArray] = {}
         if idx:
             sol, conv = self.solve_ik([grasps[i].grasp_pose for i in idx], q_near, rng)
+            pos_err, ang_err = self.last_ik_residuals
             free = np.zeros(len(idx), dtype=bool)
             free[conv] = self._valid(sol[conv], grasp_ctx, opened)
+            first = sol.copy()
             hit = np.flatnonzero(conv & ~free)
-            for k, q in zip(hit, self.resolve_in_collision([grasps[idx[k]].grasp_pose for k in hit], grasp_ctx,
-                                                            opened, q_near, rng), strict=True):
+            for h, q in zip(hit.tolist(), self.resolve_in_collision([grasps[idx[h]].grasp_pose for h in hit],
+                                                                     grasp_ctx, opened, q_near, rng), strict=True):
                 if q is not None:
-                    sol[k], free[k] = q, True
+                    sol[h], free[h] = q, True
             for k, i in enumerate(idx):
                 if not conv[k]:
                     codes[i] = GraspResultCode.GRASP_OUT_OF_REACH
+                    why[i] = _Evidence("ik", residual=(float(pos_err[k]), float(ang_err[k])))
                 elif not free[k]:
                     codes[i] = GraspResultCode.GRASP_IN_COLLISION
+                    why[i] = _Evidence("arm_at_grasp", None, first[k], grasp_ctx, opened)
                 else:
                     grasp_q[i] = sol[k]
         t2 = time.perf_counter()
@@ -339,6 +377,7 @@ class FeasibilityTester:
             for i, app in zip(idx, apps, strict=True):
                 if app.distance < grasps[i].min_approach_distance - 1e-6:
                     codes[i] = GraspResultCode[f"PREGRASP_{_REASON_SUFFIX.get(app.reason, 'UNFEASIBLE')}"]
+                    why[i] = _Evidence("approach", path=app)
             approached = {i: app for i, app in zip(idx, apps, strict=True)}
             idx = alive()
             if idx:
@@ -348,6 +387,7 @@ class FeasibilityTester:
                 for i, lift in zip(idx, lifts, strict=True):
                     if lift.distance < goal.lift.min_distance - 1e-6:
                         codes[i] = GraspResultCode[f"LIFT_{_REASON_SUFFIX.get(lift.reason, 'UNFEASIBLE')}"]
+                        why[i] = _Evidence("lift", path=lift)
                         continue
                     app = approached[i]
                     paths[i] = (app.path[0], app.distance, lift.path[-1], lift.distance)
@@ -362,12 +402,18 @@ class FeasibilityTester:
                 pre_q, app_d, lift_q, lift_d = paths[i]
                 if not pre_ok[k]:
                     codes[i] = GraspResultCode.PREGRASP_OUT_OF_REACH
+                    why[i] = _Evidence("pregrasp_configuration", None, pre_q, move_ctx, opened)
                 elif not lift_ok[k]:
                     codes[i] = GraspResultCode.LIFT_OUT_OF_REACH
+                    why[i] = _Evidence("lift_configuration", None, lift_q, lift_ctx, closed)
                 else:
                     report.plans.append(GraspPlan(grasps[i], grasp_q[i], pre_q, lift_q, app_d, lift_d))
-        report.timings["end_configurations"] = time.perf_counter() - t3
-        report.results = [GraspResult(c if c is not None else GraspResultCode.SUCCESS, True) for c in codes]
+        t4 = time.perf_counter()
+        report.timings["end_configurations"] = t4 - t3
+        reasons = self._explain(why)
+        report.timings["reasons"] = time.perf_counter() - t4
+        report.results = [GraspResult(c if c is not None else GraspResultCode.SUCCESS, True, reasons.get(i))
+                          for i, c in enumerate(codes)]
         log.info("tested %d grasps: %d feasible in %.1f ms", n, len(report.plans),
                  1e3 * (time.perf_counter() - t0))
         return report
@@ -404,15 +450,19 @@ class FeasibilityTester:
         def alive() -> list[int]:
             return [i for i in range(n) if codes[i] is None]
 
+        why: dict[int, _Evidence] = {}
         for i, hp in enumerate(hand_at):
             pre = translation_pose(r, hp, goal.approach, -goal.approach.desired_distance)
             ret = hand_offset(hp, -approach, goal.desired_retreat_distance)
             if not self.scene.hand_valid(hp, held, place_ctx):
                 codes[i] = PlaceLocationResultCode.PLACE_IN_COLLISION
+                why[i] = _Evidence("floating_hand_place", hp, None, place_ctx, held)
             elif not self.scene.hand_valid(pre, held, move_ctx):
                 codes[i] = PlaceLocationResultCode.PREPLACE_IN_COLLISION
+                why[i] = _Evidence("floating_hand_preplace", pre, None, move_ctx, held)
             elif not self.scene.hand_valid(ret, opened, retreat_ctx):
                 codes[i] = PlaceLocationResultCode.RETREAT_IN_COLLISION
+                why[i] = _Evidence("floating_hand_retreat", ret, None, retreat_ctx, opened)
         t1 = time.perf_counter()
         report.timings["floating_hand"] = t1 - t0
 
@@ -420,18 +470,22 @@ class FeasibilityTester:
         place_q: dict[int, FloatArray] = {}
         if idx:
             sol, conv = self.solve_ik([hand_at[i] for i in idx], q_near, rng)
+            pos_err, ang_err = self.last_ik_residuals
             free = np.zeros(len(idx), dtype=bool)
             free[conv] = self._valid(sol[conv], place_ctx, held)
+            first = sol.copy()
             hit = np.flatnonzero(conv & ~free)
-            for k, q in zip(hit, self.resolve_in_collision([hand_at[idx[k]] for k in hit], place_ctx, held,
-                                                            q_near, rng), strict=True):
+            for h, q in zip(hit.tolist(), self.resolve_in_collision([hand_at[idx[h]] for h in hit], place_ctx,
+                                                                     held, q_near, rng), strict=True):
                 if q is not None:
-                    sol[k], free[k] = q, True
+                    sol[h], free[h] = q, True
             for k, i in enumerate(idx):
                 if not conv[k]:
                     codes[i] = PlaceLocationResultCode.PLACE_OUT_OF_REACH
+                    why[i] = _Evidence("ik", residual=(float(pos_err[k]), float(ang_err[k])))
                 elif not free[k]:
                     codes[i] = PlaceLocationResultCode.PLACE_IN_COLLISION
+                    why[i] = _Evidence("arm_at_place", None, first[k], place_ctx, held)
                 else:
                     place_q[i] = sol[k]
         t2 = time.perf_counter()
@@ -450,6 +504,7 @@ class FeasibilityTester:
             for i, descent in zip(idx, descents, strict=True):
                 if descent.distance < goal.approach.min_distance - 1e-6:
                     codes[i] = PlaceLocationResultCode.PLACE_UNFEASIBLE
+                    why[i] = _Evidence("descent", path=descent)
             descended = {i: dsc for i, dsc in zip(idx, descents, strict=True)}
             idx = alive()
             if idx:
@@ -459,6 +514,7 @@ class FeasibilityTester:
                 for i, retreat in zip(idx, retreats, strict=True):
                     if retreat.distance < goal.min_retreat_distance - 1e-6:
                         codes[i] = PlaceLocationResultCode.RETREAT_UNFEASIBLE
+                        why[i] = _Evidence("retreat", path=retreat)
                         continue
                     dsc = descended[i]
                     paths[i] = (dsc.path[0], dsc.distance, retreat.path[-1], retreat.distance)
@@ -473,13 +529,60 @@ class FeasibilityTester:
                 pre_q, dsc_d, ret_q, ret_d = paths[i]
                 if not pre_ok[k]:
                     codes[i] = PlaceLocationResultCode.PREPLACE_OUT_OF_REACH
+                    why[i] = _Evidence("preplace_configuration", None, pre_q, move_ctx, held)
                 elif not ret_ok[k]:
                     codes[i] = PlaceLocationResultCode.RETREAT_OUT_OF_REACH
+                    why[i] = _Evidence("retreat_configuration", None, ret_q, move_ctx, opened)
                 else:
                     report.plans.append(PlacePlan(locations[i], hand_at[i], place_q[i], pre_q, ret_q, dsc_d, ret_d))
-        report.timings["end_configurations"] = time.perf_counter() - t3
-        report.results = [PlaceLocationResult(c if c is not None else PlaceLocationResultCode.SUCCESS, True)
-                          for c in codes]
+        t4 = time.perf_counter()
+        report.timings["end_configurations"] = t4 - t3
+        reasons = self._explain(why)
+        report.timings["reasons"] = time.perf_counter() - t4
+        report.results = [PlaceLocationResult(c if c is not None else PlaceLocationResultCode.SUCCESS, True,
+                                              reasons.get(i)) for i, c in enumerate(codes)]
         log.info("tested %d place locations: %d feasible in %.1f ms", n, len(report.plans),
                  1e3 * (time.perf_counter() - t0))
         return report
+
+
+# ---------------------------------------------------------------------- reasons
+#: At most this many colliding pairs per reason (the deepest).
+MAX_PAIRS = 4
+
+
+@dataclass(frozen=True)
+class _Evidence:
+    """What a rejected candidate's reason is built from, kept during the batched pass (cheap
+    references; the contacts are only computed in :func:`explain`)."""
+
+    stage: str
+    hand_pose: Pose | None = None        # floating-hand checks
+    q: FloatArray | None = None          # arm checks
+    ctx: CollisionContext | None = None
+    fingers: tuple[float, ...] = ()
+    residual: tuple[float, float] | None = None
+    path: CartesianResult | None = None
+
+
+def _pairs(contacts: Sequence[Contact]) -> tuple[ContactPair, ...]:
+    return tuple(ContactPair(c.a, c.b, round(-1e3 * c.distance, 1)) for c in list(contacts)[:MAX_PAIRS])
+
+
+def explain(scene: PlanningScene, ev: _Evidence) -> FailureReason:
+    """The reason of one rejected candidate: its contacts (computed now), IK residual or path stop."""
+    if ev.path is not None:
+        p = ev.path
+        fraction = p.distance / p.requested if p.requested > 0 else 0.0
+        return FailureReason(stage=ev.stage, contacts=_pairs(p.contacts), fraction=round(float(fraction), 3),
+                             stop=p.stop or p.reason.value.lower(), message=p.message)
+    if ev.residual is not None:
+        return FailureReason(stage=ev.stage, ik_position_error_m=float(ev.residual[0]),
+                             ik_angle_error_rad=float(ev.residual[1]))
+    contacts: Sequence[Contact] = ()
+    if ev.hand_pose is not None:
+        contacts = scene.hand_contacts(ev.hand_pose, ev.fingers, ev.ctx)
+    elif ev.q is not None:
+        contacts = scene.contacts(ev.q, ev.ctx, ev.fingers)
+    return FailureReason(stage=ev.stage, contacts=_pairs(contacts),
+                         message="" if contacts else "no contact found by the exact check")

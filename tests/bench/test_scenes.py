@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import pytest
 
-from bt_manip.bench.scenes import KINDS, goal_for, random_scene
+from bt_manip.bench.scenes import KINDS, MESHES, TIGHT_GAP, footprint_polygon, goal_for, polygon_distance, random_scene
 from bt_manip.robot import load_robot
 
 N = 500
@@ -20,6 +21,7 @@ def opening() -> float:
     return load_robot("panda").gripper.max_opening
 
 
+@functools.cache
 def scenes(kind: str):
     return [random_scene(np.random.default_rng([0, i]), kind, i) for i in range(N)]
 
@@ -30,6 +32,8 @@ def footprint(obj: dict) -> float:
         return 0.5 * math.hypot(obj["size"][0], obj["size"][1])
     if obj["shape"] in ("cylinder", "sphere"):
         return obj["radius"]
+    if obj["urdf"].startswith("random_urdfs/"):
+        return float(np.linalg.norm(footprint_polygon(obj) - np.array(obj["xy"]), axis=1).max())
     return 0.06 * obj["scale"] / 0.7  # the duck mesh
 
 
@@ -39,7 +43,10 @@ def graspable_width(obj: dict) -> float:
         return min(obj["size"][0], obj["size"][1])
     if obj["shape"] in ("cylinder", "sphere"):
         return 2 * obj["radius"]
-    return 0.0  # a mesh: checked by its scale range below
+    if obj["urdf"].startswith("random_urdfs/"):
+        b = MESHES[int(obj["urdf"].split("/")[1])]
+        return obj["scale"] * min(b[1] - b[0], b[3] - b[2])
+    return 0.0  # the duck: checked by its scale range below
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -47,10 +54,14 @@ def test_sizes_fit_the_hand(kind, opening):
     for sc in scenes(kind):
         for obj in sc.data["objects"]:
             assert 0 < graspable_width(obj) + (0.01 if obj["shape"] == "urdf" else 0) < opening, (sc.data, obj)
-            if obj["shape"] == "box":
-                assert all(s > 0 for s in obj["size"]) and 0.04 <= obj["size"][2] <= 0.12
-            elif obj["shape"] == "urdf":
+            if obj["shape"] == "box":  # a tight scene's neighbours stand up to 10 cm taller than the target
+                assert all(s > 0 for s in obj["size"]) and 0.04 <= obj["size"][2] <= (0.22 if kind == "tight" else 0.12)
+            elif obj["shape"] == "urdf" and obj["urdf"] == "duck_vhacd.urdf":
                 assert 0.6 <= obj["scale"] <= 0.8
+            elif obj["shape"] == "urdf":  # a random_urdfs mesh: 3 to 5.5 cm across, at most 9 cm long
+                b = MESHES[int(obj["urdf"].split("/")[1])]
+                assert 0.03 - 1e-3 <= graspable_width(obj) <= 0.055 + 1e-3
+                assert obj["scale"] * max(b[1] - b[0], b[3] - b[2]) <= 0.09 + 1e-3
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -79,12 +90,21 @@ def test_no_overlaps_and_a_clear_place(kind):
         objs = sc.data["objects"]
         for i, a in enumerate(objs):
             for b in objs[i + 1:]:
+                if kind == "tight":  # the footprints themselves keep 1.5 cm (the target its 2 to 4 cm)
+                    assert polygon_distance(footprint_polygon(a), footprint_polygon(b)) >= 0.015 - 1e-9
+                    continue
                 d = math.dist(a["xy"], b["xy"])
                 assert d >= footprint(a) + footprint(b), (sc.data["description"], a["name"], b["name"], d)
         target = objs[0]
         assert math.dist(sc.place_xy, target["xy"]) >= 0.12
         for other in objs[1:]:
             assert math.dist(sc.place_xy, other["xy"]) >= footprint(target) + footprint(other)
+        for wall in sc.data["obstacles"]:
+            if kind == "tight":
+                t = np.linspace(0, 2 * math.pi, 16, endpoint=False)
+                circle = np.stack([sc.place_xy[0] + footprint(target) * np.cos(t),
+                                   sc.place_xy[1] + footprint(target) * np.sin(t)], axis=1)
+                assert polygon_distance(circle, footprint_polygon(wall)) >= 0.12 - 1e-6
 
 
 def test_no_object_overlaps_the_wall():
@@ -95,6 +115,25 @@ def test_no_object_overlaps_the_wall():
                 dx = max(abs(o["xy"][0] - wx) - hx, 0.0)
                 dy = max(abs(o["xy"][1] - wy) - hy, 0.0)
                 assert math.hypot(dx, dy) >= footprint(o), (sc.data["description"], o, wall)
+
+
+def test_tight_targets_are_2_to_4cm_from_walls_and_taller_neighbours():
+    tight = scenes("tight")
+    kinds = {"wall": 0, "neighbour": 0, "slot": 0}
+    for sc in tight:
+        target = sc.data["objects"][0]
+        height = target.get("height", target.get("size", [0, 0, 0])[2])
+        obstacles = [*sc.data["objects"][1:], *sc.data["obstacles"]]
+        assert 1 <= len(obstacles) <= 2
+        for o in obstacles:
+            assert TIGHT_GAP[0] - 1e-9 <= polygon_distance(footprint_polygon(target), footprint_polygon(o)) <= TIGHT_GAP[1] + 1e-9
+            if o["name"].startswith("neighbour") and target["shape"] != "urdf":
+                assert o["size"][2] > height + 0.029
+        kinds["wall"] += bool(sc.data["obstacles"])
+        kinds["neighbour"] += len(sc.data["objects"]) > 1
+        kinds["slot"] += len(obstacles) == 2
+    assert {sc.shape for sc in tight} == {"box", "cylinder", "mesh"}
+    assert all(0.3 < v / N < 0.8 for v in kinds.values()), kinds
 
 
 def test_the_distribution_covers_its_ranges():

@@ -104,7 +104,7 @@ def test_reachable_overhead_grasp_succeeds_with_a_consistent_plan(tester, robot,
     assert kin.fk(plan.pregrasp_q)[2, 3] == pytest.approx(TOP.p[2] + 0.10, abs=1.5e-3)
     assert_pose(kin, plan.lift_q, TOP.translated([0.0, 0.0, plan.lift_distance]))
     assert robot.within_limits(np.stack([plan.grasp_q, plan.pregrasp_q, plan.lift_q]))
-    assert set(rep.timings) == {"floating_hand", "ik", "cartesian", "end_configurations"}
+    assert set(rep.timings) == {"floating_hand", "ik", "cartesian", "end_configurations", "reasons"}
 
 
 def test_grasp_inside_an_obstacle(tester, robot, scene):
@@ -240,7 +240,7 @@ def test_places_in_order_with_consistent_plans(tester, robot, kin, scene):
     assert [r.result_code for r in rep.results] == [PlaceLocationResultCode.PLACE_OUT_OF_REACH,
                                                     PlaceLocationResultCode.SUCCESS,
                                                     PlaceLocationResultCode.PLACE_IN_COLLISION]
-    assert set(rep.timings) == {"floating_hand", "ik", "cartesian", "end_configurations"}
+    assert set(rep.timings) == {"floating_hand", "ik", "cartesian", "end_configurations", "reasons"}
     (plan,) = rep.plans
     assert plan.location == free
     hand = free @ in_hand.inverse()
