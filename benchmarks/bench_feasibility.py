@@ -11,6 +11,9 @@ expensive stages (IK, approach and lift lines). The arm's current configuration 
 the pickup tree. Printed: the wall time of ``test_grasps`` over ``--runs`` runs (median, p95, after
 one warm-up run), the median process CPU time (robust to other processes' load; the load average
 is printed beside it), the median per-stage split (``report.timings``) and the result codes.
+Each run tests the candidates twice, with the rejected candidates' reasons gathered and without
+(``FeasibilityTester.reasons``; in alternating order), and the cost of the reasons is printed as
+the ratio of the medians (with / without).
 """
 
 from __future__ import annotations
@@ -68,19 +71,26 @@ def main() -> None:
         prof = cProfile.Profile() if args.profile else None
         walls: list[float] = []
         cpus: list[float] = []
+        off_walls: list[float] = []
+        off_cpus: list[float] = []
         stages: dict[str, list[float]] = {}
         report = None
-        for _ in range(args.runs):
-            if prof:
-                prof.enable()
-            t0, c0 = time.perf_counter(), time.process_time()
-            report = tester.test_grasps(goal, grasps, q_near=q_near, rng=np.random.default_rng(args.seed))
-            walls.append(time.perf_counter() - t0)
-            cpus.append(time.process_time() - c0)
-            if prof:
-                prof.disable()
-            for k, v in report.timings.items():
-                stages.setdefault(k, []).append(v)
+        for run in range(args.runs):
+            for reasons in ((True, False) if run % 2 == 0 else (False, True)):
+                tester.reasons = reasons
+                if prof and reasons:
+                    prof.enable()
+                t0, c0 = time.perf_counter(), time.process_time()
+                rep = tester.test_grasps(goal, grasps, q_near=q_near, rng=np.random.default_rng(args.seed))
+                (walls if reasons else off_walls).append(time.perf_counter() - t0)
+                (cpus if reasons else off_cpus).append(time.process_time() - c0)
+                if prof and reasons:
+                    prof.disable()
+                if reasons:
+                    report = rep
+                    for k, v in rep.timings.items():
+                        stages.setdefault(k, []).append(v)
+        tester.reasons = True
         assert report is not None
         w = 1e3 * np.asarray(walls)
         print(f"scene {args.scene}: {len(grasps)} candidates ({len(planned)} planned), {args.runs} runs")
@@ -89,6 +99,10 @@ def main() -> None:
         print(f"process CPU time: median {1e3 * np.median(cpus):.1f} ms (less sensitive to other load; "
               f"load average {os.getloadavg()[0]:.2f})")
         print("stages (median ms): " + ", ".join(f"{k} {1e3 * np.median(v):.1f}" for k, v in stages.items()))
+        print(f"reasons off: median {1e3 * np.median(off_walls):.1f} ms (CPU {1e3 * np.median(off_cpus):.1f} ms); "
+              f"with reasons / without: wall {np.median(walls) / np.median(off_walls):.3f}, "
+              f"CPU {np.median(cpus) / np.median(off_cpus):.3f} ({sum(r.reason is not None for r in report.results)} "
+              f"reasons)")
         codes = Counter(r.result_code.name for r in report.results)
         print(f"feasible {len(report.plans)}; codes: " + ", ".join(f"{k} {v}" for k, v in codes.most_common()))
         if prof:

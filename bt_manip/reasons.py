@@ -55,7 +55,7 @@ def format_reason(reason: FailureReason | None) -> str:
     """One reason as a line of text (empty for None)."""
     if reason is None:
         return ""
-    parts = [reason.stage] if reason.stage else []
+    parts: list[str] = []
     if reason.contacts:
         parts.append(", ".join(f"{c.link}-{c.object} {_mm(c.depth_mm)}" for c in reason.contacts))
     if reason.ik_position_error_m is not None:
@@ -64,7 +64,8 @@ def format_reason(reason: FailureReason | None) -> str:
         parts.append(f"{100 * reason.fraction:.0f}% of the path, stopped: {reason.stop or '?'}")
     if reason.message:
         parts.append(reason.message)
-    return ": ".join(parts[:1]) + (" " + "; ".join(parts[1:]) if len(parts) > 1 else "")
+    text = "; ".join(parts)
+    return f"{reason.stage}: {text}" if reason.stage and text else (reason.stage or text)
 
 
 def summarise_results(results: Iterable[Any]) -> str:

@@ -6,8 +6,8 @@ and how much each link is padded, at each stage:
 ========== ============================================================================
 stage      rules
 ========== ============================================================================
-move       default padding on the arm, :data:`NEAR_PADDING` on the hand; an attached object
-           padded by ``place_padding``
+move       default padding on the arm, :data:`NEAR_PADDING` on the hand and the wrist; an
+           attached object padded by ``place_padding``
 pregrasp   the floating hand before the approach: the target may *not* touch the hand
 grasp      approach pregrasp -> grasp: the target may touch the touch links, the hand
            (touch links and fingertips) unpadded; the support surface too when
@@ -19,13 +19,15 @@ place      descent preplace -> place: as lift (the held object may touch the sup
 retreat    after release: the object may touch the touch links; the hand unpadded
 ========== ============================================================================
 
-The arm links are padded :data:`NEAR_PADDING` (5 mm) instead of the robot's default (2 cm) at
-the grasp, lift, place and retreat stages: those are short straight-line moves next to the object,
-every step checked, where the wrist just above the hand must pass a wall or a taller neighbour 1 to
-2 cm away (a 5 x 5 cm block 3 cm from a 28 cm wall: the Panda's ``panda_link7`` stands 1 cm from
-the wall at the grasp). The free-space stages (``move``: the pregrasp and the planner's paths)
-keep the default on the arm links; their hand links get :data:`NEAR_PADDING` too (a move starts
-where a lift ended, the hand still beside the wall, and ends at a pregrasp next to the object).
+The arm links are padded :data:`NEAR_PADDING` (2 mm) instead of the robot's default (2 cm) at
+the grasp, lift, place and retreat stages: those are short, slow straight-line moves next to the
+object, every waypoint checked, where the wrist just above the hand must pass a wall or a taller
+neighbour 1 to 2 cm away (a 5 x 5 cm block 3 cm from a 28 cm wall: the Panda's ``panda_link7``
+stands 1 cm from the wall at the grasp; in the bench's ``tight`` scenes the wrist stood 1 to 5 mm
+from the obstacle in the grasps that failed with 5 mm). At the ``move`` stage (the pregrasp and
+the planner's paths) the arm keeps the default, but the hand and the wrist (:func:`wrist_links`)
+get :data:`NEAR_PADDING` too: a move starts where a lift ended, the hand still beside the wall,
+and ends at a pregrasp whose wrist stands next to it.
 
 The hand is unpadded (padding 0 on ``hand_touch_links`` and ``hand_fingertip_links``) wherever
 it works next to the object, as the original's ``gripperPadding(arm, 0.0)`` in its grasp, lift
@@ -37,14 +39,48 @@ palm made a neighbour 3 cm away block every grasp of a small object.
 
 from __future__ import annotations
 
+import functools
+import xml.etree.ElementTree as ET
 from typing import Any
 
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import CollisionContext
 
 STAGES = ("move", "pregrasp", "grasp", "lift", "place", "retreat")
-#: Padding (m) of the arm links at the stages next to the object (grasp, lift, place, retreat).
-NEAR_PADDING = 0.005
+#: Padding (m) of the arm links at the stages next to the object (grasp, lift, place, retreat),
+#: and of the hand and the wrist at the move stage.
+NEAR_PADDING = 0.002
+#: The wrist: the links moved by this many last arm joints alone.
+WRIST_JOINTS = 2
+
+
+@functools.lru_cache(maxsize=8)
+def _wrist_links(urdf: str, last_joints: tuple[str, ...]) -> tuple[str, ...]:
+    root = ET.parse(urdf).getroot()
+    children: dict[str, list[tuple[str, str]]] = {}
+    child_of: dict[str, str] = {}
+    for j in root.findall("joint"):
+        parent, child = j.find("parent"), j.find("child")
+        if parent is None or child is None:
+            continue
+        children.setdefault(parent.get("link", ""), []).append((j.get("type", ""), child.get("link", "")))
+        child_of[j.get("name", "")] = child.get("link", "")
+    out: list[str] = []
+    stack = [child_of[name] for name in last_joints if name in child_of]
+    while stack:  # each joint's child and the links fixed to it
+        link = stack.pop()
+        out.append(link)
+        stack += [c for kind, c in children.get(link, []) if kind == "fixed"]
+    return tuple(out)
+
+
+def wrist_links(robot: RobotModel) -> tuple[str, ...]:
+    """The links moved by the last :data:`WRIST_JOINTS` arm joints alone (the child links and the
+    links fixed to them), without the hand's touch links: the Panda's ``panda_link6``,
+    ``panda_link7``, ``panda_link8``."""
+    touch = set(robot.hand.hand_touch_links) | set(robot.hand.hand_fingertip_links)
+    links = _wrist_links(str(robot.urdf_path), tuple(robot.arm_joints[-WRIST_JOINTS:]))
+    return tuple(link for link in links if link not in touch)
 
 
 def object_name(goal: Any) -> str:
@@ -81,9 +117,9 @@ def stage_context(robot: RobotModel, goal: Any, stage: str) -> CollisionContext:
         link_padding.update({link: 0.0 for link in (*hand.hand_fingertip_links, *hand.hand_touch_links)})
     if stage == "move":
         # a free-space move starts where a lift or a retreat ended (the hand beside a wall) and
-        # ends at a pregrasp next to the object: the hand keeps only NEAR_PADDING
+        # ends at a pregrasp next to the object: the hand and the wrist keep only NEAR_PADDING
         link_padding.update({link: min(robot.default_padding, NEAR_PADDING)
-                             for link in (*hand.hand_fingertip_links, *hand.hand_touch_links)})
+                             for link in (*hand.hand_fingertip_links, *hand.hand_touch_links, *wrist_links(robot))})
     if stage == "pregrasp":
         # The floating hand's cheap pre-check: unpadded, nothing allowed.
         link_padding.update({link: 0.0 for link in robot.links})

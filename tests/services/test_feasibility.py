@@ -22,6 +22,7 @@ from bt_manip.msgs import (
 )
 from bt_manip.robot import load_robot
 from bt_manip.services.cartesian import InterpolatedIK
+from bt_manip.services.base import CollisionContext
 from bt_manip.services.contexts import stage_context
 from bt_manip.services.feasibility import FeasibilityTester, hand_offset
 from bt_manip.services.kinematics import TorchKinematics, rotation_angle
@@ -119,13 +120,14 @@ def test_grasp_inside_an_obstacle(tester, robot, scene):
 def test_the_hand_is_unpadded_beside_the_object(tester, robot, scene):
     # a post whose side is about 5 mm from the open hand's palm: clear unpadded (the original's
     # gripperPadding(arm, 0.0) at the grasp, lift and place stages), in collision with the 2 cm
-    # default padding that the motion to the pregrasp keeps
+    # default padding (the move stage keeps 2 mm on the hand: clear too)
     g = goal(robot)
     with obstacles(scene, CollisionObject("post", "box", (0.04, 0.04, 0.12), Pose.of((0.5, 0.13, 0.06)))):
         for stage in ("grasp", "lift", "place", "retreat"):
             assert all((link, 0.0) in stage_context(robot, g, stage).link_padding for link in robot.hand.hand_touch_links)
         assert scene.hand_valid(TOP, robot.hand_posture("open"), stage_context(robot, g, "grasp"))
-        assert not scene.hand_valid(TOP, robot.hand_posture("open"), stage_context(robot, g, "move"))
+        assert not scene.hand_valid(TOP, robot.hand_posture("open"), CollisionContext())
+        assert scene.hand_valid(TOP, robot.hand_posture("open"), stage_context(robot, g, "move"))
         assert codes(tester, robot, [grasp(TOP)])[0] == [C.SUCCESS]
 
 
@@ -249,3 +251,68 @@ def test_places_in_order_with_consistent_plans(tester, robot, kin, scene):
     assert plan.approach_distance == pytest.approx(0.10) and plan.retreat_distance == pytest.approx(0.10)
     assert_pose(kin, plan.preplace_q, hand.translated([0.0, 0.0, plan.approach_distance]))
     assert_pose(kin, plan.retreat_q, hand_offset(hand, [0, 0, -1], plan.retreat_distance))
+
+
+# ---------------------------------------------------------------------- reasons
+def test_reason_of_a_floating_hand_collision_names_the_pairs_with_their_depth(tester, robot, scene):
+    inside = Pose.of((0.45, 0.25, 0.067), (1.0, 0.0, 0.0, 0.0))
+    with obstacles(scene, CollisionObject("post", "box", (0.06, 0.06, 0.12), Pose.of((0.45, 0.25, 0.06)))):
+        got, rep = codes(tester, robot, [grasp(inside), grasp(TOP)])
+    assert got == [C.GRASP_IN_COLLISION, C.SUCCESS]
+    reason = rep.results[0].reason
+    assert reason is not None and reason.stage == "floating_hand_grasp"
+    assert reason.contacts and all(c.object == "post" for c in reason.contacts)
+    assert {c.link for c in reason.contacts} <= set(robot.hand.hand_touch_links)
+    # the palm sits inside the 6 cm post: centimetres deep, deepest first
+    depths = [c.depth_mm for c in reason.contacts]
+    assert depths == sorted(depths, reverse=True) and depths[0] > 10.0
+    assert rep.results[1].reason is None  # feasible: no reason
+
+
+def test_reason_of_an_unreachable_grasp_is_the_best_ik_residual(tester, robot):
+    far = Pose.of((1.5, 0.0, 0.067), (1.0, 0.0, 0.0, 0.0))
+    got, rep = codes(tester, robot, [grasp(far)])
+    reason = rep.results[0].reason
+    assert got == [C.GRASP_OUT_OF_REACH] and reason is not None and reason.stage == "ik"
+    # the Panda reaches about 0.86 m from its shoulder (0.333 m up): 1.5 m away is ~0.6 m short
+    assert 0.4 < reason.ik_position_error_m < 1.0
+    assert reason.ik_angle_error_rad is not None and reason.ik_angle_error_rad >= 0.0
+
+
+def test_reason_of_a_blocked_lift_is_the_fraction_and_what_stopped_it(tester, robot, scene):
+    g = goal(robot, 0.25, 0.10)
+    plate = CollisionObject("plate", "box", (0.14, 0.24, 0.01), Pose.of((0.49, 0.0, 0.155)))
+    with obstacles(scene, plate):
+        got, rep = codes(tester, robot, [grasp(SIDE)], g)
+    reason = rep.results[0].reason
+    assert got == [C.LIFT_IN_COLLISION] and reason is not None and reason.stage == "lift"
+    assert reason.stop == "collision" and reason.contacts[0].object == "plate"
+    # the hand's top (~4 cm above the grasp frame at z 0.07) meets the plate's underside at 0.15
+    assert 0.0 < reason.fraction < 0.4
+    assert "plate" in reason.message
+
+
+def test_reasons_off_leaves_them_empty_with_the_same_codes(robot, kin, scene):
+    quiet = FeasibilityTester(robot, kin, scene, InterpolatedIK(robot, kin, scene), reasons=False)
+    far = Pose.of((1.5, 0.0, 0.067), (1.0, 0.0, 0.0, 0.0))
+    got, rep = codes(quiet, robot, [grasp(far), grasp(TOP)])
+    assert got == [C.GRASP_OUT_OF_REACH, C.SUCCESS]
+    assert all(r.reason is None for r in rep.results) and rep.timings["reasons"] < 1e-3
+
+
+def test_a_colliding_ik_solution_is_solved_again_for_a_free_wrist(robot, kin, scene):
+    # the wall_beside class: a 28 cm wall 3 cm beside the box; the IK solution nearest home puts
+    # the forearm into it, random seeds find the wrist turned away
+    wall = CollisionObject("wall", "box", (0.4, 0.02, 0.28), Pose.of((0.5, 0.065, 0.14)))
+    along_x = Pose.of((0.5, 0.0, 0.067), (np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0))  # fingers close along x
+    with obstacles(scene, wall):
+        g = goal(robot)
+        ctx = stage_context(robot, g, "grasp")
+        first = FeasibilityTester(robot, kin, scene, InterpolatedIK(robot, kin, scene), collision_seeds=0)
+        got, rep = codes(first, robot, [grasp(along_x)])
+        assert got == [C.GRASP_IN_COLLISION] and rep.results[0].reason.stage == "arm_at_grasp"
+        assert any(c.object == "wall" for c in rep.results[0].reason.contacts)
+        full = FeasibilityTester(robot, kin, scene, InterpolatedIK(robot, kin, scene))
+        got, rep = codes(full, robot, [grasp(along_x)])
+        assert got == [C.SUCCESS]
+        assert scene.valid(rep.plans[0].grasp_q, ctx, robot.hand_posture("open"))
