@@ -21,8 +21,8 @@ from bt_manip.msgs import (
     Vector3Stamped,
 )
 from bt_manip.robot import load_robot
-from bt_manip.services.cartesian import InterpolatedIK
 from bt_manip.services.base import CollisionContext
+from bt_manip.services.cartesian import InterpolatedIK
 from bt_manip.services.contexts import stage_context
 from bt_manip.services.feasibility import FeasibilityTester, hand_offset
 from bt_manip.services.kinematics import TorchKinematics, rotation_angle
