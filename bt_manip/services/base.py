@@ -169,6 +169,11 @@ class PlanningScene(Protocol):
         """The disallowed contacts of the floating hand at ``hand_pose``, for explanations."""
         ...
 
+    def hand_contacts_many(self, queries: Sequence[tuple[Pose, Sequence[float], CollisionContext | None]],
+                           ) -> list[list[Contact]]:
+        """:meth:`hand_contacts` of several (hand pose, fingers, context) queries."""
+        ...
+
 
 # --------------------------------------------------------------------------- motion planning
 class PlanCode(enum.Enum):

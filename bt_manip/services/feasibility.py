@@ -145,6 +145,18 @@ class FeasibilityReport:
     results: list[GraspResult | PlaceLocationResult] = field(default_factory=list)
     plans: list[GraspPlan | PlacePlan] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
+    #: Candidates whose IK solution at the grasp (place) collided (for the collision-aware pass).
+    arm_blocked: list[int] = field(default_factory=list)
+
+    def merged(self, second: FeasibilityReport, idx: Sequence[int]) -> FeasibilityReport:
+        """This report (without plans) with candidates ``idx`` (ascending) re-tested by ``second``
+        (its results in ``idx`` order): its plans, in candidate order; the timings summed."""
+        results = list(self.results)
+        for k, i in enumerate(idx):
+            results[i] = second.results[k]
+        timings = {k: self.timings.get(k, 0.0) + second.timings.get(k, 0.0) for k in {*self.timings, *second.timings}}
+        plans = list(second.plans)
+        return FeasibilityReport(results, plans, timings, [idx[k] for k in second.arm_blocked])
 
 
 _REASON_SUFFIX = {StopReason.COLLISION: "IN_COLLISION", StopReason.OUT_OF_REACH: "OUT_OF_REACH",
@@ -282,7 +294,10 @@ class FeasibilityTester:
         """The reasons of the rejected candidates (none when ``reasons`` is off)."""
         if not self.reasons:
             return {}
-        return {i: explain(self.scene, ev) for i, ev in why.items()}
+        hands = [i for i, ev in why.items() if ev.hand_pose is not None]  # the hand placed once for these
+        found = self.scene.hand_contacts_many([(why[i].hand_pose or Pose(), why[i].fingers, why[i].ctx) for i in hands])
+        contacts = dict(zip(hands, found, strict=True))
+        return {i: explain(self.scene, ev, contacts.get(i)) for i, ev in why.items()}
 
     def _valid(self, qs: FloatArray, ctx: CollisionContext, fingers: Sequence[float]) -> np.ndarray:
         """``scene.valid`` of (N, dof) configurations as an (N,) bool array (N may be 0)."""
@@ -304,6 +319,20 @@ class FeasibilityTester:
     def test_grasps(self, goal: PickupGoal, grasps: Sequence[Grasp], q_near: FloatArray | None = None,
                     rng: np.random.Generator | None = None) -> FeasibilityReport:
         """Test every grasp; results[i] is grasp i's GraspResult, plans in candidate order.
+
+        When no grasp is feasible, the ones whose IK solution at the grasp collided are tested
+        again with collision-aware IK (:meth:`resolve_in_collision`): a second pass that costs
+        nothing where a grasp is feasible at once.
+        """
+        report = self._test_grasps(goal, grasps, q_near, rng, False)
+        idx = report.arm_blocked
+        if report.plans or not idx or self.collision_seeds < 1:
+            return report
+        return report.merged(self._test_grasps(goal, [grasps[i] for i in idx], q_near, rng, True), idx)
+
+    def _test_grasps(self, goal: PickupGoal, grasps: Sequence[Grasp], q_near: FloatArray | None,
+                     rng: np.random.Generator | None, resolve: bool) -> FeasibilityReport:
+        """One pass of :meth:`test_grasps` (``resolve``: with collision-aware IK).
 
         Feasibility failures are ``continuation_possible=True`` (the next grasp may work).
         ``report.timings`` holds the seconds of each stage: floating_hand, ik, cartesian,
@@ -351,7 +380,7 @@ class FeasibilityTester:
             free = np.zeros(len(idx), dtype=bool)
             free[conv] = self._valid(sol[conv], grasp_ctx, opened)
             first = sol.copy()
-            hit = np.flatnonzero(conv & ~free)
+            hit = np.flatnonzero(conv & ~free) if resolve else np.zeros(0, dtype=int)
             for h, q in zip(hit.tolist(), self.resolve_in_collision([grasps[idx[h]].grasp_pose for h in hit],
                                                                      grasp_ctx, opened, q_near, rng), strict=True):
                 if q is not None:
@@ -363,6 +392,7 @@ class FeasibilityTester:
                 elif not free[k]:
                     codes[i] = GraspResultCode.GRASP_IN_COLLISION
                     why[i] = _Evidence("arm_at_grasp", None, first[k], grasp_ctx, opened)
+                    report.arm_blocked.append(i)
                 else:
                     grasp_q[i] = sol[k]
         t2 = time.perf_counter()
@@ -422,7 +452,20 @@ class FeasibilityTester:
     def test_places(self, goal: PlaceGoal, locations: Sequence[Pose], object_in_hand: Pose,
                     held: Sequence[float], q_near: FloatArray | None = None,
                     rng: np.random.Generator | None = None) -> FeasibilityReport:
-        """Test place locations (object poses, robot frame); results[i] is location i's.
+        """Test place locations (object poses, robot frame); results[i] is location i's. As
+        :meth:`test_grasps`, a second pass with collision-aware IK when none is feasible.
+        """
+        report = self._test_places(goal, locations, object_in_hand, held, q_near, rng, False)
+        idx = report.arm_blocked
+        if report.plans or not idx or self.collision_seeds < 1:
+            return report
+        second = self._test_places(goal, [locations[i] for i in idx], object_in_hand, held, q_near, rng, True)
+        return report.merged(second, idx)
+
+    def _test_places(self, goal: PlaceGoal, locations: Sequence[Pose], object_in_hand: Pose,
+                     held: Sequence[float], q_near: FloatArray | None, rng: np.random.Generator | None,
+                     resolve: bool) -> FeasibilityReport:
+        """One pass of :meth:`test_places`.
 
         Args:
             goal: The place goal (approach, retreat distances, names, padding).
@@ -474,7 +517,7 @@ class FeasibilityTester:
             free = np.zeros(len(idx), dtype=bool)
             free[conv] = self._valid(sol[conv], place_ctx, held)
             first = sol.copy()
-            hit = np.flatnonzero(conv & ~free)
+            hit = np.flatnonzero(conv & ~free) if resolve else np.zeros(0, dtype=int)
             for h, q in zip(hit.tolist(), self.resolve_in_collision([hand_at[idx[h]] for h in hit], place_ctx,
                                                                      held, q_near, rng), strict=True):
                 if q is not None:
@@ -486,6 +529,7 @@ class FeasibilityTester:
                 elif not free[k]:
                     codes[i] = PlaceLocationResultCode.PLACE_IN_COLLISION
                     why[i] = _Evidence("arm_at_place", None, first[k], place_ctx, held)
+                    report.arm_blocked.append(i)
                 else:
                     place_q[i] = sol[k]
         t2 = time.perf_counter()
@@ -569,8 +613,9 @@ def _pairs(contacts: Sequence[Contact]) -> tuple[ContactPair, ...]:
     return tuple(ContactPair(c.a, c.b, round(-1e3 * c.distance, 1)) for c in list(contacts)[:MAX_PAIRS])
 
 
-def explain(scene: PlanningScene, ev: _Evidence) -> FailureReason:
-    """The reason of one rejected candidate: its contacts (computed now), IK residual or path stop."""
+def explain(scene: PlanningScene, ev: _Evidence, contacts: Sequence[Contact] | None = None) -> FailureReason:
+    """The reason of one rejected candidate: its contacts (given, or computed now), IK residual or
+    path stop."""
     if ev.path is not None:
         p = ev.path
         fraction = p.distance / p.requested if p.requested > 0 else 0.0
@@ -579,10 +624,13 @@ def explain(scene: PlanningScene, ev: _Evidence) -> FailureReason:
     if ev.residual is not None:
         return FailureReason(stage=ev.stage, ik_position_error_m=float(ev.residual[0]),
                              ik_angle_error_rad=float(ev.residual[1]))
-    contacts: Sequence[Contact] = ()
-    if ev.hand_pose is not None:
+    if contacts is not None:
+        pass
+    elif ev.hand_pose is not None:
         contacts = scene.hand_contacts(ev.hand_pose, ev.fingers, ev.ctx)
     elif ev.q is not None:
         contacts = scene.contacts(ev.q, ev.ctx, ev.fingers)
+    else:
+        contacts = ()
     return FailureReason(stage=ev.stage, contacts=_pairs(contacts),
                          message="" if contacts else "no contact found by the exact check")

@@ -142,6 +142,18 @@ def _pose_matrix(pose: Pose) -> FloatArray:
     return pose.matrix()
 
 
+def _matrix_of(pose: Pose) -> FloatArray:
+    """``pose.matrix()`` in scalar Python (a tenth of the time; for per-candidate loops)."""
+    x, y, z, w = pose.orientation
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    px, py, pz = pose.position
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w), px],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w), py],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y), pz],
+                     [0.0, 0.0, 0.0, 1.0]])
+
+
 def _skew(a: FloatArray) -> FloatArray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
@@ -2149,29 +2161,53 @@ class PybulletPlanningScene:
         """The disallowed contacts of the floating hand (as :meth:`hand_valid` checks it): one per
         pair below its padding, with its true distance (m, negative = penetration), closest first.
 
-        Every pair is asked (no broad phase): for explaining a rejection, not for testing.
+        The pairs the broad phase (link and object boxes) leaves are asked: for explaining a
+        rejection, not for testing.
         """
-        ctx = ctx or CollisionContext()
-        f = self._check_fingers(fingers)
-        if ctx.ignore_all:
-            return []
-        T_att = self._T_world_rf @ hand_pose.matrix() @ self._T_hf_att
-        pairs = self._pairs("hand", ctx)
-        fr = self._frame("hand")
-        out: list[Contact] = []
+        return self.hand_contacts_many([(hand_pose, fingers, ctx)])[0]
+
+    def hand_contacts_many(self, queries: Sequence[tuple[Pose, Sequence[float], CollisionContext | None]],
+                           ) -> list[list[Contact]]:
+        """:meth:`hand_contacts` of several (hand pose, fingers, context) queries, the hand parked
+        once after the last."""
+        out: list[list[Contact]] = []
+        gcp = self._pb.getClosestPoints
+        no_proofs: dict[int, np.ndarray] = {}
         with self._hand_placed():
-            self._set_base(self._hand_body, self._hand.inertial, T_att)
-            self._pb.resetJointStatesMultiDof(self._hand_body, self._hand_joint_ids, [[float(v)] for v in f],
-                                              physicsClientId=self.cid)
-            if fr.attached:
-                self._place_attached(T_att)
-            gcp = self._pb.getClosestPoints
-            for p in range(len(pairs.a)):
-                ba, bb, thr, kw = pairs.calls[p]
-                ds = [pt[8] for pt in gcp(ba, bb, thr, physicsClientId=self.cid, **kw) or () if pt[8] < thr]
-                if ds:
-                    out.append(Contact(pairs.names[p][0], pairs.names[p][1], float(min(ds))))
-        out.sort(key=lambda c: c.distance)
+            for hand_pose, fingers, ctx in queries:
+                ctx = ctx or CollisionContext()
+                f = self._check_fingers(fingers)
+                found: list[Contact] = []
+                out.append(found)
+                if ctx.ignore_all:
+                    continue
+                T_att = self._T_world_rf @ _matrix_of(hand_pose) @ self._T_hf_att
+                pairs = self._pairs("hand", ctx)
+                fr = self._frame("hand")
+                if self.compiled and len(self._hand_cols) == self._nh:
+                    from bt_manip.services import collision_kernel as ck
+
+                    args = list(self._kernel_args(fr, pairs, "hand", base=T_att))
+                    if id(pairs) not in no_proofs:
+                        no_proofs[id(pairs)] = np.full_like(args[-4], -1)
+                    args[-4] = no_proofs[id(pairs)]  # no inner-sphere proofs: every pair that may touch
+                    classify: Any = ck.classify
+                    cand = classify(np.zeros((1, 0)), np.asarray(f, dtype=float), False, *args)[1][0]
+                else:
+                    cand = np.ones(len(pairs.a), dtype=bool)
+                if not cand.any():
+                    continue
+                self._set_base(self._hand_body, self._hand.inertial, T_att)
+                self._pb.resetJointStatesMultiDof(self._hand_body, self._hand_joint_ids, [[v] for v in f.tolist()],
+                                                  physicsClientId=self.cid)
+                if fr.attached:
+                    self._place_attached(T_att)
+                for p in np.flatnonzero(cand).tolist():
+                    ba, bb, thr, kw = pairs.calls[p]
+                    ds = [pt[8] for pt in gcp(ba, bb, thr, physicsClientId=self.cid, **kw) or () if pt[8] < thr]
+                    if ds:
+                        found.append(Contact(pairs.names[p][0], pairs.names[p][1], float(min(ds))))
+                found.sort(key=lambda c: c.distance)
         return out
 
     # ------------------------------------------------------------------ reference and helpers
