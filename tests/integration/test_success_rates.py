@@ -22,3 +22,12 @@ def test_single_object_pick_and_place_over_20_seeded_scenes() -> None:
 def test_clutter_pick_and_place_over_10_seeded_scenes() -> None:
     rows = run_bench(10, seed=3, kind="clutter")
     assert summarise(rows)["succeeded"] >= 8, summarise(rows)["failures"]
+
+
+@pytest.mark.slow
+def test_tight_pick_and_place_over_20_seeded_scenes() -> None:
+    # targets 2 to 4 cm from walls and taller neighbours; no neighbour may move more than 1 cm
+    rows = run_bench(20, seed=0, kind="tight")
+    figures = summarise(rows)
+    assert figures["succeeded"] >= 17, figures["failures"]
+    assert figures["others_moved_m"]["over_tolerance"] == 0
