@@ -74,11 +74,11 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(result, indent=2) + "\n")
-    print(summary(result))
     if getattr(args, "verbose", 0):  # -v: why each candidate was rejected
         from bt_manip.reasons import summarise_outcome
 
         print(summarise_outcome(outcome.results))
+    print(summary(result))
     if args.json:
         print(f"result written to {args.json}")
     sys.stdout.flush()
