@@ -95,14 +95,6 @@ def attempt_history(tested: list[tuple[Any, Any]], attempts: list[tuple[Any, Any
                           feasible[0] if feasible else None)
 
 
-def code_counts(results: list[Any]) -> dict[str, int]:
-    """How many results carry each code name (for feedback messages)."""
-    counts: dict[str, int] = {}
-    for r in results:
-        counts[r.result_code.name] = counts.get(r.result_code.name, 0) + 1
-    return counts
-
-
 @register_node
 class Attempt(BtDecorator):
     """Records one candidate's attempt (its result code) in an attempts list; publishes continuation."""
