@@ -199,6 +199,11 @@ class SimArmController:
         log.info("arm: %s", reason)
 
 
+#: Finger speed (m/s) above which a closed hand is closing again, not holding (a fifth of the
+#: shipped gripper's closing speed; a held object keeps the fingers still to within mm/s).
+CLOSING_SPEED = 0.02
+
+
 class SimHandController:
     """The parallel gripper: open (PRE_GRASP, RELEASE) or close with an effort limit (GRASP).
 
@@ -255,9 +260,12 @@ class SimHandController:
     def is_occupied(self) -> bool:
         """After a GRASP has finished: whether the fingers are apart by more than ``occupied_threshold``.
 
-        False while the fingers are still closing and after PRE_GRASP or RELEASE.
+        False while the fingers are still closing (the command running, or, after it, closing again
+        faster than :data:`CLOSING_SPEED`: what they held slipped out) and after PRE_GRASP or RELEASE.
         """
         if self._posture is not HandPosture.GRASP or self._status is ExecStatus.RUNNING:
+            return False
+        if float(np.max(np.abs(self.world.finger_velocities()))) > CLOSING_SPEED:
             return False
         opening = float(np.sum(self.world.finger_positions()))
         return opening > self.g.occupied_threshold

@@ -47,6 +47,17 @@ subtrees:
                       - Fail: {name: grasp_failed, code: GRASP_FAILED, message: the hand closed on nothing}
           - AttachObject: {name: attach, goal: $goal, object_in_hand: $object_in_hand, object_pose: $object_pose}
           - InterpolatedMove: {name: lift, translation: $goal.lift, goal: $goal, stage: lift, failure_code: LIFT_FAILED}
+          # the object may have slipped out during the lift: the hand must still hold it (the original's
+          # LIFT_FAILED); the planning scene then no longer holds it attached, nor knows where it went
+          - Selector:
+              name: check_held
+              children:
+                - CheckGrasp: {name: still_holding}
+                - Sequence:
+                    name: dropped
+                    children:
+                      - DetachObject: {name: forget_object, goal: $goal, forget: true}
+                      - Fail: {name: object_dropped, code: LIFT_FAILED, message: the object slipped out of the hand during the lift}
 root:
   Sequence:
     name: pickup

@@ -45,14 +45,25 @@ class AttachObject(BtNode):
 
 @register_node
 class DetachObject(BtNode):
-    """Detaches an attached object; it stays in the planning scene where the hand left it."""
+    """Detaches an attached object; it stays in the planning scene where the hand left it (or, with
+    ``forget``, leaves the planning scene: it slipped out of the hand and where it went is unknown)."""
 
-    PORTS = (*_PORTS, Port.output("pose", "pose", description="where the object was left (robot_frame)"))
+    PORTS = (*_PORTS, Port.output("pose", "pose", description="where the object was left (robot_frame)"),
+             Port.input("forget", "bool", default=False,
+                        description="remove the object from the planning scene too (it was lost, not placed)"))
 
     def update(self) -> Status:
         assert self.services is not None, f"{self.name}: needs the robot's services"
         name = _name(self)
-        pose = self.services.scene.detach(name, self.services.arm.joint_positions())
+        scene = self.services.scene
+        if self.read("forget") and name not in scene.attached_objects():
+            self.feedback_message = f"'{name}' is not attached"
+            return Status.SUCCESS
+        pose = scene.detach(name, self.services.arm.joint_positions())
         self.write("pose", pose)
-        self.feedback_message = f"detached '{name}'"
+        if self.read("forget"):
+            scene.remove_object(name)
+            self.feedback_message = f"detached '{name}' and removed it from the planning scene"
+        else:
+            self.feedback_message = f"detached '{name}'"
         return Status.SUCCESS
