@@ -46,6 +46,7 @@ bench-smoke: $(BENCH_STAMP)
 	$(BIN)/bt-manip bench pick-place --scenes 2 --kind single --json $(SMOKE)/pick_place.json
 	$(BIN)/bt-manip bench tick --runs 2 --json $(SMOKE)/tick.json
 	$(BIN)/bt-manip bench startup --repeats 1 --json $(SMOKE)/startup.json
+	$(BIN)/bt-manip bench faults --episodes 30 --seed 0 --json $(SMOKE)/faults.json
 	$(BIN)/bt-manip bench report --inputs $(SMOKE) --out $(SMOKE)/benchmarks.md
 	$(BIN)/python benchmarks/bench_tick.py --ticks 100 --repeats 2
 	$(BIN)/python benchmarks/bench_ik.py --targets 10 --repeats 1

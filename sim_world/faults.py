@@ -7,8 +7,8 @@ A world fault changes the physics world behind the robot's back (the planning sc
 
 - ``remove_target``: the object vanishes (its body is removed).
 - ``drop_target``: the object slips out of the hand: it is moved straight down until its lowest
-  point is just above the table, where it falls and settles; the fingers, still closing, close on
-  nothing.
+  point is just above the table, where it settles, and its collisions with the hand stay off until
+  the hand has moved clear of it, so that the fingers, still closing, close on nothing.
 - ``push_target``: the object is moved by ``offset`` (m, robot frame), keeping its orientation.
 """
 
@@ -57,14 +57,53 @@ def remove_target(world: SimWorld, target: str | None, params: dict[str, Any]) -
     return f"'{name}' removed from the world"
 
 
+class _Slip:
+    """Lets a dropped object fall through the hand: its collisions with the hand's touch links stay off
+    until their bounding boxes no longer overlap (the hand has moved on), then come back."""
+
+    def __init__(self, world: SimWorld, name: str) -> None:
+        self.world = world
+        self.name = name
+        self.links = [world.link_index[link] for link in world.robot.hand.hand_touch_links]
+        self.done = False
+        self._set(False)
+
+    def _set(self, enabled: bool) -> None:
+        body = self.world.body(self.name)
+        for link in self.links:
+            self.world.client.setCollisionFilterPair(self.world.robot_id, body, link, -1, int(enabled))
+
+    def before_step(self) -> None:
+        pass
+
+    def substep(self, index: int) -> None:
+        pass
+
+    def after_step(self) -> None:
+        if self.done:
+            return
+        if self.name not in self.world.bodies:
+            self.done = True
+            return
+        c = self.world.client
+        lo, hi = (np.asarray(v) for v in c.getAABB(self.world.body(self.name)))
+        for link in self.links:
+            llo, lhi = (np.asarray(v) for v in c.getAABB(self.world.robot_id, link))
+            if np.all(lo <= lhi) and np.all(llo <= hi):
+                return  # still overlapping: keep falling through
+        self._set(True)
+        self.done = True
+
+
 @register_world_fault("drop_target")
 def drop_target(world: SimWorld, target: str | None, params: dict[str, Any]) -> str:
     name = _target(world, target)
     pose = world.object_pose(name)
     low = world.client.getAABB(world.body(name))[0][2]
     drop = float(low) - (world.scene.table.top_z + DROP_CLEARANCE)
+    world.add_listener(_Slip(world, name))  # the fingers, still closing, close on nothing
     if drop <= 0:
-        return f"'{name}' is not above the table: nothing to drop"
+        return f"'{name}' slipped out of the hand (already at the table)"
     world.set_object_pose(name, pose.translated([0.0, 0.0, -drop]))
     return f"'{name}' dropped {drop:.3f} m"
 

@@ -225,3 +225,32 @@ def test_injector_without_faults_changes_nothing() -> None:
     inj = FaultInjector(table_of([]), s)  # type: ignore[arg-type]
     inj.install()
     assert isinstance(s.motion_planner, Counter) and inj.to_json() == []
+
+
+def _episode(**kw: Any) -> Any:
+    from bt_manip.bench.faults import Episode
+
+    base: dict[str, Any] = dict(kind="k", tree="pickup", entry={}, status="SUCCESS", ticks=200,
+                                pickup={"manipulation_result": "SUCCESS"}, place=None, injected=[{"tick": 1}],
+                                executed=[("SUCCESS", True)], place_executed=[], feasible=3, place_feasible=0,
+                                attached=["box1"], truth={"held": ["box1"], "arm_speed": 0.01, "contacts": []},
+                                target="box1", reason="")
+    base.update(kw)
+    return Episode(**base)
+
+
+@pytest.mark.parametrize("changes, violated", [
+    ({}, []),
+    ({"truth": {"held": [], "arm_speed": 0.01, "contacts": []}, "attached": []}, ["1", "1"]),
+    ({"attached": []}, ["3"]),
+    ({"status": "FAILURE", "pickup": {"manipulation_result": "FAILED"}, "executed": [("GRASP_FAILED", False)],
+      "attached": [], "truth": {"held": [], "arm_speed": 0.0, "contacts": []}}, ["2"]),  # no reason
+    ({"status": "RUNNING", "pickup": None, "ticks": 6000}, ["5"]),
+    ({"truth": {"held": ["box1"], "arm_speed": 0.3, "contacts": [["panda_link4", "table", 3.0]]}}, ["6", "6"]),
+    ({"status": "FAILURE", "pickup": {"manipulation_result": "FAILED"}, "reason": "x", "attached": [],
+      "truth": {"held": [], "arm_speed": 0.0, "contacts": []}, "executed": [("MOVE_ARM_FAILED", True)]}, ["7"]),
+])
+def test_the_campaign_invariants_catch_each_violation(changes: dict[str, Any], violated: list[str]) -> None:
+    from bt_manip.bench.faults import invariants
+
+    assert [v.split(":")[0] for v in invariants(_episode(**changes))] == violated

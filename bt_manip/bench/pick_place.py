@@ -48,8 +48,9 @@ def orientation_error(target: Pose, final: Pose, symmetry: float) -> float:
     return best
 
 
-def run_scene(scene: BenchScene, seed: int, known: bool = False) -> dict[str, Any]:
-    """Run pick and place on one scene; the row of figures the report aggregates."""
+def run_scene(scene: BenchScene, seed: int, known: bool = False, faults: Any = None) -> dict[str, Any]:
+    """Run pick and place on one scene (with a fault table, when given: see :mod:`bt_manip.faults`);
+    the row of figures the report aggregates."""
     from bt_manip.api import open_task
 
     data = scene.data
@@ -60,14 +61,15 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False) -> dict[str, An
         path.write_text(yaml.safe_dump(data, sort_keys=False))
         t0 = time.perf_counter()
         # warm_up: the one-off first-call costs (toppra, the collision kernel) stay out of the planning times
-        with open_task("pick_and_place", path, goal_for(scene), seed=seed, options={"warm_up": True}) as task:
+        with open_task("pick_and_place", path, goal_for(scene), seed=seed, options={"warm_up": True},
+                       faults=faults) as task:
             start = task.session.object_poses()
             out = task.run()
             perceived_start = task.executive.get("object_pose")
         wall = time.perf_counter() - t0
     row: dict[str, Any] = {"seed": seed, "shape": scene.shape, "status": out.status.name, "ticks": out.ticks,
                            "wall_s": wall, "motion_s": out.sim_time_s, "planning_ms": 1e3 * out.planning_time_s,
-                           "stages": {}}
+                           "stages": {}, "faults_injected": out.faults_injected}
     for stage, seconds in out.timings:
         row["stages"].setdefault(stage, []).append(1e3 * seconds)
     pick, place = out.results.get("pickup"), out.results.get("place")
@@ -106,28 +108,29 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False) -> dict[str, An
     return row
 
 
-def _job(args: tuple[int, int, str, bool]) -> dict[str, Any]:
-    index, seed, kind, known = args
+def _job(args: tuple[int, int, str, bool, Any]) -> dict[str, Any]:
+    index, seed, kind, known, faults = args
     scene = random_scene(np.random.default_rng([seed, index]), kind, index)
-    row = run_scene(scene, seed + index, known)
+    row = run_scene(scene, seed + index, known, faults)
     row["index"] = index
     return row
 
 
-def _actor_job(state: None, args: tuple[int, int, str, bool]) -> dict[str, Any]:
+def _actor_job(state: None, args: tuple[int, int, str, bool, Any]) -> dict[str, Any]:
     return _job(args)
 
 
 def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = False, workers: int | None = 1,
               progress: Callable[[int, int, dict[str, Any]], None] | None = None,
-              ray: str | None = None) -> list[dict[str, Any]]:
-    """Run ``scenes`` randomised scenes (scene i from seed ``[seed, i]``); rows in scene order.
+              ray: str | None = None, faults: Any = None) -> list[dict[str, Any]]:
+    """Run ``scenes`` randomised scenes (scene i from seed ``[seed, i]``), each with the fault table
+    ``faults`` when given (a file or plain data); rows in scene order.
 
     ``workers``: processes (None: 1); with ``ray``, the scenes run on Ray actors instead
     (:mod:`bt_manip.bench.scale_out`; ``"local"`` or a cluster address), at most ``workers`` of
     them (None: one per CPU; a local instance gets ``workers`` CPUs).
     """
-    jobs = [(i, seed, kind, known) for i in range(scenes)]
+    jobs = [(i, seed, kind, known, faults) for i in range(scenes)]
     rows: list[dict[str, Any]] = []
     results: Iterable[dict[str, Any]]
     if ray is not None:

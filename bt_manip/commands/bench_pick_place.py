@@ -25,6 +25,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
                         "(default one per CPU)")
     p.add_argument("--json", metavar="OUT", help="write the figures (and the per-scene rows) here")
     add_ray_argument(p)
+    p.add_argument("--faults", metavar="FILE", default=None,
+                   help="fault table injected into every scene (see docs/faults.md)")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -34,6 +36,11 @@ def _run(args: argparse.Namespace) -> int:
         print("error: --scenes and --workers must be at least 1", file=sys.stderr)
         return 2
 
+    faults = getattr(args, "faults", None)
+    if faults is not None:
+        from bt_manip.faults import load_faults
+
+        load_faults(faults)  # bad input exits 2 before any scene runs (node names: at the first scene)
     with progress_bar(args.scenes, "scenes", "scene") as bar:
         def progress(done: int, total: int, row: dict[str, Any]) -> None:
             verdict = "ok" if row["success"] else row["failure"]
@@ -45,7 +52,8 @@ def _run(args: argparse.Namespace) -> int:
                 bar.update()
 
         t0 = time.perf_counter()
-        rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress, ray=args.ray)
+        rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress, ray=args.ray,
+                         faults=faults)
         total = time.perf_counter() - t0
     figures = summarise(rows)
     lo, hi = figures["ci95"]
@@ -74,7 +82,7 @@ def _run(args: argparse.Namespace) -> int:
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps({**figures, "kind": args.kind, "seed": args.seed, "known": args.known,
-                                   "rows": rows}, indent=2) + "\n")
+                                   **({"faults": faults} if faults else {}), "rows": rows}, indent=2) + "\n")
         print(f"wrote {out}")
     return 0
 
