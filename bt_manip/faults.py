@@ -14,8 +14,10 @@ A fault table lists faults, each triggered by a service call or by a node of the
       - {node: move_to_pregrasp, status: FAILURE}                   # the node fails (with its own result code)
 
 ``service`` is a field of :class:`~bt_manip.services.base.Services`; ``call`` counts that service's
-calls of the faulted method (1-based, or ``all``; default ``all``). ``node`` is a node's name (or
-path) in the tree; ``call`` then counts the node's entries (default 1: the first time it starts).
+calls of the faulted method (1-based, or ``all``; default ``all``); with a ``node`` as well, only the
+calls made while that node runs count (``{service: arm, node: descend, call: 1, abort_at: 0.5}``).
+``node`` alone is a node fault: ``node`` is a node's name (or path) in the tree, and ``call`` counts
+the node's entries (default 1: the first time it starts).
 ``world`` is a change made to the world through the session (:meth:`Session.apply_world_fault`;
 the simulated world's are in ``sim_world/faults.py``), at the node's start or, with ``at``, when
 that fraction of the node's arm motion has been executed.

@@ -142,6 +142,7 @@ def test_every_campaign_kind_draws_a_valid_entry_and_the_plan_is_reproducible() 
         assert again["entry"] == plan["entry"] and again["scene"].data == plan["scene"].data
 
 
+@pytest.mark.slow
 def test_bench_pick_place_takes_a_fault_table(tmp_path: Path) -> None:
     from bt_manip.cli import run
 
@@ -158,6 +159,7 @@ def test_bench_pick_place_takes_a_fault_table(tmp_path: Path) -> None:
     assert row["success"], row["failure"]  # the next grasp was tried
 
 
+@pytest.mark.slow
 def test_bench_faults_cli_writes_the_campaign_json(tmp_path: Path) -> None:
     import json
 
@@ -168,7 +170,7 @@ def test_bench_faults_cli_writes_the_campaign_json(tmp_path: Path) -> None:
     report = json.loads(out.read_text())
     assert {"episodes", "violations", "tracebacks", "hangs", "by_fault", "examples"} <= set(report)
     assert report["episodes"] == 2 and report["violations"] == report["tracebacks"] == report["hangs"] == 0
-    assert set(report["by_fault"]) == {"pregrasp_node_fails", "target_vanishes"}
+    assert set(report["by_fault"]) == {"target_vanishes", "target_drops"}
     for k in report["by_fault"].values():
         assert {"episodes", "expected", "as_expected", "violations"} <= set(k) and k["as_expected"] == 1
     assert run(["bench", "faults", "--episodes", "1", "--kinds", "nope"]) == 2
