@@ -46,7 +46,7 @@ from py_trees.common import Status
 
 from bt_manip.errors import BtManipError, InputError, Problem, choices_text, suggest
 from bt_manip.geometry import Pose
-from bt_manip.yamlio import Checker, PathT, YamlDoc, load_yaml, path_text, type_name
+from bt_manip.yamlio import Checker, PathT, YamlDoc, load_yaml, type_name
 
 if TYPE_CHECKING:
     from bt_manip.executive import Executive
@@ -852,12 +852,6 @@ def _install_defaults() -> None:
 _install_defaults()
 
 
-def catalogue() -> list[dict[str, Any]]:
-    """Every kind with its keys and descriptions (for docs and ``--help``)."""
-    return [{"kind": k.name, "keys": [p.name for p in k.params], "description": k.description,
-             "expected": k.expected} for k in KINDS.values()]
-
-
 __all__ = ["KINDS", "SERVICES", "Fault", "FaultError", "FaultInjectionError", "FaultInjector", "FaultKind",
-           "FaultTable", "Injection", "Param", "ServiceProxy", "biased", "catalogue", "faults_from_doc",
-           "load_faults", "path_text", "register_kind", "table_of"]
+           "FaultTable", "Injection", "Param", "ServiceProxy", "biased", "faults_from_doc",
+           "load_faults", "register_kind", "table_of"]

@@ -174,3 +174,23 @@ def test_bench_faults_cli_writes_the_campaign_json(tmp_path: Path) -> None:
     for k in report["by_fault"].values():
         assert {"episodes", "expected", "as_expected", "violations"} <= set(k) and k["as_expected"] == 1
     assert run(["bench", "faults", "--episodes", "1", "--kinds", "nope"]) == 2
+
+
+def test_step_with_a_fault_table(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    import io
+    import json
+    import sys
+
+    from bt_manip.cli import run
+
+    table = tmp_path / "faults.yaml"
+    table.write_text("faults:\n  - {node: close_hand, world: remove_target}\n")
+    log = tmp_path / "step.jsonl"
+    monkeypatch.setattr(sys, "stdin", io.StringIO("break close_hand\ncontinue\ncontinue\nquit\n"))
+    assert run(["step", str(ROOT / "trees" / "pickup.yaml"), "--scene", "tabletop", "--goal",
+                str(ROOT / "config" / "goals" / "pickup_box1.yaml"), "--faults", str(table), "--log", str(log)]) == 0
+    out = capsys.readouterr().out
+    assert "paused before" in out and "tree finished: FAILURE" in out
+    events = [e for line in log.read_text().splitlines() for e in json.loads(line).get("events", [])]
+    assert [(e["kind"], e["node"]) for e in events] == [("world.remove_target", "close_hand")]
