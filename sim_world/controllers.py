@@ -157,7 +157,7 @@ class SimArmController:
             zero = np.zeros_like(self._hold)
             q_des, qd_des, qdd_des = self._hold, zero, zero
         q, qd = w.arm_positions(), w.arm_velocities()
-        if self.ki > 0:
+        if self.ki > 0 and self._status is not ExecStatus.FAILED:
             lim = self.integral_limit / self.ki
             self._integral = np.clip(self._integral + (q_des - q) * w.physics_dt, -lim, lim)
         acc = qdd_des + self.kp * (q_des - q) + self.kd * (qd_des - qd) + self.ki * self._integral
@@ -195,6 +195,7 @@ class SimArmController:
     def _fail(self, reason: str) -> None:
         self._status, self._reason = ExecStatus.FAILED, reason
         self._hold = self.world.arm_positions()
+        self._integral[:] = 0.0  # hold where it stopped, without pushing on into what stopped it
         self._traj = None
         log.info("arm: %s", reason)
 
