@@ -13,6 +13,7 @@ Worlds come from a backend (:mod:`bt_manip.backend`, default ``sim``); goal file
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from dataclasses import dataclass, field
@@ -22,11 +23,11 @@ from typing import Any
 from py_trees.common import Status
 
 from bt_manip import msgs
-from bt_manip.backend import Session, load_backend
+from bt_manip.backend import Session, describe_scene, load_backend
 from bt_manip.errors import BtManipError
-from bt_manip.executive import Executive
+from bt_manip.executive import Executive, Failure, NodeError, summarise
 from bt_manip.faults import FaultInjector, FaultTable, table_of
-from bt_manip.goals import GoalFile, goal_from_doc, load_goal, resolve_pickup
+from bt_manip.goals import GoalFile, check_task, goal_from_doc, load_goal, resolve_pickup
 from bt_manip.language import TreeSpec, build, load_tree
 from bt_manip.yamlio import YamlDoc
 
@@ -63,6 +64,11 @@ class TaskOutcome:
         timings: (stage, seconds) of each planning computation.
         faults_injected: Each fault of the run's fault table that fired (``fault``, ``tick``, ``node``,
             ...; see :mod:`bt_manip.faults`), in order.
+        failure: The failure that decided a FAILED run (None otherwise).
+        errors: Exceptions raised inside nodes (each made that node FAIL with code ERROR).
+        outputs: The tree's declared outputs that were set, by name (plain data).
+        interrupted: ``SIGINT`` or ``SIGTERM`` when a signal stopped the run (status ``INTERRUPTED``).
+        perceived: Names of the objects perception saw, when the target was not among them.
     """
 
     status: Status
@@ -74,18 +80,47 @@ class TaskOutcome:
     objects: dict[str, Any] = field(default_factory=dict)
     timings: list[tuple[str, float]] = field(default_factory=list)
     faults_injected: list[dict[str, Any]] = field(default_factory=list)
+    failure: Failure | None = None
+    errors: list[NodeError] = field(default_factory=list)
+    outputs: dict[str, Any] = field(default_factory=dict)
+    interrupted: str | None = None
+    perceived: list[str] | None = None
+
+    @property
+    def status_name(self) -> str:
+        """``SUCCESS``, ``FAILURE``, ``RUNNING`` (stopped by ``max_ticks``) or ``INTERRUPTED``."""
+        return "INTERRUPTED" if self.interrupted else self.status.name
 
     def to_json(self) -> dict[str, Any]:
-        """The result file's content (codes by name)."""
+        """The result file's content (codes by name). Add a field here to have it in every result file."""
         out: dict[str, Any] = {
-            "status": self.status.name, "ticks": self.ticks, "sim_time_s": round(self.sim_time_s, 4),
+            "status": self.status_name, "ticks": self.ticks, "sim_time_s": round(self.sim_time_s, 4),
             "wall_time_s": round(self.wall_time_s, 4), "planning_time_s": round(self.planning_time_s, 4),
         }
+        if self.interrupted:
+            out["interrupted_by"] = self.interrupted
+        if self.failure is not None:
+            out["failure"] = self.failure.to_dict()
+        if self.perceived is not None:
+            out["perceived"] = list(self.perceived)
+        if self.errors:
+            out["errors"] = [{**e.failure.to_dict(), "error": e.error} for e in self.errors]
         for key, value in self.results.items():
             out[key] = msgs.to_dict(value)
+        out["outputs"] = {k: _plain(v) for k, v in self.outputs.items()}
         out["objects"] = {name: pose.to_dict() for name, pose in self.objects.items()}
         out["faults_injected"] = list(self.faults_injected)
         return out
+
+
+def _plain(value: Any) -> Any:
+    """A blackboard value as JSON data: messages and poses in full, anything else summarised."""
+    data = msgs.to_dict(value)
+    try:
+        json.dumps(data, allow_nan=False)
+    except (TypeError, ValueError):
+        return summarise(data)
+    return data
 
 
 class Task:
@@ -170,17 +205,28 @@ class Task:
         self.wall_time += time.perf_counter() - t0
         return self.outcome()
 
-    def outcome(self) -> TaskOutcome:
-        """The outcome so far."""
+    def outcome(self, interrupted: str | None = None) -> TaskOutcome:
+        """The outcome so far (``interrupted``: the signal that stopped the run)."""
         s = self.session.services
+        ex = self.executive
         results = {}
         for key, output in RESULT_OUTPUTS.items():
-            value = self.executive.get(output)
+            value = ex.get(output)
             if value is not None:
                 results[key] = value
-        return TaskOutcome(self.executive.status, self.executive.tick_count, float(s.clock.time), self.wall_time,
+        outputs = {k: ex.get(k) for k in ex.spec.outputs if ex.get(k) is not None}
+        return TaskOutcome(ex.status, ex.tick_count, float(s.clock.time), self.wall_time,
                            sum(t for _, t in s.timings), results, self.session.object_poses(), list(s.timings),
-                           self.faults.to_json() if self.faults is not None else [])
+                           self.faults.to_json() if self.faults is not None else [],
+                           ex.failure(), list(ex.errors), outputs, interrupted)
+
+    def interrupt(self, signal_name: str) -> TaskOutcome:
+        """Stop the arm after a signal and return the outcome so far (status ``INTERRUPTED``)."""
+        try:
+            self.session.services.arm.stop()
+        except Exception as exc:  # noqa: BLE001 - still report the outcome
+            log.warning("could not stop the arm: %s", exc)
+        return self.outcome(interrupted=signal_name)
 
     def close(self) -> None:
         """Close the tick log and the world."""
@@ -242,9 +288,17 @@ def open_task(tree: str | Path | TreeSpec, scene: str | Path,
     factory = load_backend(backend)
     if grasp_db is not None:
         options = {**(options or {}), "grasp_db": str(grasp_db)}
+    goal_file: GoalFile | None = None
+    info = describe_scene(scene, backend)
+    if info is not None:  # the tree, the goal and the scene checked together before the world opens
+        goal_file = _goal_file(goal, info.robot_frame)
+        if goal_file is not None:
+            check_task(goal_file, info, {k: d.type for k, d in spec.inputs.items()}, spec.file,
+                       tuple(k for k, d in spec.inputs.items() if d.required and k not in (inputs or {})))
     session = factory(scene, seed=seed, gui=gui, options=options)
     try:
-        goal_file = _read_goal(goal, session)
+        if info is None:
+            goal_file = _read_goal(goal, session)
         executive, injector = _start(spec, session, goal_file, table, seed, inputs, log_path, keep_log)
     except BaseException:
         session.close()
@@ -258,12 +312,7 @@ def open_task(tree: str | Path | TreeSpec, scene: str | Path,
 
 def _read_goal(goal: str | Path | GoalFile | dict[str, Any] | None, session: Session) -> GoalFile | None:
     """The goal file (read and validated), from a path, plain data or as given."""
-    robot_frame = session.services.robot.hand.robot_frame
-    if isinstance(goal, dict):
-        return goal_from_doc(YamlDoc("<goal>", goal), robot_frame)
-    if isinstance(goal, (str, Path)):
-        return load_goal(goal, robot_frame)
-    return goal
+    return _goal_file(goal, session.services.robot.hand.robot_frame)
 
 
 def _start(spec: TreeSpec, session: Session, goal_file: GoalFile | None, table: FaultTable, seed: int,
@@ -290,6 +339,14 @@ def _start(spec: TreeSpec, session: Session, goal_file: GoalFile | None, table: 
 
         attach(executive, session)
     return executive, injector
+
+
+def _goal_file(goal: str | Path | GoalFile | dict[str, Any] | None, robot_frame: str) -> GoalFile | None:
+    if isinstance(goal, dict):
+        return goal_from_doc(YamlDoc("<goal>", goal), robot_frame)
+    if isinstance(goal, (str, Path)):
+        return load_goal(goal, robot_frame)
+    return goal
 
 
 def _run(tree: str, scene: str | Path, goal: dict[str, Any], key: str, seed: int, faults: Any = None) -> Any:

@@ -3,7 +3,9 @@
 ``bt_manip`` never imports a backend package directly. A backend registers a factory under the
 entry-point group ``bt_manip.backends``; the default is ``sim`` (``sim_world``'s pybullet world).
 A factory is called as ``factory(scene, *, robot=None, seed=0, gui=False, options=None)`` and
-returns a :class:`Session`.
+returns a :class:`Session`. A factory may carry a ``describe(scene) -> SceneInfo`` attribute: the
+names in a scene (objects, surfaces, the robot frame) read without starting a world, with which a
+task is checked before anything moves (:func:`describe_scene`).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from typing import Any, Protocol, runtime_checkable
 
 from bt_manip.errors import BtManipError, choices_text
 from bt_manip.geometry import Pose
+from bt_manip.goals import SceneInfo
 from bt_manip.services.base import Services
 
 GROUP = "bt_manip.backends"
@@ -67,3 +70,13 @@ def load_backend(name: str = "sim") -> Callable[..., Session]:
         if ep.name == name:
             return ep.load()  # type: ignore[no-any-return]
     raise BtManipError(f"no backend '{name}'; installed backends: {choices_text(backend_names()) or 'none'}")
+
+
+def describe_scene(scene: Any, backend: str = "sim") -> SceneInfo | None:
+    """The scene's names from the backend's ``describe`` (None when the backend has none).
+
+    Raises:
+        BtManipError: a bad scene or robot file (located), or no such backend.
+    """
+    describe = getattr(load_backend(backend), "describe", None)
+    return describe(scene) if describe is not None else None

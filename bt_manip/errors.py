@@ -74,10 +74,10 @@ class ServiceError(BtManipError):
 
 def suggest(name: str, choices: Iterable[str]) -> str:
     """A ``" (did you mean 'x'?)"`` suffix for the closest choice, or an empty string."""
-    close = get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    close = get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 def choices_text(choices: Iterable[str]) -> str:
     """The valid choices, sorted and quoted, for an error message."""
-    return ", ".join(f"'{c}'" for c in sorted(choices))
+    return ", ".join(f"'{c}'" for c in sorted(str(c) for c in choices))

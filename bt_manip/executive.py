@@ -11,11 +11,17 @@ then one ``tick`` record per completed tick: ``tick``, ``time`` (world time when
 seconds, or null), ``status`` (the root's), ``changes`` (each node whose status or feedback changed:
 ``id``, ``name``, ``type``, ``status``, ``feedback``) and ``writes`` (each blackboard write: ``key``,
 ``value`` summarised), and ``events`` when something outside the tree noted one during the tick
-(:meth:`Executive.note`: an injected fault, for instance).
+(:meth:`Executive.note`: an injected fault, for instance). A node that raises is recorded in an
+``error`` record (``tick``, ``id``, ``name``, ``path``, ``error`` (the exception's type), ``message``,
+``traceback``) before its tick record.
 
 Observers (:meth:`Executive.add_observer`) are told when a node is entered (ticked while not
 RUNNING, before its ``initialise``) and when a tick ends (before the world clock steps): the hook
 that fault injection (:mod:`bt_manip.faults`) uses, without the tree or its nodes knowing.
+
+Exceptions raised inside a node (its ``initialise`` or ``update``) do not escape the tick: that node
+FAILS with code ``ERROR`` (see :class:`NodeError`), and the tree goes on as after any failure.
+:meth:`Executive.failure` names the failure that decided a FAILED root.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import json
 import logging
 import os
 import time
+import traceback
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +45,7 @@ from bt_manip.errors import BtManipError
 from bt_manip.language import BuiltTree, NodeInfo, TreeSpec, build, load_tree
 from bt_manip.language.node import Blackboard
 from bt_manip.language.registry import Registry
-from bt_manip.language.render import render, tick_heading
+from bt_manip.language.render import SYMBOLS, render, tick_heading
 
 if TYPE_CHECKING:
     from bt_manip.services.base import Services
@@ -63,6 +70,40 @@ class Observer(Protocol):
 
 class ExecutiveError(BtManipError):
     """Misuse of the executive (unknown node for a breakpoint, unreadable log, ...)."""
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Why a node FAILED: the node, its path, a code, a message and the tick.
+
+    ``code`` is ``ERROR`` for a node that raised, the result code the node reported (a ``failure_code``
+    attribute it set: a GraspResult / PlaceLocationResult / ManipulationResult code name), else
+    ``FAILURE``. ``message`` is the node's feedback message.
+    """
+
+    node: str
+    path: str
+    type: str
+    code: str
+    message: str
+    tick: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"node": self.node, "path": self.path, "type": self.type, "code": self.code,
+                "message": self.message, "tick": self.tick}
+
+    def describe(self) -> str:
+        """One line for the console."""
+        return f"failed at '{self.path}' ({self.type}), tick {self.tick}: {self.code}: {self.message}"
+
+
+@dataclass(frozen=True)
+class NodeError:
+    """An exception raised inside a node during a tick (the node FAILED with code ERROR)."""
+
+    failure: Failure
+    error: str
+    traceback: str
 
 
 @dataclass(frozen=True)
@@ -151,6 +192,12 @@ class Executive:
         self._last: list[tuple[Status, str]] = [(n.behaviour.status, n.behaviour.feedback_message) for n in self.nodes]
         #: Each returns fields added to every tick record of the log (the world's state for the viewer).
         self.recorders: list[Callable[[], dict[str, Any]]] = []
+        self._status: list[Status] = [n.behaviour.status for n in self.nodes]
+        self._fail_tick: dict[int, int] = {}
+        self.errors: list[NodeError] = []
+        for info in self.nodes:
+            if info.kind in ("behaviour", "decorator"):
+                self._guard(info)
         self.tree.blackboard.record = self._logging
         if self.log_path is not None:
             self.log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -210,6 +257,12 @@ class Executive:
             self._gen = None
             raise
         self._gen = None
+        for n in self.nodes:
+            st = n.behaviour.status
+            if st is not self._status[n.index]:
+                self._status[n.index] = st
+                if st is Status.FAILURE:
+                    self._fail_tick[n.index] = self.tick_count
         for obs in self._observers:
             if hasattr(obs, "tick_ended"):
                 obs.tick_ended(self.tick_count)
@@ -233,6 +286,77 @@ class Executive:
     def continue_(self, max_ticks: int | None = None) -> Status:
         """Resume after a breakpoint and run on until the next one or the end (see :meth:`run`)."""
         return self.run(max_ticks)
+
+    # ------------------------------------------------------------------ node errors and failures
+    def _guard(self, info: NodeInfo) -> None:
+        """Make an exception inside ``info``'s ``initialise`` or ``update`` a FAILURE with code ERROR
+        (recorded in :attr:`errors` and the tick log); one in ``terminate`` is recorded only."""
+        b = info.behaviour
+        init, update, terminate = b.initialise, b.update, b.terminate
+        pending: list[NodeError] = []
+
+        def guarded_initialise() -> None:
+            b.__dict__.pop("failure_code", None)  # a code from an earlier run of the node
+            try:
+                init()
+            except Exception as exc:  # noqa: BLE001 - any exception of a node is that node's failure
+                pending.append(self._node_error(info, exc))
+
+        def guarded_update() -> Status:
+            if not pending:
+                try:
+                    return update()  # type: ignore[no-any-return]
+                except Exception as exc:  # noqa: BLE001
+                    pending.append(self._node_error(info, exc))
+            err = pending.pop()
+            pending.clear()
+            b.feedback_message = err.failure.message
+            b.failure_code = "ERROR"  # type: ignore[attr-defined]
+            return Status.FAILURE
+
+        def guarded_terminate(new_status: Status) -> None:
+            try:
+                terminate(new_status)
+            except Exception as exc:  # noqa: BLE001
+                self._node_error(info, exc)
+
+        b.initialise = guarded_initialise  # type: ignore[method-assign]
+        b.update = guarded_update  # type: ignore[method-assign]
+        b.terminate = guarded_terminate  # type: ignore[method-assign]
+
+    def _node_error(self, info: NodeInfo, exc: Exception) -> NodeError:
+        message = f"{type(exc).__name__}: {exc}"
+        failure = Failure(info.name, info.path, info.type, "ERROR", message, self.tick_count)
+        err = NodeError(failure, type(exc).__name__, "".join(traceback.format_exception(exc)))
+        self.errors.append(err)
+        log.debug("node '%s' raised during tick %d:\n%s", info.path, self.tick_count, err.traceback)
+        if self._logging:
+            self._emit({"type": "error", "tick": self.tick_count, "id": info.index, "name": info.name,
+                        "path": info.path, "error": err.error, "message": str(exc), "traceback": err.traceback})
+        return err
+
+    def failure(self) -> Failure | None:
+        """The failure that decided the root's FAILURE (None unless the root FAILED).
+
+        From the root down, each FAILED node's decisive child is its last child that FAILED (a
+        sequence's failing child, a selector's last alternative, a decorator's child); the node whose
+        failure is its own (no child FAILED: a leaf, or a decorator turning SUCCESS into FAILURE)
+        decided.
+        """
+        if self.root.status is not Status.FAILURE:
+            return None
+        by_id = {id(n.behaviour): n for n in self.nodes}
+        node = self.nodes[0]
+        while True:
+            failed = [by_id[id(c)] for c in node.behaviour.children
+                      if id(c) in by_id and c.status is Status.FAILURE]
+            if not failed:
+                break
+            node = failed[-1]
+        b = node.behaviour
+        code = getattr(b, "failure_code", None) or "FAILURE"
+        return Failure(node.name, node.path, node.type, str(code), b.feedback_message,
+                       self._fail_tick.get(node.index, self.tick_count))
 
     # ------------------------------------------------------------------ breakpoints
     def find(self, name: str) -> list[NodeInfo]:
@@ -391,6 +515,7 @@ class TickLog:
     header: dict[str, Any]
     ticks: list[dict[str, Any]]
     extras: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    warnings: list[str] = dataclasses.field(default_factory=list)
 
     @property
     def nodes(self) -> list[dict[str, Any]]:
@@ -411,43 +536,85 @@ class TickLog:
 
 
 def read_log(path: str | os.PathLike[str]) -> TickLog:
-    """Read a tick log.
+    """Read a tick log. A torn last line (the run was killed while writing it) is left out with a
+    warning in :attr:`TickLog.warnings`; every complete tick before it is kept.
 
     Raises:
-        ExecutiveError: the file is missing or not a tick log.
+        ExecutiveError: the file is missing, not UTF-8 text, or not a tick log (the line is named).
     """
     try:
-        lines = Path(path).read_text(encoding="utf-8").splitlines()
+        raw = Path(path).read_bytes()
     except OSError as exc:
-        raise ExecutiveError(f"{path}: cannot read tick log: {exc}") from None
+        raise ExecutiveError(f"{path}: cannot read tick log: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        where = raw.count(b"\n", 0, exc.start) + 1
+        raise ExecutiveError(f"{path}:{where}: not a tick log (byte 0x{raw[exc.start]:02x} is not UTF-8 text)") from None
+    lines = text.split("\n")
+    last = max((i for i, line in enumerate(lines) if line.strip()), default=-1)
     header: dict[str, Any] | None = None
-    ticks = []
-    extras = []
-    for i, line in enumerate(lines, 1):
+    ticks: list[dict[str, Any]] = []
+    extras: list[dict[str, Any]] = []
+    warnings: list[str] = []
+    for i, line in enumerate(lines):
         if not line.strip():
             continue
         try:
             rec = json.loads(line)
         except json.JSONDecodeError as exc:
-            raise ExecutiveError(f"{path}:{i}: not a JSON line: {exc.msg}") from None
-        if rec.get("type") == "header":
+            if i == last and header is not None and not text.endswith("\n"):
+                warnings.append(f"{path}:{i + 1}: the last line is incomplete (the run was stopped while "
+                                f"writing it); replaying the {len(ticks)} complete tick(s) before it")
+                break
+            raise ExecutiveError(f"{path}:{i + 1}: not a tick log (not a JSON line: {exc.msg})") from None
+        if not isinstance(rec, dict):
+            raise ExecutiveError(f"{path}:{i + 1}: not a tick log (expected a JSON object per line)")
+        kind = rec.get("type")
+        if kind == "header":
+            if not isinstance(rec.get("nodes"), list) or not all(_node_ok(n) for n in rec["nodes"]):
+                raise ExecutiveError(f"{path}:{i + 1}: not a tick log (a header without a valid node table)")
             header = rec
-        elif rec.get("type") == "tick":
+        elif kind == "tick":
+            if header is None:
+                raise ExecutiveError(f"{path}:{i + 1}: not a tick log (a tick record before the header)")
+            if not _tick_record_ok(rec, len(header["nodes"])):
+                raise ExecutiveError(f"{path}:{i + 1}: not a tick log (a malformed tick record)")
             ticks.append(rec)
         else:
             extras.append(rec)
     if header is None:
         raise ExecutiveError(f"{path}: not a tick log (no header record)")
-    return TickLog(header, ticks, extras)
+    return TickLog(header, ticks, extras, warnings)
 
 
-def replay(path: str | os.PathLike[str], tick: int | None = None, style: str = "unicode") -> list[str]:
-    """The rendered tree at tick ``tick`` (one block), or at each tick in turn (default).
+def _node_ok(n: Any) -> bool:
+    return (isinstance(n, dict) and isinstance(n.get("name"), str) and isinstance(n.get("type"), str)
+            and n.get("kind") in SYMBOLS["unicode"] and isinstance(n.get("depth"), int) and n["depth"] >= 0)
+
+
+def _tick_record_ok(rec: dict[str, Any], n_nodes: int) -> bool:
+    changes = rec.get("changes")
+    t = rec.get("time")
+    if (not isinstance(rec.get("tick"), int) or not isinstance(changes, list) or not isinstance(rec.get("status"), str)
+            or not (t is None or (isinstance(t, (int, float)) and not isinstance(t, bool)))):
+        return False
+    return all(isinstance(ch, dict) and isinstance(ch.get("id"), int) and 0 <= ch["id"] < n_nodes
+               and ch.get("status") in SYMBOLS["unicode"] and isinstance(ch.get("feedback"), str) for ch in changes)
+
+
+def replay(path: str | os.PathLike[str], tick: int | None = None, style: str = "unicode",
+           warn: Callable[[str], None] | None = None) -> list[str]:
+    """The rendered tree at tick ``tick`` (one block), or at each tick in turn (default); ``warn`` is
+    given the log's warnings (a torn last line).
 
     Raises:
         ExecutiveError: unreadable log, or no such tick (the message gives the range).
     """
     tl = read_log(path)
+    for w in tl.warnings:
+        if warn is not None:
+            warn(w)
     blocks = []
     for rec, states in tl.states():
         if tick is None or rec["tick"] == tick:

@@ -9,6 +9,12 @@ with the goal file's line.
 
 Pickup section keys are PickupGoal's fields, with two conveniences: ``target`` is an object's
 collision name, and ``lift`` may give ``direction`` as a plain vector (in the robot frame).
+
+A place location's ``yaw`` (and a region's ``yaws``) turns the object's frame *as perception reports
+it* to that absolute yaw about z in the robot frame: a recognised object's model frame, else the
+frame of the box fitted to its points, whose x axis is the footprint's longer side. For a square
+footprint either side may be that x axis, so the placed object may differ from a scene file's yaw by
+90 degrees while covering the same footprint (an elongated object differs by 0 or 180 degrees).
 """
 
 from __future__ import annotations
@@ -20,9 +26,9 @@ from typing import Any
 import numpy as np
 
 from bt_manip import msgs
-from bt_manip.errors import GoalError, InputError, choices_text, suggest
+from bt_manip.errors import GoalError, InputError, Problem, choices_text, suggest
 from bt_manip.geometry import Pose, quat_from_axis_angle
-from bt_manip.yamlio import Checker, YamlDoc, load_yaml, parse_yaml
+from bt_manip.yamlio import Checker, YamlDoc, load_yaml, parse_yaml, short
 
 SECTIONS = ("pickup", "place", "inputs")
 PICKUP_KEYS = tuple(f.name for f in msgs.PickupGoal.__dataclass_fields__.values())
@@ -110,6 +116,12 @@ def _translation(c: Checker, value: Any, path: tuple[Any, ...], frame: str) -> m
     return msgs.GripperTranslation(vec, desired, minimum)
 
 
+def _paddings(c: Checker, pads: tuple[msgs.LinkPadding, ...], path: tuple[Any, ...]) -> None:
+    for i, pad in enumerate(pads):
+        if pad.padding < 0:
+            c.error(path + (i, "padding"), f"must not be negative, got {pad.padding}")
+
+
 def _message_field(c: Checker, cls: type, key: str, value: Any, path: tuple[Any, ...]) -> Any:
     try:
         return getattr(cls.from_dict({key: value}), key)  # type: ignore[attr-defined]
@@ -135,8 +147,12 @@ def _pickup(c: Checker, sec: Any, frame: str) -> msgs.PickupGoal | None:
                 kwargs["target"] = _message_field(c, msgs.PickupGoal, key, value, path)
         elif key == "lift":
             kwargs["lift"] = _translation(c, value, path, frame)
+        elif key == "max_contact_force":
+            kwargs[key] = c.number(value, path, nonneg=True)
         elif key in PICKUP_KEYS:
             kwargs[key] = _message_field(c, msgs.PickupGoal, key, value, path)
+            if key == "additional_link_padding" and kwargs[key]:
+                _paddings(c, kwargs[key], path)
     if any(v is None for k, v in kwargs.items() if k != "collision_object_name"):
         return None
     return msgs.PickupGoal(**kwargs)
@@ -149,7 +165,9 @@ def _place(c: Checker, sec: Any, frame: str) -> PlaceGoalSpec | None:
         c.error(("place",), "give 'locations' (a list of poses or {xy, yaw}) or a 'region'")
         return None
     locs: list[PlaceLocationSpec] = []
-    for i, loc in enumerate(sec.get("locations", []) or []):
+    if "locations" in sec and not (isinstance(sec["locations"], list) and sec["locations"]):
+        c.error(("place", "locations"), f"expected a non-empty list of locations, got {short(sec['locations'])}")
+    for i, loc in enumerate(sec.get("locations", []) if isinstance(sec.get("locations"), list) else []):
         p = ("place", "locations", i)
         if not c.mapping(loc, p, ("xy", "yaw", "position", "orientation")):
             continue
@@ -186,6 +204,7 @@ def _place(c: Checker, sec: Any, frame: str) -> PlaceGoalSpec | None:
             if not isinstance(yaws, list) or not yaws:
                 c.error(rp + ("yaws",), "expected a non-empty list of angles (rad)")
                 yaws = [0.0]
+            yaws = [y for i, y in enumerate(yaws) if c.number(y, rp + ("yaws", i)) is not None]
             spacing = c.number(r.get("spacing", 0.04), rp + ("spacing",), positive=True) or 0.04
             count = r.get("max_locations", 40)
             if isinstance(count, bool) or not isinstance(count, int) or count < 1:
@@ -208,6 +227,8 @@ def _place(c: Checker, sec: Any, frame: str) -> PlaceGoalSpec | None:
         kwargs["additional_link_padding"] = _message_field(c, msgs.PlaceGoal, "additional_link_padding",
                                                            sec["additional_link_padding"],
                                                            ("place", "additional_link_padding"))
+        if kwargs["additional_link_padding"]:
+            _paddings(c, kwargs["additional_link_padding"], ("place", "additional_link_padding"))
     if "approach" in sec:
         kwargs["approach"] = _translation(c, sec["approach"], ("place", "approach"), frame)
     if any(v is None for v in kwargs.values()):
@@ -260,24 +281,119 @@ def parse_goal(text: str, robot_frame: str, file: str = "<goal>") -> GoalFile:
     return goal_from_doc(doc, robot_frame)
 
 
+class TargetNotPerceived(GoalError):
+    """The goal's target is not among the objects perception saw: an outcome of the world (the target
+    may be hidden or out of the camera's view), reported by ``bt-manip run`` as a FAILURE result.
+
+    Attributes:
+        target: The target's name.
+        seen: The names perception saw.
+    """
+
+    def __init__(self, problems: list[Problem], target: str, seen: list[str]) -> None:
+        super().__init__(problems)
+        self.target = target
+        self.seen = seen
+
+    def failure(self) -> Any:
+        """The run's :class:`~bt_manip.executive.Failure` (code ``TARGET_NOT_PERCEIVED``, before tick 1)."""
+        from bt_manip.executive import Failure
+
+        return Failure("perception", "perception", "Perceive", "TARGET_NOT_PERCEIVED", self.problems[0].message, 0)
+
+
 def resolve_pickup(goal_file: GoalFile, objects: dict[str, msgs.GraspableObject], support: str) -> msgs.PickupGoal:
     """The pickup goal with its target replaced by what perception saw of that object.
 
     Raises:
-        GoalError: the named target is not among the perceived objects (listed).
+        TargetNotPerceived: the named target is not among the perceived objects (listed).
     """
     goal = goal_file.pickup
     assert goal is not None
     name = goal.collision_object_name or goal.target.collision_name
     if name not in objects:
         line = goal_file.doc.problem(("pickup", "target"), "")
-        raise GoalError([replace(line, message=f"perception saw no object '{name}'{suggest(name, objects)}; "
-                                               f"objects seen: {choices_text(objects) or 'none'}")])
+        raise TargetNotPerceived([replace(line, message=f"perception saw no object '{name}'{suggest(name, objects)}; "
+                                                        f"objects seen: {choices_text(objects) or 'none'}")],
+                                 name, sorted(objects))
     target = goal.target
     if not target.cluster.points and not target.potential_models:
         target = objects[name]
     return replace(goal, target=target, collision_object_name=name,
                    collision_support_surface_name=goal.collision_support_surface_name or support)
+
+
+@dataclass(frozen=True)
+class SceneInfo:
+    """What a goal is checked against before a world opens (a backend's ``describe`` gives it).
+
+    Attributes:
+        name: The scene's name.
+        file: The scene file.
+        objects: Names of the movable objects.
+        surfaces: Names of everything an object may be placed on (the table, obstacles, objects).
+        robot_frame: The robot's planning frame (goal vectors are in it).
+    """
+
+    name: str
+    file: str
+    objects: tuple[str, ...]
+    surfaces: tuple[str, ...]
+    robot_frame: str
+
+
+def check_task(goal_file: GoalFile, scene: SceneInfo, inputs: dict[str, Any] | None = None,
+               tree_file: str = "", required: tuple[str, ...] = ()) -> None:
+    """Check a goal against a scene and a tree together, before anything moves.
+
+    Args:
+        goal_file: The parsed goal.
+        scene: The scene's names.
+        inputs: The tree's inputs (name -> declared type name); None skips the tree checks.
+        tree_file: The tree file, for messages.
+        required: The tree's required inputs.
+
+    Raises:
+        GoalError: a target or surface the scene does not have, a section the tree has no input for,
+            a required input the goal does not give (every problem, located).
+    """
+    c = Checker(goal_file.doc)
+    data = goal_file.doc.data if isinstance(goal_file.doc.data, dict) else {}
+    pick = goal_file.pickup
+    if pick is not None:
+        name = pick.collision_object_name or pick.target.collision_name
+        if name and name not in scene.objects:
+            c.error(("pickup", "target"), f"scene '{scene.name}' has no object '{name}'{suggest(name, scene.objects)}; "
+                                          f"objects: {choices_text(scene.objects) or 'none'}")
+        support = pick.collision_support_surface_name
+        if support and support not in scene.surfaces:
+            c.error(("pickup", "collision_support_surface_name"),
+                    f"scene '{scene.name}' has no surface '{support}'{suggest(support, scene.surfaces)}; "
+                    f"surfaces: {choices_text(scene.surfaces)}")
+    place = goal_file.place
+    if place is not None:
+        checks: list[tuple[tuple[str, ...], str]] = [
+            (("place", "collision_support_surface_name"), place.goal.collision_support_surface_name)]
+        if place.region is not None:
+            checks.append((("place", "region", "surface"), place.region.surface))
+        for path, surface in checks:
+            if surface and surface not in scene.surfaces:
+                c.error(path, f"scene '{scene.name}' has no surface '{surface}'{suggest(surface, scene.surfaces)}; "
+                              f"surfaces: {choices_text(scene.surfaces)}")
+    if inputs is not None:
+        given = set(goal_file.inputs())
+        for key in data:
+            if key in ("pickup", "place") and key not in inputs:
+                c.error((key,), f"tree {tree_file} has no input '{key}'; its inputs: {choices_text(inputs) or 'none'}")
+        for key in goal_file.extra:
+            if key not in inputs:
+                c.error(("inputs", key), f"tree {tree_file} has no input '{key}'{suggest(str(key), inputs)}; "
+                                         f"its inputs: {choices_text(inputs) or 'none'}")
+        for key in required:
+            if key not in given and key != "seed":
+                c.error((), f"the goal gives no '{key}' section, which tree {tree_file} requires "
+                            f"({inputs.get(key, 'any')})")
+    c.raise_if_any(GoalError)
 
 
 def yaw_pose(xy: tuple[float, float], z: float, yaw: float) -> Pose:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -252,13 +253,23 @@ class PickupGoal:
 
 
 @dataclass(frozen=True)
+class AttemptCounts:
+    """How many of a result's attempted candidates were executed, and how many the feasibility test
+    rejected before any motion (an addition to the original messages)."""
+
+    executed: int = 0
+    rejected_by_feasibility: int = 0
+
+
+@dataclass(frozen=True)
 class PickupResult:
-    """object_manipulation_msgs/PickupResult."""
+    """object_manipulation_msgs/PickupResult (plus ``attempt_counts``)."""
 
     manipulation_result: ManipulationResult
     grasp: Grasp | None = None
     attempted_grasps: tuple[Grasp, ...] = ()
     attempted_grasp_results: tuple[GraspResult, ...] = ()
+    attempt_counts: AttemptCounts = field(default_factory=AttemptCounts)
 
 
 @dataclass(frozen=True)
@@ -283,12 +294,13 @@ class PlaceGoal:
 
 @dataclass(frozen=True)
 class PlaceResult:
-    """object_manipulation_msgs/PlaceResult."""
+    """object_manipulation_msgs/PlaceResult (plus ``attempt_counts``)."""
 
     manipulation_result: ManipulationResult
     place_location: Pose | None = None
     attempted_locations: tuple[Pose, ...] = ()
     attempted_location_results: tuple[PlaceLocationResult, ...] = ()
+    attempt_counts: AttemptCounts = field(default_factory=AttemptCounts)
 
 
 # --------------------------------------------------------------------------- dict conversion
@@ -339,7 +351,10 @@ def _convert(tp: Any, data: Any, path: str) -> Any:
             raise MessageError(f"{path}: expected a pose {{position: [x, y, z], orientation: [x, y, z, w]}}, "
                                f"got {data!r}")
         try:
-            return Pose.of(data.get("position", (0, 0, 0)), data.get("orientation", (0, 0, 0, 1)))
+            pose = Pose.of(data.get("position", (0, 0, 0)), data.get("orientation", (0, 0, 0, 1)))
+            if not all(math.isfinite(x) for x in (*pose.position, *pose.orientation)):
+                raise ValueError("expected finite numbers")
+            return pose
         except (ValueError, TypeError) as exc:
             raise MessageError(f"{path}: bad pose: {exc}") from None
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
@@ -376,6 +391,8 @@ def _convert(tp: Any, data: Any, path: str) -> Any:
     if tp is float:
         if isinstance(data, bool) or not isinstance(data, (int, float)):
             raise MessageError(f"{path}: expected a number, got {data!r}")
+        if not math.isfinite(data):
+            raise MessageError(f"{path}: expected a finite number, got {data!r}")
         return float(data)
     if tp is int:
         if isinstance(data, bool) or not isinstance(data, int):
@@ -400,7 +417,7 @@ def _add_from_dict(cls: type) -> None:
     cls.to_dict = to_dict  # type: ignore[attr-defined]
 
 
-MESSAGES: tuple[type, ...] = (JointState, Vector3Stamped, GripperTranslation, CollisionObject, ObjectModelPose,
+MESSAGES: tuple[type, ...] = (AttemptCounts, JointState, Vector3Stamped, GripperTranslation, CollisionObject, ObjectModelPose,
                               PointCluster, GraspableObject, Grasp, ContactPair, FailureReason, GraspResult, PlaceLocationResult, LinkPadding,
                               PickupGoal, PickupResult, PlaceGoal, PlaceResult)
 for _cls in MESSAGES:

@@ -260,7 +260,8 @@ def robot_from_doc(doc: YamlDoc, base_dir: Path) -> RobotModel:
                 tuple(hand["hand_joints"]), tuple(hand["hand_touch_links"]), tuple(hand["hand_fingertip_links"]),
                 (float(a[0]), float(a[1]), float(a[2])), tuple(hand["arm_joints"]))
 
-    arm_joints = list(hand.get("arm_joints") or []) if isinstance(hand, dict) else []
+    arm_joints = [j for j in (hand.get("arm_joints") or []) if isinstance(j, str)] \
+        if isinstance(hand, dict) and isinstance(hand.get("arm_joints"), list) else []
     limits = d.get("joint_limits")
     arrays: dict[str, list[float]] = {k: [] for k in LIMIT_KEYS}
     if c.mapping(limits, ("joint_limits",), arm_joints, arm_joints):

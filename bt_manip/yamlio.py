@@ -3,11 +3,21 @@
 ``load_yaml`` parses with PyYAML's safe loader (no Python tags, no eval) and returns a
 :class:`YamlDoc`: the plain data (dicts, lists, scalars) plus the line and column of every
 node, keyed by its path (a tuple of keys and indices). Checkers use it to report problems as
-``file:line:col: path: message``.
+``file:line:col: path: message``. Every YAML input of the project (trees, scenes, goals, robot
+configurations, fault tables) goes through it, so its limits hold everywhere:
+
+- the document is at most :data:`MAX_BYTES` long, nests at most :data:`MAX_DEPTH` levels, and
+  expands (aliases counted as often as they are used) to at most :data:`MAX_NODES` nodes, so an
+  alias bomb is refused before it is expanded;
+- numbers follow YAML 1.2 (``1e-6`` is a float, not a string);
+- bytes that are not UTF-8 are reported with their line and column;
+- :class:`Checker` refuses NaN and infinities wherever it reads a number.
 """
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +28,70 @@ import yaml
 from bt_manip.errors import InputError, Problem, choices_text, suggest
 
 PathT = tuple[Any, ...]
+
+#: Longest accepted document (bytes).
+MAX_BYTES = 4_000_000
+#: Deepest accepted nesting of mappings and lists.
+MAX_DEPTH = 64
+#: Most nodes a document may expand to, each alias counted as the nodes it repeats.
+MAX_NODES = 200_000
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 floats (``1e-6``, ``1.0E+12``) and a nesting limit."""
+
+    def __init__(self, text: str, file: str) -> None:
+        super().__init__(text)
+        self._file = file
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:  # noqa: D102 (PyYAML's hook)
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                mark = self.peek_event().start_mark
+                raise InputError([Problem(self._file, mark.line + 1, mark.column + 1, "",
+                                          f"nesting deeper than {MAX_DEPTH} levels")])
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+# The YAML 1.2 core schema's float (PyYAML follows YAML 1.1, which needs a '.' and a signed exponent).
+_Loader.yaml_implicit_resolvers = {k: [r for r in v if r[0] != "tag:yaml.org,2002:float"]
+                                   for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:\.[0-9]+|[0-9][0-9_]*(?:\.[0-9_]*)?)(?:[eE][-+]?[0-9]+)?
+                  |[-+]?\.(?:inf|Inf|INF)
+                  |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def _expanded_size(root: yaml.Node, file: str) -> None:
+    """Refuse a document that expands to more than :data:`MAX_NODES` nodes (aliases repeat nodes)."""
+    sizes: dict[int, int] = {}
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        if id(node) in sizes:
+            continue
+        kids: list[yaml.Node] = []
+        if isinstance(node, yaml.MappingNode):
+            kids = [n for pair in node.value for n in pair]
+        elif isinstance(node, yaml.SequenceNode):
+            kids = list(node.value)
+        if not done:
+            stack.append((node, True))
+            stack.extend((k, False) for k in kids if id(k) not in sizes)
+            continue
+        size = 1 + sum(sizes[id(k)] for k in kids)
+        sizes[id(node)] = size
+        if size > MAX_NODES:
+            m = node.start_mark
+            raise InputError([Problem(file, m.line + 1, m.column + 1, "",
+                                      f"the document expands to more than {MAX_NODES} values (aliases repeat "
+                                      f"what they refer to); refused")])
 
 
 def path_text(path: PathT) -> str:
@@ -101,7 +175,12 @@ def parse_yaml(text: str, file: str) -> YamlDoc:
     Raises:
         InputError: on a syntax error, a duplicate key or a non-scalar key, located.
     """
-    loader = yaml.SafeLoader(text)
+    if len(text) > MAX_BYTES:
+        raise InputError([Problem(file, 0, 0, "", f"document longer than {MAX_BYTES} characters; refused")])
+    try:
+        loader = _Loader(text, file)
+    except yaml.reader.ReaderError as exc:
+        raise _reader_error(exc, text, file) from None
     try:
         try:
             node = loader.get_single_node()
@@ -110,8 +189,12 @@ def parse_yaml(text: str, file: str) -> YamlDoc:
             line, col = (mark.line + 1, mark.column + 1) if mark else (0, 0)
             what = exc.problem or exc.context or "invalid YAML"
             raise InputError([Problem(file, line, col, "", f"YAML syntax error: {what}")]) from None
+        except yaml.reader.ReaderError as exc:
+            raise _reader_error(exc, text, file) from None
         except yaml.YAMLError as exc:
             raise InputError([Problem(file, 0, 0, "", f"YAML error: {exc}")]) from None
+        if node is not None:
+            _expanded_size(node, file)
         marks: dict[PathT, tuple[int, int]] = {}
         problems: list[Problem] = []
         try:
@@ -127,16 +210,45 @@ def parse_yaml(text: str, file: str) -> YamlDoc:
         loader.dispose()
 
 
-def load_yaml(path: str | Path) -> YamlDoc:
-    """Read and parse a YAML file; a missing or unreadable file is an :class:`InputError`."""
+def _reader_error(exc: yaml.reader.ReaderError, text: str, file: str) -> InputError:
+    line, col = _line_col(text, exc.position)
+    char = exc.character if isinstance(exc.character, int) else ord(exc.character)
+    return InputError([Problem(file, line, col, "", f"character U+{char:04X} is not allowed in YAML text")])
+
+
+def _line_col(text: str, pos: int) -> tuple[int, int]:
+    """1-based line and column of character ``pos`` of ``text``."""
+    line = text.count("\n", 0, pos) + 1
+    return line, pos - (text.rfind("\n", 0, pos) + 1) + 1
+
+
+def read_text(path: str | Path, what: str = "file") -> str:
+    """A text file's content; missing, unreadable, too large or non-UTF-8 is a located :class:`InputError`."""
     file = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        p = Path(path)
+        if p.is_dir():
+            raise InputError([Problem(file, 0, 0, "", f"is a directory, expected a {what}")])
+        with p.open("rb") as fh:
+            raw = fh.read(MAX_BYTES + 1)
     except FileNotFoundError:
         raise InputError([Problem(file, 0, 0, "", "file not found")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError([Problem(file, 0, 0, "", f"cannot read file: {exc}")]) from None
-    return parse_yaml(text, file)
+    except OSError as exc:
+        raise InputError([Problem(file, 0, 0, "", f"cannot read file: {exc.strerror or exc}")]) from None
+    if len(raw) > MAX_BYTES:
+        raise InputError([Problem(file, 0, 0, "", f"file larger than {MAX_BYTES} bytes; refused")])
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        good = raw[: exc.start].decode("utf-8")
+        line, col = _line_col(good, len(good))
+        raise InputError([Problem(file, line, col, "", f"byte 0x{raw[exc.start]:02x} is not UTF-8 text "
+                                                       f"(expected a UTF-8 {what})")]) from None
+
+
+def load_yaml(path: str | Path) -> YamlDoc:
+    """Read and parse a YAML file; a missing, unreadable or non-UTF-8 file is an :class:`InputError`."""
+    return parse_yaml(read_text(path, "YAML file"), str(path))
 
 
 class Checker:
@@ -160,7 +272,9 @@ class Checker:
             raise cls(self.problems)
 
     def mapping(self, value: Any, path: PathT, allowed: Iterable[str], required: Iterable[str] = ()) -> bool:
-        """Check that ``value`` is a mapping with only ``allowed`` keys and all ``required`` ones."""
+        """Check that ``value`` is a mapping with only ``allowed`` keys and all ``required`` ones;
+        False when it is not a mapping or lacks a required key (so callers may index required keys
+        after a True), each problem recorded."""
         allowed = list(allowed)
         if not isinstance(value, Mapping):
             self.error(path, f"expected a mapping, got {type_name(value)}")
@@ -169,15 +283,20 @@ class Checker:
             if key not in allowed:
                 self.error(path + (key,), f"unknown key '{key}'{suggest(str(key), allowed)}; "
                                           f"valid keys: {choices_text(allowed)}")
+        complete = True
         for key in required:
             if key not in value:
                 self.error(path, f"missing required key '{key}'")
-        return True
+                complete = False
+        return complete
 
     def number(self, value: Any, path: PathT, *, positive: bool = False, nonneg: bool = False) -> float | None:
         """A real number (ints accepted; booleans are not numbers)."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.error(path, f"expected a number, got {type_name(value)}")
+            return None
+        if not math.isfinite(value):
+            self.error(path, f"expected a finite number, got {value}")
             return None
         if positive and not value > 0:
             self.error(path, f"must be positive, got {value}")

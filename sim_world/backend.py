@@ -6,8 +6,10 @@ Registered as the entry point ``sim = "sim_world.backend:open_session"`` (group
 
 from __future__ import annotations
 
+import functools
 import importlib
 import logging
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -16,6 +18,7 @@ import numpy as np
 
 from bt_manip.errors import ServiceError, choices_text
 from bt_manip.geometry import Pose
+from bt_manip.goals import SceneInfo
 from bt_manip.robot import RobotModel, load_robot
 from bt_manip.services.base import PerceptionResult, Services
 from sim_world.camera import SimCamera
@@ -36,7 +39,12 @@ OPTIONS: dict[str, Any] = {
     "perceive": True,             # perceive once and fill the planning scene on opening
     "grasp_db": "default",        # grasp database path or sqlite:/// URL; "default": the shipped one; None: none
     "warm_up": False,             # pay the one-off first-call costs (toppra, the collision kernel) on opening
+    "planner_check_budget": None,  # checked states per motion plan instead of its time budget (deterministic)
 }
+
+#: Environment variable with a default ``planner_check_budget`` (the test suite sets it, so that
+#: worlds in the processes it starts plan deterministically too).
+CHECK_BUDGET_ENV = "BT_MANIP_PLANNER_CHECK_BUDGET"
 
 #: The default service implementations: (Services field, module, class, constructor arguments).
 DEFAULT_SERVICES = (
@@ -239,6 +247,12 @@ def _check_options(options: dict[str, Any] | None) -> dict[str, Any]:
         if key not in OPTIONS:
             raise ServiceError(f"unknown sim backend option '{key}'; valid options: {choices_text(OPTIONS)}")
         opts[key] = value
+    env = os.environ.get(CHECK_BUDGET_ENV)
+    if opts["planner_check_budget"] is None and env:
+        opts["planner_check_budget"] = int(env) if env.isdigit() and int(env) > 0 else env
+    budget = opts["planner_check_budget"]
+    if budget is not None and (isinstance(budget, bool) or not isinstance(budget, int) or budget < 1):
+        raise ServiceError(f"planner_check_budget (or {CHECK_BUDGET_ENV}): expected a positive integer, got {budget!r}")
     return opts
 
 
@@ -329,6 +343,8 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
         camera, models, perception = parts["camera"], parts["models"], parts["perception"]
         arm, hand, clock, rng = parts["arm"], parts["hand"], parts["clock"], parts["rng"]
         planning = build_default_services(model, startup)
+        if opts["planner_check_budget"] is not None and hasattr(planning["motion_planner"], "check_budget"):
+            planning["motion_planner"].check_budget = int(opts["planner_check_budget"])
         t0 = time.perf_counter()
         database_planner = build_database_planner(model, opts["grasp_db"], seed)
         startup["database_planner"] = time.perf_counter() - t0
@@ -355,3 +371,35 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
         world.close()
         raise
     return session
+
+
+def describe_scene(scene: str | Path | Scene) -> SceneInfo:
+    """The names a goal is checked against, from the scene and robot files alone (no physics).
+
+    Raises:
+        SceneError: a bad scene file. ConfigError: a bad robot file.
+    """
+    sc = scene if isinstance(scene, Scene) else load_scene(scene)
+    objects = tuple(o.name for o in sc.objects)
+    surfaces = ("table", *(o.name for o in sc.obstacles), *objects)
+    return SceneInfo(sc.name, sc.file, objects, surfaces, _robot_frame(sc.robot, *_stamp(sc.robot)))
+
+
+def _stamp(robot: str) -> tuple[str, float]:
+    """The robot file a scene names, and its modification time (for :func:`_robot_frame`'s cache)."""
+    from bt_manip.robot import CONFIG_DIR
+
+    p = Path(robot) if Path(robot).suffix in (".yaml", ".yml") else CONFIG_DIR / f"{robot}.yaml"
+    try:
+        return str(p.resolve()), p.stat().st_mtime
+    except OSError:
+        return str(p), 0.0
+
+
+@functools.lru_cache(maxsize=16)
+def _robot_frame(robot: str, file: str, mtime: float) -> str:
+    """The robot's planning frame (its file validated once per version of the file)."""
+    return load_robot(robot).hand.robot_frame
+
+
+open_session.describe = describe_scene  # type: ignore[attr-defined] # see bt_manip.backend.describe

@@ -1,4 +1,6 @@
-"""Suite-wide settings: the disk cache of compiled tables lives in a folder of this test session."""
+"""Suite-wide settings: the disk cache of compiled tables lives in a folder of this test session, and
+every test's worlds plan deterministically (motion plans bounded by checked states, not by time, so
+that a loaded machine gives the same answers as a quiet one)."""
 
 from __future__ import annotations
 
@@ -6,6 +8,10 @@ import os
 from collections.abc import Iterator
 
 import pytest
+
+#: Checked states per motion plan in tests (about a second's worth on a quiet machine, the trees'
+#: default time budget).
+PLANNER_CHECK_BUDGET = 100_000
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -18,3 +24,17 @@ def _session_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Non
         os.environ.pop("BT_MANIP_CACHE_DIR", None)
     else:
         os.environ["BT_MANIP_CACHE_DIR"] = old
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _deterministic_planning() -> Iterator[None]:
+    """In this process and in the command-line processes tests start (they inherit the variable)."""
+    from sim_world import backend
+
+    old = os.environ.get(backend.CHECK_BUDGET_ENV)
+    os.environ[backend.CHECK_BUDGET_ENV] = str(PLANNER_CHECK_BUDGET)
+    yield
+    if old is None:
+        os.environ.pop(backend.CHECK_BUDGET_ENV, None)
+    else:
+        os.environ[backend.CHECK_BUDGET_ENV] = old

@@ -46,6 +46,12 @@ def test_list_and_show_with_a_drawing(built: Path, tmp_path: Path, capsys: pytes
     out = capsys.readouterr().out
     assert "   1. quality" in out and "clear among neighbours" in out and f"wrote {png}" in out
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    pictures = tmp_path / "pictures"  # a directory: the picture goes inside it, named after the model
+    pictures.mkdir()
+    assert run(["grasp-db", "show", "box_60x30x50", "--db", str(built), "--top", "1", "--png", str(pictures)]) == 0
+    written = pictures / "box_60x30x50.png"
+    assert f"wrote {written}" in capsys.readouterr().out and written.read_bytes()[:4] == b"\x89PNG"
+    assert not (tmp_path / "pictures.png").exists()
 
 
 def test_migrate_brings_a_version_1_file_up_to_date(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -40,7 +40,7 @@ def test_run_failure_exits_1_and_still_writes(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("text, message", [
-    ("pickup:\n  target: boxx\n", "goal.yaml:2:3: pickup.target: perception saw no object 'boxx' (did you mean 'box1'?)"),
+    ("pickup:\n  target: boxx\n", "goal.yaml:2:3: pickup.target: scene 'tabletop' has no object 'boxx' (did you mean 'box1'?)"),
     ("pickup:\n  target: box1\n  lift: {direction: up}\n", "goal.yaml:3:10: pickup.lift.direction: expected a list of 3"),
     ("pickup:\n  target: box1\n  colour: red\n", "goal.yaml:3:3: pickup.colour: unknown key 'colour'"),
 ])

@@ -93,8 +93,8 @@ class MoveArmTo(ArmMotion):
     PORTS = (
         Port.input("joints", "any", default=None, description="joint goal (dof,), or a list of alternatives"),
         Port.input("pose", "any", default=None, description="hand_frame goal pose in robot_frame (IK near current)"),
-        Port.input("time_budget", "float", default=1.0, description="planning time budget (s)"),
-        Port.input("seed", "int", default=0, description="planner seed"),
+        Port.input("time_budget", "float", default=1.0, minimum=0.0, description="planning time budget (s)"),
+        Port.input("seed", "int", default=0, minimum=0, description="planner seed"),
         *ArmMotion.COMMON_PORTS,
     )
 
@@ -145,6 +145,13 @@ class InterpolatedMove(ArmMotion):
         Port.output("achieved", "float", description="distance achieved (m)"),
         *ArmMotion.COMMON_PORTS,
     )
+
+    @staticmethod
+    def check_ports(ports: dict[str, Any], child_names: list[str]) -> list[str]:
+        """Load-time check: the line needs a direction."""
+        if ports.get("translation") is None and not ports.get("along"):
+            return ["InterpolatedMove needs 'translation' (a GripperTranslation) or 'along' (approach or retreat)"]
+        return []
 
     def _line(self) -> tuple[Any, str, float, float]:
         s = _services(self)

@@ -15,7 +15,8 @@ import py_trees
 from py_trees.common import Status
 
 from bt_manip.language import BtDecorator, BtNode, Port, register_node
-from bt_manip.msgs import FailureReason, GraspResult, GraspResultCode, PlaceLocationResult, PlaceLocationResultCode
+from bt_manip.msgs import (AttemptCounts, FailureReason, GraspResult, GraspResultCode, PlaceLocationResult,
+                            PlaceLocationResultCode)
 
 #: Every code name a node may report: the GraspResult and PlaceLocationResult codes.
 CODE_NAMES = tuple(dict.fromkeys([*GraspResultCode.__members__, *PlaceLocationResultCode.__members__]))
@@ -37,6 +38,7 @@ def report_failure(node: py_trees.behaviour.Behaviour, code: str | None, continu
     A ``code`` of ``None`` or ``""`` reports nothing (the failure is not an attempt result).
     """
     node.feedback_message = message
+    node.failure_code = code or None  # type: ignore[attr-defined] # read by Executive.failure()
     if code:
         parent = node.parent
         while parent is not None and not isinstance(parent, Attempt):
@@ -59,12 +61,14 @@ class AttemptHistory:
             tried and are not listed. With ``feasibility_only``, every tested candidate.
         last: The last executed (candidate, result), or None.
         first_feasible: The first candidate that passed feasibility, or None.
+        counts: How many of ``candidates`` were executed and how many the feasibility test rejected.
     """
 
     candidates: tuple[Any, ...]
     results: tuple[Any, ...]
     last: tuple[Any, Any] | None
     first_feasible: Any
+    counts: AttemptCounts = AttemptCounts()
 
 
 def attempt_history(tested: list[tuple[Any, Any]], attempts: list[tuple[Any, Any]], feasibility_only: bool,
@@ -74,6 +78,7 @@ def attempt_history(tested: list[tuple[Any, Any]], attempts: list[tuple[Any, Any
     attribute, the very object of ``tested``) into the attempts in the order tried (see
     :class:`AttemptHistory`)."""
     feasible = [c for c, r in tested if r.result_code.name == "SUCCESS"]
+    executed_n = 0
     if feasibility_only:
         tried = list(tested)
         last = None
@@ -87,12 +92,15 @@ def attempt_history(tested: list[tuple[Any, Any]], attempts: list[tuple[Any, Any
                 tried.append((c, r))
             elif pending and pending[0][0] is c:
                 tried.append(pending.pop(0))
+                executed_n += 1
                 if not pending and last is not None and (last[1].result_code.name == "SUCCESS"
                                                          or not last[1].continuation_possible):
                     break  # the action ended here: later candidates were never tried
+        executed_n += len(pending)
         tried += pending  # executed candidates the feasibility test did not list (none in the shipped trees)
+    counts = AttemptCounts(executed_n, len(tried) - executed_n)
     return AttemptHistory(tuple(c for c, _ in tried), tuple(r for _, r in tried), last,
-                          feasible[0] if feasible else None)
+                          feasible[0] if feasible else None, counts)
 
 
 @register_node

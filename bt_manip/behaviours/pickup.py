@@ -174,14 +174,14 @@ def pickup_result(goal: PickupGoal, tested: list[tuple[Grasp, GraspResult]],
     if goal.only_perform_feasibility_test:
         ok = h.first_feasible is not None
         return PickupResult(ManipulationResult.SUCCESS if ok else ManipulationResult.UNFEASIBLE, h.first_feasible,
-                            h.candidates, h.results)
+                            h.candidates, h.results, h.counts)
     if h.last is not None and h.last[1].result_code is GraspResultCode.SUCCESS:
-        return PickupResult(ManipulationResult.SUCCESS, h.last[0], h.candidates, h.results)
+        return PickupResult(ManipulationResult.SUCCESS, h.last[0], h.candidates, h.results, h.counts)
     if h.last is not None and not h.last[1].continuation_possible:
         lift_failed = h.last[1].result_code is GraspResultCode.LIFT_FAILED
         final = ManipulationResult.LIFT_FAILED if lift_failed else ManipulationResult.FAILED
-        return PickupResult(final, None, h.candidates, h.results)
-    return PickupResult(ManipulationResult.UNFEASIBLE, None, h.candidates, h.results)
+        return PickupResult(final, None, h.candidates, h.results, h.counts)
+    return PickupResult(ManipulationResult.UNFEASIBLE, None, h.candidates, h.results, h.counts)
 
 
 @register_node
@@ -201,4 +201,5 @@ class MakePickupResult(BtNode):
                                list(self.read("attempts") or []), self.read("error") or None)
         self.write("result", result)
         self.feedback_message = result.manipulation_result.name
+        self.failure_code = result.manipulation_result.name  # read by Executive.failure()
         return Status.SUCCESS if result.manipulation_result is ManipulationResult.SUCCESS else Status.FAILURE

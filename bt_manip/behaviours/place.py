@@ -36,7 +36,7 @@ class PlanPlaceLocations(BtNode):
         Port.input("pickup", "PickupGoal", required=True, description="the pickup goal (object and support names)"),
         Port.input("grasp", "any", default=None, description="the grasp holding the object (from the PickupResult)"),
         Port.input("object_pose", "pose", required=True, description="the object's pose when it was picked up"),
-        Port.input("release_height", "float", default=0.003, description="height above resting to release at (m)"),
+        Port.input("release_height", "float", default=0.003, minimum=0.0, description="height above resting to release at (m)"),
         Port.output("goal", "PlaceGoal", description="the resolved PlaceGoal"),
         Port.output("locations", "list", description="place locations (object poses), in order"),
     )
@@ -103,14 +103,14 @@ def place_result(goal: PlaceGoal, tested: list[tuple[Any, PlaceLocationResult]],
     if goal.only_perform_feasibility_test:
         ok = h.first_feasible is not None
         return PlaceResult(ManipulationResult.SUCCESS if ok else ManipulationResult.UNFEASIBLE, h.first_feasible,
-                           h.candidates, h.results)
+                           h.candidates, h.results, h.counts)
     if h.last is not None and h.last[1].result_code is PlaceLocationResultCode.SUCCESS:
-        return PlaceResult(ManipulationResult.SUCCESS, h.last[0], h.candidates, h.results)
+        return PlaceResult(ManipulationResult.SUCCESS, h.last[0], h.candidates, h.results, h.counts)
     if h.last is not None and not h.last[1].continuation_possible:
         if h.last[1].result_code is PlaceLocationResultCode.RETREAT_FAILED:  # placed, but the retreat fell short
-            return PlaceResult(ManipulationResult.RETREAT_FAILED, h.last[0], h.candidates, h.results)
-        return PlaceResult(ManipulationResult.FAILED, None, h.candidates, h.results)
-    return PlaceResult(ManipulationResult.UNFEASIBLE, None, h.candidates, h.results)
+            return PlaceResult(ManipulationResult.RETREAT_FAILED, h.last[0], h.candidates, h.results, h.counts)
+        return PlaceResult(ManipulationResult.FAILED, None, h.candidates, h.results, h.counts)
+    return PlaceResult(ManipulationResult.UNFEASIBLE, None, h.candidates, h.results, h.counts)
 
 
 @register_node
@@ -128,4 +128,5 @@ class MakePlaceResult(BtNode):
         result = place_result(self.read("goal"), list(self.read("tested") or []), list(self.read("attempts") or []))
         self.write("result", result)
         self.feedback_message = result.manipulation_result.name
+        self.failure_code = result.manipulation_result.name  # read by Executive.failure()
         return Status.SUCCESS if result.manipulation_result is ManipulationResult.SUCCESS else Status.FAILURE

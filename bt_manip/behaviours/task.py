@@ -74,7 +74,11 @@ class MakePickupGoal(BtNode):
         goal_file = _section(self, "pickup", {**(self.read("section") or {}), "target": name})
         if goal_file is None:
             return Status.FAILURE
-        objects = {name: obj} if isinstance(obj, GraspableObject) else {}
+        if isinstance(obj, GraspableObject):
+            objects = {name: obj}
+        else:  # a name: what perception sees now
+            assert self.services is not None, f"{self.name}: needs the robot's services"
+            objects = {o.collision_name: o for o in self.services.perception.perceive().objects}
         try:
             goal = resolve_pickup(goal_file, objects, self.read("support"))
         except InputError as exc:

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
+import os
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from bt_manip.errors import BtManipError
@@ -30,7 +34,9 @@ def make_executive(tree_path: str, scene: str | None = None, goal: str | None = 
         TreeError: the tree is invalid (every problem, located).
         BtManipError: the scene or the goal file is bad (located messages).
     """
-    spec = load_tree(tree_path)
+    from bt_manip.api import tree_path as resolve_tree
+
+    spec = load_tree(str(resolve_tree(tree_path)))
     if scene is not None:
         from bt_manip.api import open_task
 
@@ -59,3 +65,41 @@ def goal_input(spec: TreeSpec, tree_path: str) -> str:
     listed = ", ".join(f"{k} ({d.type})" for k, d in spec.inputs.items()) or "none"
     raise BtManipError(f"{tree_path}: cannot tell which input of tree '{spec.name}' the goal file fills "
                        f"(an input named 'goal', or a single *Goal input); inputs: {listed}")
+
+
+def count_arg(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer of at least ``minimum`` (a bad one exits 2 with a message)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+    return parse
+
+
+def check_output_path(path: str) -> None:
+    """Make sure ``path`` can be written (its directory is created), before any work is done.
+
+    Raises:
+        BtManipError: it is a directory, its parent is a file, or it cannot be created or written.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise BtManipError(f"{path}: is a directory; give a file name to write")
+    for parent in p.parents:
+        if parent.exists() and not parent.is_dir():
+            raise BtManipError(f"{path}: cannot write here: {parent} is a file, not a directory")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        existed = p.exists()
+        with p.open("a"):
+            pass
+        if not existed:
+            p.unlink()
+    except OSError as exc:
+        raise BtManipError(f"{path}: cannot write here: {exc.strerror or exc}") from None
+    if not os.access(p.parent, os.W_OK):
+        raise BtManipError(f"{path}: cannot write here: the directory is not writable")

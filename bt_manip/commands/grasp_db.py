@@ -10,6 +10,7 @@ then written in one transaction. Progress goes to stderr; a seed makes a build r
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -180,8 +181,7 @@ def _show(args: argparse.Namespace) -> int:
             if not best:
                 best = reps[: args.top]
         if args.png:
-            draw(m, best, args.png)
-            print(f"wrote {args.png}")
+            print(f"wrote {draw(m, best, png_path(args.png, m.name))}")
     return 0
 
 
@@ -193,7 +193,17 @@ def _migrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def draw(model: Any, grasps: list[Any], path: str) -> None:
+def png_path(arg: str, name: str) -> Path:
+    """Where ``--png ARG`` writes: ``ARG/NAME.png`` for a directory (or a path ending in '/'), else
+    ``ARG`` with ``.png`` added when it has no suffix (matplotlib would add it unasked)."""
+    p = Path(arg)
+    if p.is_dir() or arg.endswith(("/", os.sep)):
+        return p / f"{name}.png"
+    return p if p.suffix else p.with_suffix(".png")
+
+
+def draw(model: Any, grasps: list[Any], path: str | Path) -> Path:
+    """Draw ``model`` with ``grasps`` into the PNG file ``path``; returns it."""
     """A PNG of the model (its frame) and grasps drawn as parallel-gripper glyphs, best darkest."""
     import matplotlib
 
@@ -253,5 +263,6 @@ def draw(model: Any, grasps: list[Any], path: str) -> None:
     ax.set_title(f"{model.name} ({model.key}): best {len(grasps)} grasps")
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
+    fig.savefig(out, dpi=100, format="png")
     plt.close(fig)
+    return out

@@ -13,7 +13,7 @@ from typing import IO, Any
 
 from bt_manip.errors import BtManipError
 from bt_manip.executive import Executive, ExecutiveError, replay, summarise
-from bt_manip.language import build, default_registry, load_tree, validate_files
+from bt_manip.language import build, default_registry, load_tree
 from bt_manip.language.render import render
 
 FORMATS = ("unicode", "ascii", "dot", "png", "svg")
@@ -21,8 +21,11 @@ FORMATS = ("unicode", "ascii", "dot", "png", "svg")
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the tree sub-commands."""
-    p = sub.add_parser("validate", help="check tree files; exit 0 when all are valid, 2 otherwise")
-    p.add_argument("files", nargs="+", metavar="FILE")
+    p = sub.add_parser("validate", help="check tree, scene and goal files (and a tree with a scene and a goal "
+                                        "together, without physics); exit 0 when all are valid, 2 otherwise")
+    p.add_argument("files", nargs="+", metavar="FILE", help="tree, scene or goal files (told apart by their keys)")
+    p.add_argument("--scene", metavar="S", help="check the trees and goals against this scene (file or shipped name)")
+    p.add_argument("--goal", metavar="G", help="check the trees with this goal file (with --scene)")
     p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser("nodes", help="print every node type with its ports")
@@ -56,8 +59,75 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 # --------------------------------------------------------------------------- validate, nodes, show
+def file_kind(data: Any) -> str:
+    """``goal``, ``scene`` or ``tree``: what a parsed YAML file is, from its top-level keys."""
+    from bt_manip.goals import SECTIONS
+
+    if isinstance(data, dict) and data:
+        if set(data) <= set(SECTIONS):  # a tree's 'inputs' alone would define nothing
+            return "goal"
+        if "root" not in data and ("objects" in data or "table" in data):
+            return "scene"
+    return "tree"
+
+
+def validate_task(files: list[str], scene: str | None = None, goal: str | None = None) -> dict[str, list[Any]]:
+    """Problems of each file (empty when valid): trees, scenes and goals on their own, and with
+    ``scene`` and ``goal`` each tree, its goal and the scene checked together (no physics)."""
+    from bt_manip.backend import describe_scene
+    from bt_manip.errors import InputError, Problem
+    from bt_manip.goals import check_task, load_goal
+    from bt_manip.yamlio import load_yaml
+
+    out: dict[str, list[Any]] = {}
+    info = None
+    if scene is not None:
+        try:
+            info = describe_scene(scene)
+        except InputError as exc:
+            out[scene] = exc.problems
+    frame = info.robot_frame if info is not None else _default_robot_frame()
+    goal_file = None
+    if goal is not None:
+        try:
+            goal_file = load_goal(goal, frame)
+            if info is not None:
+                check_task(goal_file, info)
+        except InputError as exc:
+            out[goal] = exc.problems
+            goal_file = None  # its problems are reported once, under its own name
+    for f in files:
+        try:
+            kind = file_kind(load_yaml(f).data)
+            if kind == "scene":
+                describe_scene(f)
+            elif kind == "goal":
+                g = load_goal(f, frame)
+                if info is not None:
+                    check_task(g, info)
+            else:
+                spec = load_tree(f, require_root=False)
+                if goal_file is not None and info is not None and spec.main.root is not None:
+                    check_task(goal_file, info, {k: d.type for k, d in spec.inputs.items()}, f,
+                               tuple(k for k, d in spec.inputs.items() if d.required))
+            out.setdefault(f, [])
+        except InputError as exc:
+            out.setdefault(f, []).extend(exc.problems)
+        except BtManipError as exc:
+            out.setdefault(f, []).append(Problem(f, 0, 0, "", str(exc)))
+    return out
+
+
+def _default_robot_frame() -> str:
+    from bt_manip.robot import load_robot
+
+    return load_robot().hand.robot_frame
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
-    results = validate_files(args.files)
+    if args.goal is not None and args.scene is None:
+        raise BtManipError("validate --goal needs --scene: a goal is checked against the scene's objects and surfaces")
+    results = validate_task(args.files, args.scene, args.goal)
     bad = 0
     for file, problems in results.items():
         if problems:
@@ -124,7 +194,8 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    for block in replay(args.log, args.tick, "ascii" if args.ascii else "unicode"):
+    for block in replay(args.log, args.tick, "ascii" if args.ascii else "unicode",
+                        warn=lambda w: print(f"warning: {w}", file=sys.stderr)):
         print(block)
     return 0
 
@@ -157,6 +228,7 @@ class StepSession:
         self.style = style
         self.max_continue = max_continue
         self.last = "tick"
+        self._errors = 0
 
     def say(self, text: str) -> None:
         self.out.write(text + "\n")
@@ -170,6 +242,9 @@ class StepSession:
         self.say(self.ex.render(self.style, marks=marks))
 
     def after_tick(self) -> None:
+        for err in self.ex.errors[self._errors:]:  # nodes that raised: they FAILED with code ERROR
+            self.say(f"error during tick {err.failure.tick}: node '{err.failure.path}' raised {err.failure.message}")
+        self._errors = len(self.ex.errors)
         self.print_tree(marks=False)  # as `bt-manip replay` prints it
         if self.ex.finished:
             self.say(f"tree finished: {self.ex.status.name} (tick again to restart it)")
@@ -288,6 +363,7 @@ class StepSession:
 
 def cmd_step(args: argparse.Namespace) -> int:
     from bt_manip.commands._common import make_executive
+    from bt_manip.goals import TargetNotPerceived
 
     faults = getattr(args, "faults", None)
     if args.scene is None:
@@ -306,8 +382,13 @@ def cmd_step(args: argparse.Namespace) -> int:
             current[0].close()
     from bt_manip.api import open_task
 
-    with open_task(args.tree, args.scene, args.goal, seed=args.seed, log_path=args.log, keep_log=True,
-                   faults=faults) as task:
+    try:
+        opened = open_task(args.tree, args.scene, args.goal, seed=args.seed, log_path=args.log, keep_log=True,
+                           faults=faults)
+    except TargetNotPerceived as exc:  # the world's answer, not bad input (as for `run`)
+        print(f"failure: {exc.failure().describe()}", file=sys.stderr)
+        return 1
+    with opened as task:
         def reload() -> Executive:
             task.reload()
             return task.executive

@@ -27,6 +27,7 @@ from typing import Any
 
 from bt_manip import msgs
 from bt_manip.errors import BtManipError
+from bt_manip.language.node import ref_text
 from bt_manip.language.registry import NodeType, Registry
 from bt_manip.language.spec import Literal, NodeSpec, PortValue, Ref, SubtreeDef, TreeSpec
 
@@ -40,7 +41,7 @@ class ExportError(BtManipError):
 def encode(value: Any) -> str:
     """A port value as BT.CPP attribute text: ``{key}`` for a reference, text for a literal."""
     if isinstance(value, Ref):
-        return "{" + ".".join((value.key, *value.fields)) + "}"
+        return "{" + ref_text(value.key, value.fields) + "}"
     if isinstance(value, Literal):
         value = value.value
     value = msgs.to_dict(value)

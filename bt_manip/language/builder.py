@@ -168,7 +168,7 @@ class _Builder:
                     if r.fields and not port.is_input:
                         raise TreeError([Problem(n.file, n.line, n.column, f"{n.path}.{pname}",
                                                  f"output '{pname}' of {n.type} writes to a subtree input bound to "
-                                                 f"a field reference (${'.'.join((r.key, *r.fields))})")])
+                                                 f"a field reference ({r})")])
                     ports[pname] = Binding(key=r.key, fields=r.fields)
                 else:
                     ports[pname] = Binding(value=pv.value)

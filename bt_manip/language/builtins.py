@@ -163,12 +163,12 @@ def _dec(name: str, factory: Any, description: str, *ports: Port) -> None:
 
 _dec("Retry", _decorator(py_trees.decorators.Retry, num_failures=("num_failures", 3)),
      "Re-ticks a failing child up to num_failures times (py_trees Retry).",
-     Port.input("num_failures", "int", default=3, literal_only=True, description="failures allowed before failing"))
+     Port.input("num_failures", "int", default=3, literal_only=True, minimum=1, description="failures allowed before failing"))
 _dec("Repeat", _decorator(py_trees.decorators.Repeat, num_success=("num_success", -1)),
      "Re-ticks a succeeding child num_success times (-1: forever); fails on a failure (py_trees Repeat).",
-     Port.input("num_success", "int", default=-1, literal_only=True, description="successes needed (-1: forever)"))
+     Port.input("num_success", "int", default=-1, literal_only=True, minimum=-1, description="successes needed (-1: forever)"))
 _dec("Timeout", _timeout, "Fails and stops a child still running after duration seconds of world time.",
-     Port.input("duration", "float", default=5.0, literal_only=True,
+     Port.input("duration", "float", default=5.0, literal_only=True, minimum=0.0,
                 description="seconds (world clock when services are present, else wall clock)"))
 _dec("Inverter", _decorator(py_trees.decorators.Inverter), "Swaps SUCCESS and FAILURE (py_trees Inverter).")
 _dec("PassThrough", _decorator(py_trees.decorators.PassThrough), "Returns its child's status unchanged.")
@@ -235,7 +235,7 @@ class CheckBlackboard(BtNode):
 class Wait(BtNode):
     """RUNNING for the given number of ticks, then SUCCESS."""
 
-    PORTS = (Port.input("ticks", "int", default=1, description="ticks spent RUNNING before SUCCESS"),)
+    PORTS = (Port.input("ticks", "int", default=1, minimum=0, description="ticks spent RUNNING before SUCCESS"),)
 
     def initialise(self) -> None:
         self._left = int(self.read("ticks"))

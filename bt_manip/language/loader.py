@@ -19,6 +19,7 @@ from typing import Any
 from bt_manip import msgs
 from bt_manip.errors import InputError, Problem, TreeError, choices_text, suggest
 from bt_manip.geometry import Pose
+from bt_manip.language.node import parse_ref
 from bt_manip.language.ports import convert, is_port_type, unknown_type_message
 from bt_manip.language.registry import Registry, default_registry
 from bt_manip.language.spec import Literal, NodeSpec, PortValue, Ref, SubtreeDef, TreeSpec, VarDecl
@@ -278,6 +279,10 @@ class _Loader:
                 msg = field_problem(types[key], ref.fields)
                 if msg:
                     self.err(doc, rp, tp, f"{ref}: {msg}")
+                else:
+                    have = element_type(types[key], ref.fields)
+                    if have is not None and not compatible(have, want):
+                        self.err(doc, rp, tp, f"{ref} holds {have} but the port takes {want}")
             elif not compatible(types[key], want):
                 self.err(doc, rp, tp, f"{ref} holds {types[key]} but the port takes {want}")
         for name in d.outputs:
@@ -350,7 +355,7 @@ class _Loader:
         for p in nt.ports:
             if p.name in args:
                 pv = self._value(args[p.name], p.type, p.is_input, p.choices, p.literal_only, apath + (p.name,),
-                                 f"{tpath}.{p.name}", f"port '{p.name}' of {tname}", scope)
+                                 f"{tpath}.{p.name}", f"port '{p.name}' of {tname}", scope, p.minimum)
                 if pv is not None:
                     ports[p.name] = pv
             elif p.required:
@@ -396,7 +401,7 @@ class _Loader:
                 if c is not None:
                     children.append(c)
         if nt.check is not None and kids_ok:
-            literal = {k: v.value for k, v in ports.items() if isinstance(v, Literal)}
+            literal = {k: v.value if isinstance(v, Literal) else v for k, v in ports.items()}  # refs as Ref
             for msg in nt.check(literal, [c.name for c in children]):
                 self.err(doc, apath, tpath, msg)
         return NodeSpec(tname, name, explicit, ports, children, doc.file, line, col, tpath)
@@ -409,15 +414,17 @@ class _Loader:
             seen[name] = line
 
     def _value(self, value: Any, tp: str, is_input: bool, choices: tuple[str, ...] | None, literal_only: bool,
-               ypath: PathT, tpath: str, what: str, scope: _Scope) -> PortValue | None:
+               ypath: PathT, tpath: str, what: str, scope: _Scope, minimum: float | None = None) -> PortValue | None:
         doc = scope.doc
         if isinstance(value, str) and value.startswith("$") and not value.startswith("$$"):
-            key, *fields = value[1:].split(".")
-            if not all(part.isidentifier() for part in (key, *fields)):
-                self.err(doc, ypath, tpath, f"bad blackboard reference {value!r}: expected $name or $name.field "
-                                            f"(letters, digits and '_'); write $$ for a literal '$'")
+            parsed = parse_ref(value[1:])
+            if parsed is None:
+                self.err(doc, ypath, tpath, f"bad blackboard reference {value!r}: expected $name, $name.field or "
+                                            f"$name[0] (letters, digits and '_'; integer indices); write $$ for "
+                                            f"a literal '$'")
                 return None
-            ref = Ref(key, tuple(fields))
+            key, fields = parsed
+            ref = Ref(key, fields)
             if literal_only:
                 self.err(doc, ypath, tpath, f"{what} takes a literal (it is needed to build the tree), "
                                             f"not a blackboard reference")
@@ -438,7 +445,7 @@ class _Loader:
         if isinstance(value, str) and value.startswith("$$"):
             value = value[1:]
         try:
-            return Literal(convert(tp, value, choices))
+            return Literal(convert(tp, value, choices, minimum))
         except ValueError as exc:
             self.err(doc, ypath, tpath, f"{what} ({tp}): {exc}")
             return None
@@ -539,15 +546,42 @@ def compatible(have: str, want: str) -> bool:
     return False
 
 
-def field_problem(type_name: str, fields: tuple[str, ...]) -> str | None:
+def _is_list(type_name: str) -> bool:
+    return type_name == "list" or (type_name.startswith("list[") and type_name.endswith("]"))
+
+
+def element_type(type_name: str, fields: tuple[str | int, ...]) -> str | None:
+    """The port type of ``$key[i][j]`` for a key of ``type_name`` when every field is an index into
+    a ``list[T]`` (None when it cannot be known)."""
+    for f in fields:
+        if not isinstance(f, int) or not (type_name.startswith("list[") and type_name.endswith("]")):
+            return None
+        type_name = type_name[5:-1]
+    return type_name
+
+
+_SCALARS = {"int", "float", "bool", "str", "status"}
+
+
+def field_problem(type_name: str, fields: tuple[str | int, ...]) -> str | None:
     """Why ``fields`` cannot be read from a value of port type ``type_name`` (None when they can, or
-    when that cannot be known: types other than messages)."""
+    when that cannot be known: types other than messages and lists)."""
+    while fields and isinstance(fields[0], int):  # indices into lists
+        if type_name in _SCALARS or type_name in _MESSAGE_NAMES or type_name in ("pose", "dict"):
+            return f"cannot index {type_name} with [{fields[0]}] (not a list)"
+        if not _is_list(type_name) or type_name == "list":
+            return None
+        type_name, fields = type_name[5:-1], fields[1:]
+    if fields and (_is_list(type_name) or type_name in _SCALARS):
+        return f"no field '{fields[0]}' in a {type_name}"
     tp: Any = getattr(msgs, type_name, None) if type_name in _MESSAGE_NAMES else None
     if type_name == "pose":
         tp = Pose
     for f in fields:
         if tp is None:
             return None
+        if isinstance(f, int):
+            return None  # an index into a message's tuple field: checked when read
         if tp is Pose:
             names = ["position", "orientation"]
             if f not in names:

@@ -8,6 +8,7 @@ the current value of the blackboard key the port is bound to) and writes its out
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -73,13 +74,20 @@ class Binding:
 
     key: str | None = None
     value: Any = None
-    fields: tuple[str, ...] = ()
+    fields: tuple[str | int, ...] = ()
 
 
-def follow(value: Any, fields: tuple[str, ...]) -> Any:
-    """``value.f1.f2`` (dict items for mappings); raises ``LookupError`` naming the missing field."""
+def follow(value: Any, fields: tuple[str | int, ...]) -> Any:
+    """``value.f1[0].f2`` (dict items for mappings, an int indexes a list); raises ``LookupError``
+    naming the missing field or index."""
     for f in fields:
-        if isinstance(value, Mapping):
+        if isinstance(f, int):
+            if not isinstance(value, (list, tuple)):
+                raise LookupError(f"cannot index {type(value).__name__} with [{f}] (not a list)")
+            if not -len(value) <= f < len(value):
+                raise LookupError(f"index [{f}] out of range: the list has {len(value)} item(s)")
+            value = value[f]
+        elif isinstance(value, Mapping):
             if f not in value:
                 raise LookupError(f"no item '{f}' in {type(value).__name__}")
             value = value[f]
@@ -91,9 +99,28 @@ def follow(value: Any, fields: tuple[str, ...]) -> Any:
     return value
 
 
+_REF = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\.[A-Za-z_][A-Za-z0-9_]*|\[-?[0-9]+\])*)")
+_PART = re.compile(r"\.([A-Za-z_][A-Za-z0-9_]*)|\[(-?[0-9]+)\]")
+
+
+def parse_ref(text: str) -> tuple[str, tuple[str | int, ...]] | None:
+    """The key and fields of the reference ``key.f[0].g`` (without its ``$``), or None when it is not one."""
+    m = _REF.fullmatch(text)
+    if m is None:
+        return None
+    return m.group(1), tuple(name if name else int(index) for name, index in _PART.findall(m.group(2)))
+
+
+def ref_text(key: str, fields: tuple[str | int, ...]) -> str:
+    """``key.f[0].g`` for a key and its fields (ints are list indices)."""
+    return key + "".join(f"[{f}]" if isinstance(f, int) else f".{f}" for f in fields)
+
+
 def _ref(text: str) -> Binding:
-    key, *fields = text.split(".")
-    return Binding(key=key, fields=tuple(fields))
+    ref = parse_ref(text)
+    if ref is None:
+        raise PortError(f"bad blackboard reference '${text}'")
+    return Binding(key=ref[0], fields=ref[1])
 
 
 class Bindings:
@@ -175,7 +202,7 @@ class PortsMixin:
                         return follow(v, b.fields)
                     except LookupError as exc:
                         raise PortError(f"{self.name}: input '{port}' reads "
-                                        f"${'.'.join((b.key, *b.fields))}: {exc}") from None
+                                        f"${ref_text(b.key, b.fields)}: {exc}") from None
                 return v
         p = self._PORT_MAP.get(port)
         if p is None or not p.is_input:

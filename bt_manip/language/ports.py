@@ -11,6 +11,7 @@ enums, and ``list[T]`` for a list whose elements are converted as ``T``. More ty
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -54,6 +55,8 @@ class Port:
         choices: For string ports: the allowed values.
         literal_only: The value is needed when the tree is built (e.g. a composite's policy), so a
             blackboard reference is not allowed.
+        minimum: For ``int``/``float`` inputs: the smallest value allowed (checked for literals when
+            the tree is loaded).
     """
 
     name: str
@@ -64,13 +67,15 @@ class Port:
     description: str = ""
     choices: tuple[str, ...] | None = None
     literal_only: bool = False
+    minimum: float | None = None
 
     @classmethod
     def input(cls, name: str, type: str = "any", *, required: bool = False, default: Any = None,  # noqa: A002
-              description: str = "", choices: Sequence[str] | None = None, literal_only: bool = False) -> Port:
+              description: str = "", choices: Sequence[str] | None = None, literal_only: bool = False,
+              minimum: float | None = None) -> Port:
         """An input port (read by the node)."""
         return cls(name, "input", type, required, default, description,
-                   tuple(choices) if choices is not None else None, literal_only)
+                   tuple(choices) if choices is not None else None, literal_only, minimum)
 
     @classmethod
     def output(cls, name: str, type: str = "any", *, description: str = "") -> Port:  # noqa: A002
@@ -92,6 +97,8 @@ class Port:
             out["choices"] = list(self.choices)
         if self.literal_only:
             out["literal_only"] = True
+        if self.minimum is not None:
+            out["minimum"] = self.minimum
         out["description"] = self.description
         return out
 
@@ -106,6 +113,8 @@ def _int(v: Any) -> int:
 def _float(v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ValueError(f"expected a number, got {_what(v)}")
+    if not math.isfinite(v):
+        raise ValueError(f"expected a finite number, got {v}")
     return float(v)
 
 
@@ -217,8 +226,9 @@ def unknown_type_message(name: str) -> str:
     return f"unknown type '{name}'{suggest(name, _TYPES)}; valid types: {choices_text(_TYPES)} or list[T]"
 
 
-def convert(type_name: str, value: Any, choices: Sequence[str] | None = None) -> Any:
-    """Convert a literal ``value`` to port type ``type_name``.
+def convert(type_name: str, value: Any, choices: Sequence[str] | None = None,
+            minimum: float | None = None) -> Any:
+    """Convert a literal ``value`` to port type ``type_name`` (at least ``minimum`` when given).
 
     Raises:
         ValueError: the value does not fit, with a message saying what was expected.
@@ -245,6 +255,8 @@ def convert(type_name: str, value: Any, choices: Sequence[str] | None = None) ->
         raise ValueError(str(exc)) from None
     if choices is not None and result not in choices:
         raise ValueError(f"unknown value {result!r}{suggest(str(result), choices)}; valid: {choices_text(choices)}")
+    if minimum is not None and isinstance(result, (int, float)) and not isinstance(result, bool) and result < minimum:
+        raise ValueError(f"must be at least {minimum}, got {result}")
     return result
 
 

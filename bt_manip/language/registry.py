@@ -51,7 +51,9 @@ class NodeType:
         description: One line for the manifest.
         factory: Builds an instance: ``factory(name, bindings, services, children)``.
         source: Where it was defined (module name), for the manifest.
-        check: Optional extra validation ``check(ports, child_names) -> [message]`` of literal ports.
+        check: Optional extra validation ``check(ports, child_names) -> [message]`` of the given ports
+            (literal values converted; a blackboard reference as its ``Ref``); a node class gives it as
+            a ``check_ports`` static method.
     """
 
     name: str
@@ -143,7 +145,7 @@ class Registry:
         kind, factory = _class_factory(cls)
         type_name = name or getattr(cls, "NODE_TYPE", "") or cls.__name__
         self.add(NodeType(type_name, kind, tuple(getattr(cls, "PORTS", ())), _first_line(cls.__doc__), factory,
-                          f"{cls.__module__}.{cls.__qualname__}"))
+                          f"{cls.__module__}.{cls.__qualname__}", getattr(cls, "check_ports", None)))
         return cls
 
     # ------------------------------------------------------------------ lookup

@@ -6,19 +6,24 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from bt_manip.language.node import ref_text
 from bt_manip.language.registry import Registry
 
 
 @dataclass(frozen=True)
 class Ref:
-    """A blackboard reference ``$key`` or ``$key.field.sub`` (``key`` is local to the definition it
-    appears in; ``fields`` are read from the value, attribute by attribute, or item by item for dicts)."""
+    """A blackboard reference ``$key``, ``$key.field.sub`` or ``$key[0].field`` (``key`` is local to
+    the definition it appears in; ``fields`` are read from the value, attribute by attribute, item by
+    item for dicts, and an int is an index into a list)."""
 
     key: str
-    fields: tuple[str, ...] = ()
+    fields: tuple[str | int, ...] = ()
 
     def __str__(self) -> str:
-        return "$" + ".".join((self.key, *self.fields))
+        return "$" + ref_text(self.key, self.fields)
+
+
+
 
 
 @dataclass(frozen=True)

@@ -407,6 +407,8 @@ class OmplMotionPlanner:
             nodes. ``None``: never. With it MotionBenchMaker's last unsolved problems (shelf goals
             near the joint limits) are solved in tens of ms.
         escape_nodes: Nodes added to the escape trees each time the goal tree is found trapped.
+        check_budget: Deterministic mode: every request without its own ``check_budget`` is bounded
+            by this many checked states instead of its time budget (reproducible runs, tests).
 
     Raises:
         ServiceError: an unknown planner name (listing the valid ones) or a non-positive figure.
@@ -416,7 +418,7 @@ class OmplMotionPlanner:
                  resolution: float = 0.03, simplify_time: float = 0.1,
                  planner_range: float | None = 1.0, batched_motions: bool = True,
                  shortcut_attempts: int = 10, lazy_motions: bool = True, lazy_retries: int = 10,
-                 escape_after: int | None = 3000, escape_nodes: int = 50) -> None:
+                 escape_after: int | None = 3000, escape_nodes: int = 50, check_budget: int | None = None) -> None:
         names = available_planners()
         if planner not in names:
             raise ServiceError(f"unknown motion planner '{planner}'{suggest(planner, names)}; "
@@ -445,6 +447,7 @@ class OmplMotionPlanner:
         self.lazy_retries = int(lazy_retries)
         self.escape_after = None if escape_after is None else int(escape_after)
         self.escape_nodes = int(escape_nodes)
+        self.check_budget = check_budget
         self._dof = robot.dof
         self._lower = np.asarray(robot.lower, dtype=float)
         self._upper = np.asarray(robot.upper, dtype=float)
@@ -490,7 +493,7 @@ class OmplMotionPlanner:
     # ------------------------------------------------------------------ planning
     def plan(self, start: FloatArray, goals: FloatArray, ctx: CollisionContext | None = None,
              time_budget: float = 1.0, seed: int | None = None,
-             fingers: Sequence[float] | None = None) -> PlanResult:
+             fingers: Sequence[float] | None = None, check_budget: int | None = None) -> PlanResult:
         """Plan a collision-free joint path from ``start`` to any of ``goals``.
 
         Args:
@@ -501,8 +504,13 @@ class OmplMotionPlanner:
             ctx: Collision context of every check (allowed pairs, padding); ``None`` is the
                 scene's default.
             time_budget: Planning time limit (s); simplification has its own cap on top.
+                ``math.inf``: none (with ``check_budget``).
             seed: Seeds OMPL's samplers; the same seed gives the same path for the same request.
             fingers: Finger joint positions used in every check (``None``: the scene's default).
+            check_budget: A deterministic budget beside the time budget: planning stops after this
+                many checked states (RRT-Connect and RRT), and simplification is bounded by its
+                attempts only, so that with ``time_budget=math.inf`` the same request and seed give
+                the same answer however loaded the machine is.
 
         The straight line to each collision-free goal is tried first (returned as a two-point
         path when free); otherwise OMPL plans and the path is shortened (:func:`shortcut_path`).
@@ -514,10 +522,21 @@ class OmplMotionPlanner:
             reached goal ``goals[goal_index]``.
 
         Raises:
-            ServiceError: ``start`` of the wrong shape or not finite, or a non-positive budget.
+            ServiceError: ``start`` of the wrong shape or not finite, a non-positive budget, or a
+                ``check_budget`` with a planner other than RRT-Connect or RRT.
         """
         if not time_budget > 0:
             raise ServiceError(f"time_budget must be positive, got {time_budget}")
+        if check_budget is None and self.check_budget is not None:
+            check_budget, time_budget = self.check_budget, math.inf
+        if check_budget is not None:
+            if isinstance(check_budget, bool) or not isinstance(check_budget, int) or check_budget < 1:
+                raise ServiceError(f"check_budget must be a positive integer, got {check_budget!r}")
+            if self.planner_name not in _TWO_STATE_MOTION_PLANNERS:
+                raise ServiceError(f"check_budget needs RRTConnect or RRT, not {self.planner_name}")
+        elif math.isinf(time_budget):
+            raise ServiceError("an infinite time_budget needs a check_budget")
+        budget = math.inf if check_budget is None else check_budget
         q0 = np.asarray(start, dtype=float)
         if q0.shape != (self._dof,) or not np.all(np.isfinite(q0)):
             raise ServiceError(f"start must be a finite vector of shape ({self._dof},), got shape {q0.shape}")
@@ -617,6 +636,7 @@ class OmplMotionPlanner:
         def solve(ss: Any, check_limit: float) -> Any:
             """Run (or resume: RRT-Connect keeps its trees) the planner until a path, the deadline or
             ``check_limit`` checked states."""
+            check_limit = min(check_limit, budget)
             try:
                 if math.isinf(check_limit):
                     return ss.solve(max(1e-3, deadline - time.perf_counter()))
@@ -651,7 +671,7 @@ class OmplMotionPlanner:
         exact = False
         kind = ob.PlannerStatus.TIMEOUT
         status = ss = None
-        while time.perf_counter() < deadline:
+        while time.perf_counter() < deadline and counter[0] < budget:
             if ss is None:
                 ss = setup(lazy and retries <= self.lazy_retries, attempt, escape)
                 attempt += 1
@@ -668,8 +688,8 @@ class OmplMotionPlanner:
                 logger.debug("plan: the lazily checked path collides; planning again with %s motion checks",
                              "lazy" if retries <= self.lazy_retries else "full")
                 continue
-            if counter[0] < limit:
-                break  # out of time, or the planner gave up
+            if counter[0] < limit or counter[0] >= budget:
+                break  # out of time or checks, or the planner gave up
             limit = counter[0] + max(limit, escape_after or 0)  # then check again at twice the count
             goal_side, other = _tree_growth(ss, 0 if escape is None else len(escape.nodes))
             if goal_side * _TRAPPED_RATIO > other:
@@ -683,6 +703,9 @@ class OmplMotionPlanner:
         planning_time = time.perf_counter() - t0
         if not exact:
             checks += counter[0]
+            if counter[0] >= budget:
+                return self._fail(PlanCode.TIMED_OUT, f"no path found within {check_budget} checked states "
+                                                      f"({self.planner_name})", checks, planning_time)
             if status is None or kind in (ob.PlannerStatus.TIMEOUT, ob.PlannerStatus.APPROXIMATE_SOLUTION) \
                     or planning_time >= time_budget:
                 return self._fail(PlanCode.TIMED_OUT, f"no path found within {time_budget:.3g} s "
@@ -693,7 +716,8 @@ class OmplMotionPlanner:
         t1 = time.perf_counter()
         if self.simplify_time > 0 and len(path) > 2:
             rng = np.random.default_rng(0 if seed is None else seed)
-            path = shortcut_path(path, is_free, rng, t1 + self.simplify_time, self.shortcut_attempts)
+            cap = math.inf if check_budget is not None else t1 + self.simplify_time  # attempts bound it
+            path = shortcut_path(path, is_free, rng, cap, self.shortcut_attempts)
         simplification_time = time.perf_counter() - t1
         checks += counter[0]
         if len(path) < 2:

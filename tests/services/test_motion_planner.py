@@ -16,6 +16,12 @@ from bt_manip.services.base import CollisionContext, MotionPlanner, PlanCode
 from bt_manip.services.motion_planner import OmplMotionPlanner, available_planners, interpolate_path, path_length
 
 
+def checks(n: int) -> dict[str, float]:
+    """A deterministic planning budget: ``n`` checked states and no time limit (the same answer on a
+    loaded machine); about 100 checked states take a millisecond on a quiet one."""
+    return {"time_budget": math.inf, "check_budget": n}
+
+
 @pytest.fixture(scope="module")
 def robot():
     return load_robot("panda")
@@ -84,7 +90,7 @@ def test_path_valid_at_fine_resolution(robot):
     start, goal = _start_goal(robot)
     step = OmplMotionPlanner(robot, _wall(robot)).resolution  # the default
     planner = OmplMotionPlanner(robot, _wall(robot, margin=0.6 * step))
-    result = planner.plan(start, goal, seed=3)
+    result = planner.plan(start, goal, seed=3, **checks(100_000))
     assert result.code is PlanCode.SUCCESS, result.message
     assert result.success and result.goal_index == 0
     path = result.path
@@ -109,7 +115,7 @@ def test_path_valid_in_the_pybullet_scene(robot):
         scene.add_object(CollisionObject("pole", "box", (0.08, 0.08, 0.6), Pose.of([0.35, 0.0, 0.3])))
         assert scene.valid(start) and scene.valid(goal)
         assert not scene.valid(interpolate_path(np.array([start, goal]), 0.01)).all()  # the straight line hits it
-        result = OmplMotionPlanner(robot, scene).plan(start, goal, time_budget=2.0, seed=1)
+        result = OmplMotionPlanner(robot, scene).plan(start, goal, **checks(200000), seed=1)
         assert result.success, result.message
         fine = interpolate_path(result.path, 0.002)
         assert scene.valid(fine, CollisionContext(default_padding=0.0)).all()
@@ -119,7 +125,7 @@ def test_start_in_collision_is_reported_not_planned(robot):
     start, goal = _start_goal(robot)
     start[0] = 0.0
     scene = _wall(robot)
-    result = OmplMotionPlanner(robot, scene).plan(start, goal)
+    result = OmplMotionPlanner(robot, scene).plan(start, goal, **checks(100_000))
     assert result.code is PlanCode.START_STATE_IN_COLLISION
     assert not result.success and result.path.shape == (0, robot.dof) and result.goal_index == -1
     assert scene.calls == 1 and result.validity_checks == 2  # start and goal, one batched call
@@ -128,7 +134,7 @@ def test_start_in_collision_is_reported_not_planned(robot):
 def test_goal_in_collision(robot):
     start, goal = _start_goal(robot)
     goal[0] = 0.1
-    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal)
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal, **checks(100_000))
     assert result.code is PlanCode.GOAL_IN_COLLISION
     assert "goal is in collision" in result.message
 
@@ -137,7 +143,7 @@ def test_all_goals_in_collision(robot):
     start, goal = _start_goal(robot)
     goals = np.array([goal, goal, goal])
     goals[:, 0] = [0.0, 0.1, -0.2]
-    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals)
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals, **checks(100_000))
     assert result.code is PlanCode.GOAL_IN_COLLISION
     assert "all 3 goals" in result.message
 
@@ -149,12 +155,12 @@ def test_several_goals_reaches_a_free_one(robot):
     blocked = goal.copy()
     blocked[0] = 0.0
     goals = np.array([blocked, goal, near])
-    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals, seed=0)
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals, seed=0, **checks(100_000))
     assert result.success, result.message
     assert result.goal_index in (1, 2)
     np.testing.assert_allclose(result.path[-1], goals[result.goal_index])
     # With only the far goal left, that one is reached.
-    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals[:2], seed=0)
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals[:2], seed=0, **checks(100_000))
     assert result.success and result.goal_index == 1
 
 
@@ -166,7 +172,7 @@ def test_several_goals_reaches_a_free_one(robot):
 ])
 def test_invalid_goal_shape(robot, goals, words):
     start, _ = _start_goal(robot)
-    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals)
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goals, **checks(100_000))
     assert result.code is PlanCode.INVALID_GOAL
     assert words in result.message
 
@@ -174,7 +180,7 @@ def test_invalid_goal_shape(robot, goals, words):
 def test_goal_outside_limits_is_invalid(robot):
     start, goal = _start_goal(robot)
     goal[3] = robot.upper[3] + 0.05
-    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal)
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal, **checks(100_000))
     assert result.code is PlanCode.INVALID_GOAL
     assert "panda_joint4" in result.message and "joint limits" in result.message
 
@@ -183,7 +189,7 @@ def test_goal_on_the_limit_is_fine(robot):
     start, goal = _start_goal(robot)
     goal[1] = robot.upper[1] + 1e-6  # MBM goals sit on the limit, within rounding
     goal[0] = -0.8
-    result = OmplMotionPlanner(robot, JointBoxScene([])).plan(start, goal, seed=0)
+    result = OmplMotionPlanner(robot, JointBoxScene([])).plan(start, goal, seed=0, **checks(100_000))
     assert result.success and robot.within_limits(result.path)
 
 
@@ -194,30 +200,37 @@ def test_bad_start_and_budget_raise(robot):
         planner.plan(np.zeros(3), goal)
     with pytest.raises(ServiceError, match="time_budget must be positive"):
         planner.plan(goal, goal, time_budget=0.0)
+    with pytest.raises(ServiceError, match="check_budget must be a positive integer"):
+        planner.plan(goal, goal, check_budget=0)
+    with pytest.raises(ServiceError, match="an infinite time_budget needs a check_budget"):
+        planner.plan(goal, goal, time_budget=math.inf)
+    with pytest.raises(ServiceError, match="check_budget needs RRTConnect or RRT, not PRM"):
+        OmplMotionPlanner(robot, _wall(robot), planner="PRM").plan(goal, goal, check_budget=10)
 
 
 def test_start_outside_limits(robot):
     start, goal = _start_goal(robot)
     start[5] = robot.lower[5] - 0.1
-    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal)
+    result = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal, **checks(100_000))
     assert result.code is PlanCode.START_STATE_IN_COLLISION and "outside the joint limits" in result.message
 
 
 def test_unreachable_goal_times_out(robot):
     start, goal = _start_goal(robot)
     scene = ShellScene(goal, inner=0.05, outer=0.4)
-    result = OmplMotionPlanner(robot, scene).plan(start, goal, time_budget=0.2, seed=0)
-    assert result.code is PlanCode.TIMED_OUT
-    assert 0.19 <= result.planning_time < 1.0
-    assert result.validity_checks > 100
+    result = OmplMotionPlanner(robot, scene).plan(start, goal, **checks(20000), seed=0)
+    assert result.code is PlanCode.TIMED_OUT and "within 20000 checked states" in result.message
+    assert 20000 <= result.validity_checks < 20000 + 1000  # the budget, plus the last motion's states
+    timed = OmplMotionPlanner(robot, scene).plan(start, goal, time_budget=0.05, seed=0)  # the time budget too
+    assert timed.code is PlanCode.TIMED_OUT and timed.planning_time >= 0.05 and "within 0.05 s" in timed.message
 
 
 def test_same_seed_same_path(robot):
     start, goal = _start_goal(robot)
     planner = OmplMotionPlanner(robot, _wall(robot))
-    a = planner.plan(start, goal, seed=7)
-    other = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal, seed=8)
-    b = planner.plan(start, goal, seed=7)
+    a = planner.plan(start, goal, seed=7, **checks(100_000))
+    other = OmplMotionPlanner(robot, _wall(robot)).plan(start, goal, seed=8, **checks(100_000))
+    b = planner.plan(start, goal, seed=7, **checks(100_000))
     assert a.success and b.success and other.success
     assert a.path.shape == b.path.shape
     np.testing.assert_array_equal(a.path, b.path)
@@ -229,7 +242,7 @@ def test_context_and_fingers_reach_the_scene(robot):
     start, goal = _start_goal(robot)
     scene = _wall(robot)
     ctx = CollisionContext(default_padding=0.0)
-    result = OmplMotionPlanner(robot, scene).plan(start, goal, ctx, seed=0, fingers=(0.01, 0.01))
+    result = OmplMotionPlanner(robot, scene).plan(start, goal, ctx, seed=0, fingers=(0.01, 0.01), **checks(100_000))
     assert result.success
     assert all(c is ctx for c in scene.contexts)
     assert all(f == (0.01, 0.01) for f in scene.fingers)
@@ -261,9 +274,9 @@ def test_ompl_output_goes_to_python_logging(robot, capfd, caplog):
     caplog.set_level(logging.DEBUG, logger="bt_manip.ompl")
     planner = OmplMotionPlanner(robot, _wall(robot))
     capfd.readouterr()
-    assert planner.plan(start, goal, seed=1).success
-    assert planner.plan(start, goal, seed=2).success  # reseeding: OMPL complains, demoted to debug
-    assert OmplMotionPlanner(robot, ShellScene(goal, 0.05, 0.4)).plan(start, goal, time_budget=0.05).code \
+    assert planner.plan(start, goal, seed=1, **checks(100_000)).success
+    assert planner.plan(start, goal, seed=2, **checks(100_000)).success  # reseeding: OMPL complains, demoted to debug
+    assert OmplMotionPlanner(robot, ShellScene(goal, 0.05, 0.4)).plan(start, goal, **checks(5000)).code \
         is PlanCode.TIMED_OUT
     out, err = capfd.readouterr()
     assert out == "" and err == ""
@@ -279,7 +292,7 @@ def test_ompl_quiet_at_warning_level(robot, capfd, caplog):
     start, goal = _start_goal(robot)
     caplog.set_level(logging.WARNING, logger="bt_manip.ompl")
     planner = OmplMotionPlanner(robot, _wall(robot))
-    assert planner.plan(start, goal, seed=1).success
+    assert planner.plan(start, goal, seed=1, **checks(100_000)).success
     out, err = capfd.readouterr()
     assert out == "" and err == ""
     assert not [r for r in caplog.records if r.name == "bt_manip.ompl"]
@@ -349,7 +362,7 @@ def test_shortcut_path_shortens_and_stays_valid(robot):
 def test_free_straight_line_is_returned_directly(robot):
     start, goal = _start_goal(robot)
     scene = JointBoxScene([])
-    result = OmplMotionPlanner(robot, scene).plan(start, goal)
+    result = OmplMotionPlanner(robot, scene).plan(start, goal, **checks(100_000))
     assert result.success and "straight line" in result.message
     np.testing.assert_array_equal(result.path, np.vstack([start, goal]))
     assert result.simplification_time == 0.0
@@ -381,7 +394,7 @@ def test_lazy_motion_checks_return_fully_checked_paths(robot, caplog):
             planner = OmplMotionPlanner(robot, scene, simplify_time=0.0, lazy_retries=retries)
             for seed in range(6):
                 caplog.clear()
-                result = planner.plan(start, goal, time_budget=3.0, seed=seed)
+                result = planner.plan(start, goal, **checks(300000), seed=seed)
                 assert result.success, result.message
                 assert all(motion_valid(scene.valid, a, b, 0.03, None, None) for a, b in zip(result.path[:-1],
                                                                                       result.path[1:], strict=True))
@@ -391,7 +404,7 @@ def test_lazy_motion_checks_return_fully_checked_paths(robot, caplog):
     assert "lazy motion checks" in replanned[10]
     with pytest.raises(ServiceError):
         OmplMotionPlanner(robot, scene, lazy_retries=-1)
-    eager = OmplMotionPlanner(robot, scene, lazy_motions=False).plan(start, goal, time_budget=3.0, seed=0)
+    eager = OmplMotionPlanner(robot, scene, lazy_motions=False).plan(start, goal, **checks(300000), seed=0)
     assert eager.success
     assert all(motion_valid(scene.valid, a, b, 0.03, None, None) for a, b in zip(eager.path[:-1], eager.path[1:],
                                                                           strict=True))
@@ -422,21 +435,21 @@ def test_escape_tree_frees_a_goal_in_a_dead_end(robot, caplog):
     start, goal = _start_goal(robot)
     scene = PocketScene(goal, margin=0.02)
     assert not scene.valid(interpolate_path(np.array([start, goal]), 0.01)).all()
-    stuck = OmplMotionPlanner(robot, scene, escape_after=None).plan(start, goal, time_budget=0.3, seed=2)
+    stuck = OmplMotionPlanner(robot, scene, escape_after=None).plan(start, goal, **checks(30000), seed=2)
     assert stuck.code is PlanCode.TIMED_OUT
     planner = OmplMotionPlanner(robot, scene)
     with caplog.at_level(logging.DEBUG, logger="bt_manip.services.motion_planner"):
-        result = planner.plan(start, goal, time_budget=0.3, seed=2)
+        result = planner.plan(start, goal, **checks(30000), seed=2)
     assert result.success, result.message
     assert any("escape-tree states" in r.getMessage() for r in caplog.records)
     np.testing.assert_array_equal(result.path[0], start)
     np.testing.assert_array_equal(result.path[-1], goal)
     assert PocketScene(goal).valid(interpolate_path(result.path, 0.002)).all()
-    again = planner.plan(start, goal, time_budget=0.3, seed=2)
+    again = planner.plan(start, goal, **checks(30000), seed=2)
     np.testing.assert_array_equal(result.path, again.path)
     assert result.validity_checks == again.validity_checks
     # A lower threshold escapes sooner: fewer checked states.
-    early = OmplMotionPlanner(robot, scene, escape_after=500).plan(start, goal, time_budget=0.3, seed=2)
+    early = OmplMotionPlanner(robot, scene, escape_after=500).plan(start, goal, **checks(30000), seed=2)
     assert early.success and early.validity_checks < result.validity_checks
     with pytest.raises(ServiceError, match="escape_after"):
         OmplMotionPlanner(robot, scene, escape_after=-1)
@@ -455,7 +468,7 @@ def test_escape_trees_of_several_goals(robot):
     goals = np.array([blocked, goal, deeper])
     assert scene.valid(goals).tolist() == [False, True, True]
     for seed in range(3):
-        result = OmplMotionPlanner(robot, scene).plan(start, goals, time_budget=0.3, seed=seed)
+        result = OmplMotionPlanner(robot, scene).plan(start, goals, **checks(30000), seed=seed)
         assert result.success, result.message
         assert result.goal_index in (1, 2)
         np.testing.assert_array_equal(result.path[-1], goals[result.goal_index])
@@ -498,7 +511,7 @@ def test_no_escape_trees_while_the_goal_tree_grows(robot, caplog):
     scene = PocketScene(start, margin=0.02)
     assert not scene.valid(interpolate_path(np.array([start, goal]), 0.01)).all()
     with caplog.at_level(logging.DEBUG, logger="bt_manip.services.motion_planner"):
-        OmplMotionPlanner(robot, scene, escape_after=200).plan(start, goal, time_budget=0.2, seed=2)
+        OmplMotionPlanner(robot, scene, escape_after=200).plan(start, goal, **checks(20000), seed=2)
         assert not [r for r in caplog.records if "trapped" in r.getMessage()]
-        OmplMotionPlanner(robot, scene, escape_after=200).plan(goal, start, time_budget=0.2, seed=2)
+        OmplMotionPlanner(robot, scene, escape_after=200).plan(goal, start, **checks(20000), seed=2)
         assert [r for r in caplog.records if "trapped" in r.getMessage()]
