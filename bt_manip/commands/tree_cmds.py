@@ -335,6 +335,7 @@ class StepSession:
             self.say(f"reload failed; the task is as it was:\n{exc}")
             return
         self.ex = ex
+        self._errors = 0  # the new executive's node errors
         dropped = []
         for name, when in dict.fromkeys(marks):
             try:
