@@ -290,7 +290,7 @@ def _check_interrupted(out: Path, log: Path, name: str, stdout: str) -> None:
 
 def _ticking(log: Path, alive: Any) -> None:
     """Wait until the run logs ticks (polling, not a time budget)."""
-    while alive() and not (log.exists() and log.read_text().count("\n") >= 3):
+    while alive() and not (log.exists() and log.read_text().count('"type": "tick"') >= 2):
         threading.Event().wait(0.02)
 
 
