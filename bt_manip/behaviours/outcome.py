@@ -15,8 +15,14 @@ import py_trees
 from py_trees.common import Status
 
 from bt_manip.language import BtDecorator, BtNode, Port, register_node
-from bt_manip.msgs import (AttemptCounts, FailureReason, GraspResult, GraspResultCode, PlaceLocationResult,
-                            PlaceLocationResultCode)
+from bt_manip.msgs import (
+    AttemptCounts,
+    FailureReason,
+    GraspResult,
+    GraspResultCode,
+    PlaceLocationResult,
+    PlaceLocationResultCode,
+)
 
 #: Every code name a node may report: the GraspResult and PlaceLocationResult codes.
 CODE_NAMES = tuple(dict.fromkeys([*GraspResultCode.__members__, *PlaceLocationResultCode.__members__]))
