@@ -746,9 +746,9 @@ def _abort_arm(inj: FaultInjector, f: Fault, proxy: ServiceProxy) -> None:
 
 
 def _no_grasps(inj: FaultInjector, f: Fault, proxy: ServiceProxy) -> None:
-    def plan(n: int, original: Callable[..., Any], target: Any) -> Any:
+    def plan(n: int, original: Callable[..., Any], target: Any, **kwargs: Any) -> Any:
         if not inj.triggered(f, n):
-            return original(target)
+            return original(target, **kwargs)  # e.g. support_z, which the cluster planner takes
         inj.record(f, f"grasp planning request {n} returns no grasps")
         return []
 
