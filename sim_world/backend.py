@@ -21,6 +21,7 @@ from bt_manip.geometry import Pose
 from bt_manip.goals import SceneInfo
 from bt_manip.robot import RobotModel, load_robot
 from bt_manip.services.base import PerceptionResult, Services
+from bt_manip.services.recognition import ModelFitRecogniser, ModelShape
 from sim_world.camera import SimCamera
 from sim_world.controllers import SimArmController, SimClock, SimHandController
 from sim_world.perception import ModelRegistry, SimPerception
@@ -129,12 +130,13 @@ class SimSession:
         s.database_planner = None
         self.world.close()
         self.world = SimWorld(self.scene, self.robot, seed=seed, gui=gui)
-        parts = _world_parts(self.scene, self.world, seed, opts)
+        s.database_planner = build_database_planner(self.robot, opts["grasp_db"], seed)
+        parts = _world_parts(self.scene, self.world, seed, opts, s.database_planner)
         self.camera, self.models = parts["camera"], parts["models"]
         s.perception, s.arm, s.hand, s.clock, s.rng = (parts["perception"], parts["arm"], parts["hand"],
                                                        parts["clock"], parts["rng"])
         s.extras["models"] = self.models
-        s.database_planner = build_database_planner(self.robot, opts["grasp_db"], seed)
+        s.extras["recogniser"] = parts["recogniser"]
         s.timings.clear()
         s.executed.clear()
         self.last_perception = None
@@ -224,8 +226,10 @@ class SimSession:
         self.close()
 
 
-def _world_parts(sc: Scene, world: SimWorld, seed: int, opts: dict[str, Any]) -> dict[str, Any]:
-    """What a session builds on its physics world: camera, models, perception, controllers, clock, rng."""
+def _world_parts(sc: Scene, world: SimWorld, seed: int, opts: dict[str, Any],
+                 database_planner: Any = None) -> dict[str, Any]:
+    """What a session builds on its physics world: camera, models, the recogniser (of the database
+    planner's models and the scene's), perception, controllers, clock, rng."""
     spec = sc.camera
     if opts["depth_noise"] is not None:
         from dataclasses import replace
@@ -233,10 +237,11 @@ def _world_parts(sc: Scene, world: SimWorld, seed: int, opts: dict[str, Any]) ->
         spec = replace(spec, depth_noise=float(opts["depth_noise"]))
     camera = SimCamera(world, spec)
     models = ModelRegistry.from_scene(sc)
+    recogniser = build_recogniser(models, database_planner)
     perception = SimPerception(world, camera, np.random.default_rng([seed, 1]),
                                position_noise=float(opts["position_noise"]), yaw_noise=float(opts["yaw_noise"]),
-                               box_padding=float(opts["box_padding"]), registry=models)
-    return {"camera": camera, "models": models, "perception": perception,
+                               box_padding=float(opts["box_padding"]), registry=models, recogniser=recogniser)
+    return {"camera": camera, "models": models, "perception": perception, "recogniser": recogniser,
             "arm": SimArmController(world, tracking_tolerance=float(opts["tracking_tolerance"])),
             "hand": SimHandController(world), "clock": SimClock(world), "rng": np.random.default_rng(seed)}
 
@@ -314,6 +319,16 @@ def build_database_planner(robot: RobotModel, grasp_db: Any, seed: int = 0) -> A
     return DatabaseGraspPlanner(robot, grasp_db, seed=seed, order=DATABASE_ORDER, max_grasps=DATABASE_MAX_GRASPS)
 
 
+def build_recogniser(models: ModelRegistry, database_planner: Any) -> ModelFitRecogniser:
+    """The recogniser of a session: the grasp database's models (when one is open), then the scene's
+    declared known shapes not in it (the stand-in object database; shapes only, never poses)."""
+    shapes: list[ModelShape] = []
+    db = getattr(database_planner, "db", None)
+    if db is not None:
+        shapes += [ModelShape.of(m) for m in db.models()]
+    return ModelFitRecogniser([*shapes, *models.shapes()])
+
+
 def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | None = None, seed: int = 0,
                  gui: bool = False, options: dict[str, Any] | None = None) -> SimSession:
     """Open the simulated world of a scene with the simulated robot's services.
@@ -338,21 +353,22 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
     world = SimWorld(sc, model, seed=seed, gui=gui)
     startup = {"world": time.perf_counter() - t0}
     planning: dict[str, Any] = {}
+    database_planner = None
     try:
-        parts = _world_parts(sc, world, seed, opts)
+        t0 = time.perf_counter()
+        database_planner = build_database_planner(model, opts["grasp_db"], seed)
+        startup["database_planner"] = time.perf_counter() - t0
+        parts = _world_parts(sc, world, seed, opts, database_planner)
         camera, models, perception = parts["camera"], parts["models"], parts["perception"]
         arm, hand, clock, rng = parts["arm"], parts["hand"], parts["clock"], parts["rng"]
         planning = build_default_services(model, startup)
         if opts["planner_check_budget"] is not None and hasattr(planning["motion_planner"], "check_budget"):
             planning["motion_planner"].check_budget = int(opts["planner_check_budget"])
-        t0 = time.perf_counter()
-        database_planner = build_database_planner(model, opts["grasp_db"], seed)
-        startup["database_planner"] = time.perf_counter() - t0
         services = Services(robot=model, kinematics=planning["kinematics"], scene=planning["scene"],
                             motion_planner=planning["motion_planner"], cartesian=planning["cartesian"],
                             retimer=planning["retimer"], arm=arm, hand=hand, perception=perception, clock=clock,
                             cluster_planner=planning["cluster_planner"], database_planner=database_planner, rng=rng,
-                            extras={"models": models})
+                            extras={"models": models, "recogniser": parts["recogniser"]})
         session = SimSession(sc, model, world, services, camera, models)
         session.startup = startup
         session._opened = (seed, gui, opts)
@@ -365,6 +381,8 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
             session.warm_up()
             startup["warm_up"] = time.perf_counter() - t0
     except BaseException:
+        if database_planner is not None and hasattr(database_planner, "close"):
+            database_planner.close()
         ps = planning.get("scene")
         if ps is not None and not isinstance(ps, UnavailableService) and hasattr(ps, "close"):
             ps.close()

@@ -4,15 +4,18 @@ What perception reports (the robot's belief, built only from the camera, except 
 
 - a :class:`~bt_manip.msgs.GraspableObject` per movable object the camera sees (at least
   ``min_points`` pixels): ``reference_frame_id`` = the hand description's ``robot_frame``, the
-  cluster's points in that frame, ``collision_name`` = the object's name. Objects marked
-  ``known: true`` in the scene are "recognised": they also carry ``potential_models`` with a model
-  id from :class:`ModelRegistry` and their pose (ground truth plus optional noise), the stand-in
-  for a model-fitting recogniser;
+  cluster's points in that frame, ``collision_name`` = the object's name. Each cluster goes to the
+  recogniser (:class:`~bt_manip.services.recognition.ModelFitRecogniser`: the known models fitted
+  to the points, with the camera's depth image for what hides them); an accepted fit makes the
+  object "recognised": it carries ``potential_models`` with the model id, the fitted pose (plus
+  optional noise) and the score as ``confidence``. Nothing here reads an object's true pose or
+  whether the scene marks it known;
 - collision objects (poses in the world frame): an unknown object's box fitted to its cluster
   (z up, yaw of the minimum-area rectangle around the horizontal spread, from the table top to the
   cluster's top, padded: like a tabletop segmenter, perception assumes that what it sees over the
   table stands on it, up to :data:`RESTING_GAP` above; higher clusters get a box from their own
-  lowest point), a known object's own shape at its recognised pose, the table (``is_support``),
+  lowest point; the recogniser fits models standing on the table under the same assumption), a
+  recognised object's model shape at its fitted pose, the table (``is_support``),
   and the scene's static obstacles exactly as the scene file gives them: perception "knows" the
   static environment (a map), it does not see it.
 
@@ -32,6 +35,7 @@ import numpy as np
 from bt_manip.geometry import FloatArray, Pose, quat_from_axis_angle
 from bt_manip.msgs import CollisionObject, GraspableObject, ObjectModelPose, PointCluster
 from bt_manip.services.base import PerceptionResult
+from bt_manip.services.recognition import CameraView, ModelFitRecogniser, ModelShape, Recognition, mesh_file
 from sim_world.camera import Frame, SimCamera
 from sim_world.scene import ObjectSpec, Scene
 from sim_world.world import SimWorld
@@ -56,6 +60,7 @@ class KnownModel:
         dimensions: As :class:`~bt_manip.msgs.CollisionObject` (m).
         mesh: URDF path for ``mesh``.
         scale: Mesh scale.
+        resting: (roll, pitch) of the shape standing on a support (rad).
     """
 
     model_id: int
@@ -64,6 +69,7 @@ class KnownModel:
     dimensions: tuple[float, ...]
     mesh: str = ""
     scale: float = 1.0
+    resting: tuple[float, float] = (0.0, 0.0)
 
 
 def model_key(spec: ObjectSpec) -> str:
@@ -103,7 +109,7 @@ class ModelRegistry:
         key = model_key(spec)
         mid = model_id_of(key)
         if spec.shape == "urdf":
-            m = KnownModel(mid, key, "mesh", (), str(spec.urdf), spec.scale)
+            m = KnownModel(mid, key, "mesh", (), str(spec.urdf), spec.scale, (spec.roll, spec.pitch))
         else:
             m = KnownModel(mid, key, spec.shape, tuple(spec.dimensions))
         self.models[mid] = m
@@ -112,6 +118,11 @@ class ModelRegistry:
     def model(self, model_id: int) -> KnownModel:
         """The model of an id (KeyError when unknown)."""
         return self.models[model_id]
+
+    def shapes(self) -> list[ModelShape]:
+        """The models as the recogniser takes them."""
+        return [ModelShape(m.model_id, m.key, m.shape, m.dimensions, m.mesh, m.scale, m.resting)
+                for _, m in sorted(self.models.items())]
 
 
 # --------------------------------------------------------------------------- box fitting
@@ -191,23 +202,39 @@ def spec_collision_object(spec: ObjectSpec, pose: Pose, name: str | None = None)
     return CollisionObject(name or spec.name, spec.shape, tuple(spec.dimensions), pose)
 
 
+def model_collision_object(model: ModelShape, name: str, pose: Pose) -> CollisionObject:
+    """The collision object of a recognised model at its fitted pose (world frame)."""
+    if model.shape == "mesh":
+        return CollisionObject(name, "mesh", (), pose, str(mesh_file(model.mesh)), model.scale)
+    return CollisionObject(name, model.shape, tuple(model.dimensions), pose)
+
+
+def camera_view(camera: SimCamera, frame: Frame) -> CameraView:
+    """The recogniser's view of a frame (world frame)."""
+    view, proj = camera.matrices()
+    return CameraView(np.asarray(camera.spec.eye, dtype=float), np.asarray(view, dtype=float).reshape(4, 4, order="F"),
+                      np.asarray(proj, dtype=float).reshape(4, 4, order="F"), frame.depth)
+
+
 class SimPerception:
     """The perception service of the simulated robot (see the module docstring).
 
     Args:
-        world: The physics world (rendered by the camera; ground truth only for known objects' poses).
+        world: The physics world (rendered by the camera, segmented by its mask; no pose is read).
         camera: The camera; default the scene's camera.
         rng: Generator for depth and pose noise (needed when any noise is set).
-        position_noise: Std (m) of Gaussian noise on a recognised object's position (x, y only).
-        yaw_noise: Std (rad) of Gaussian noise on a recognised object's yaw.
+        position_noise: Std (m) of Gaussian noise added to a recognised object's fitted position (x, y).
+        yaw_noise: Std (rad) of Gaussian noise added to a recognised object's fitted yaw.
         box_padding: Padding (m) of fitted boxes.
         min_points: Fewer pixels than this means "not seen".
-        registry: Known models; default from the scene.
+        registry: Known models; default from the scene (the recogniser's models when none is given).
+        recogniser: Fits known models to clusters; default one over ``registry``'s models.
     """
 
     def __init__(self, world: SimWorld, camera: SimCamera | None = None, rng: np.random.Generator | None = None,
                  position_noise: float = 0.0, yaw_noise: float = 0.0, box_padding: float = 0.005,
-                 min_points: int = 10, registry: ModelRegistry | None = None) -> None:
+                 min_points: int = 10, registry: ModelRegistry | None = None,
+                 recogniser: ModelFitRecogniser | None = None) -> None:
         self.world = world
         self.camera = camera or SimCamera(world)
         self.rng = rng
@@ -216,6 +243,7 @@ class SimPerception:
         self.box_padding = box_padding
         self.min_points = min_points
         self.registry = registry or ModelRegistry.from_scene(world.scene)
+        self.recogniser = recogniser or ModelFitRecogniser(self.registry.shapes())
         self.last_frame: Frame | None = None
         self.last_timing: dict[str, float] = {}
 
@@ -235,28 +263,36 @@ class SimPerception:
         table = w.scene.table
         objects: list[GraspableObject] = []
         collision: list[CollisionObject] = []
+        recognitions: list[tuple[str, Recognition]] = []
+        view = camera_view(self.camera, frame)
+        recognition_s = 0.0
         for name in w.movable_names:
-            spec = w.specs[name]
             pts = self.camera.cluster(frame, w.body(name))
             if len(pts) < self.min_points:
                 log.warning("perception: '%s' not seen (%d pixels)", name, len(pts))
                 continue
             pts_robot = T_robot_world.apply(pts)
             cluster = PointCluster(robot_frame, tuple((float(x), float(y), float(z)) for x, y, z in pts_robot))
+            cx, cy = pts[:, 0].mean(), pts[:, 1].mean()
+            over_table = abs(cx - table.center[0]) <= table.size[0] / 2 and abs(cy - table.center[1]) <= table.size[1] / 2
+            # standing on the table (lowest point seen within RESTING_GAP of the top): down to the top
+            low = float(pts[:, 2].min())
+            floor = table.top_z if over_table and table.top_z - 0.01 < low < table.top_z + RESTING_GAP else None
+            tr = time.perf_counter()
+            rec = self.recogniser.recognise(pts, view, floor)
+            recognition_s += time.perf_counter() - tr
+            recognitions.append((name, rec))
             models: tuple[ObjectModelPose, ...] = ()
-            if spec.known:
-                pose = self._recognised_pose(name)
-                model = self.registry.add(spec)  # idempotent: the same shape keeps its id
-                models = (ObjectModelPose(model.model_id, T_robot_world @ pose),)
-                collision.append(spec_collision_object(spec, pose))
+            if rec.accepted is not None:
+                fit = rec.accepted
+                pose = self._perturbed(fit.pose)
+                models = (ObjectModelPose(fit.model_id, T_robot_world @ pose, confidence=fit.score),)
+                collision.append(model_collision_object(self.recogniser.models[fit.model_id], name, pose))
+                log.info("perception: '%s' recognised as model %d (score %.2f)", name, fit.model_id, fit.score)
             else:
-                cx, cy = pts[:, 0].mean(), pts[:, 1].mean()
-                over_table = abs(cx - table.center[0]) <= table.size[0] / 2 and abs(cy - table.center[1]) <= table.size[1] / 2
-                # standing on the table (lowest point seen within RESTING_GAP of the top): down to the top
-                low = float(pts[:, 2].min())
-                floor = table.top_z if over_table and table.top_z - 0.01 < low < table.top_z + RESTING_GAP else None
                 box_pose, dims = fit_box(pts, floor, self.box_padding)
                 collision.append(CollisionObject(name, "box", dims, box_pose))
+                log.info("perception: '%s' not recognised: %s", name, rec.reason)
             objects.append(GraspableObject(reference_frame_id=robot_frame, potential_models=models, cluster=cluster,
                                            collision_name=name))
         collision.append(CollisionObject(SUPPORT_NAME, "box", table.dimensions, table.pose, is_support=True))
@@ -264,12 +300,13 @@ class SimPerception:
             collision.append(spec_collision_object(spec, spec.pose))
         t2 = time.perf_counter()
         self.last_frame = frame
-        self.last_timing = {"render_s": t1 - t0, "segmentation_s": t2 - t1, "total_s": t2 - t0}
+        self.last_timing = {"render_s": t1 - t0, "segmentation_s": t2 - t1 - recognition_s,
+                            "recognition_s": recognition_s, "total_s": t2 - t0}
         log.info("perception: %d objects, %d collision objects in %.3f s", len(objects), len(collision), t2 - t0)
-        return PerceptionResult(tuple(objects), tuple(collision), SUPPORT_NAME)
+        return PerceptionResult(tuple(objects), tuple(collision), SUPPORT_NAME, tuple(recognitions))
 
-    def _recognised_pose(self, name: str) -> Pose:
-        pose = self.world.object_pose(name)
+    def _perturbed(self, pose: Pose) -> Pose:
+        """A recognised pose with the configured noise (none by default)."""
         if self.position_noise <= 0 and self.yaw_noise <= 0:
             return pose
         rng = self._rng()

@@ -26,6 +26,13 @@ The distribution (all positions in the robot frame, metres; yaws uniform in [-pi
   slot. Not two obstacles at an angle (a corner): the Panda's palm is 20 cm long across the
   closing direction and 6 cm thick, so a hand between two taller obstacles 2 to 4 cm away must
   close parallel to both. The place location as above, 12 cm clear of every obstacle.
+- ``known``: the target is a known object, one of :data:`KNOWN_MODELS` (the shipped grasp
+  database's block and can, ``known: true``; recognised from the point cloud, never read from the
+  scene), among 1 to 3 neighbours, the first 2 to 5 cm from it: with probability 0.4 the other known
+  model, else an unknown object (box, cylinder, sphere or the duck mesh) whose shape differs from
+  every known model by at least 1.5 cm in some dimension (:func:`like_known` rejects the others),
+  so that "unknown" is a fact about the shape. With probability 0.5 a wall (0.02 x 0.2 x 0.15 m)
+  stands 4 to 7 cm beyond the place location's footprint: a place region near an obstacle.
 - No two footprints (bounding circles + 1.5 cm) overlap (``tight``: the footprint polygons keep
   the stated gaps). Every size fits the hand's 8 cm opening across at least one horizontal axis.
 """
@@ -38,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-KINDS = ("single", "mixed", "clutter", "tight")
+KINDS = ("single", "mixed", "clutter", "tight", "known")
 #: pybullet_data ``random_urdfs`` meshes of the ``tight`` kind: index -> (x_lo, x_hi, y_lo, y_hi, height)
 #: of the collision mesh's bounds at scale 1 (m, about the base origin).
 MESHES = {
@@ -59,6 +66,14 @@ TIGHT_GAP = (0.02, 0.04)
 FACE_ANGLE = math.radians(10.0)
 #: A ``tight`` scene's place location keeps this far (m) from every obstacle (the palm is 20 cm long).
 TIGHT_PLACE_CLEARANCE = 0.12
+
+#: The known models of the ``known`` kind: the shipped grasp database's (name, scene entry, footprint radius).
+KNOWN_MODELS: tuple[tuple[str, dict[str, Any], float], ...] = (
+    ("block", {"shape": "box", "size": [0.06, 0.03, 0.05], "mass": 0.08}, 0.5 * math.hypot(0.06, 0.03)),
+    ("can", {"shape": "cylinder", "radius": 0.03, "height": 0.12, "mass": 0.2}, 0.03),
+)
+#: An unknown object must differ from every known model by this much (m) in some dimension.
+UNKNOWN_MARGIN = 0.015
 TABLE = {"center": [0.55, 0.0], "size": [0.8, 1.2], "top_z": 0.0}
 
 
@@ -104,6 +119,67 @@ def _object(rng: np.random.Generator, name: str, shape: str) -> tuple[dict[str, 
     scale = rng.uniform(0.6, 0.8)
     return {"name": name, "shape": "urdf", "urdf": "duck_vhacd.urdf", "scale": round(float(scale), 3),
             "roll": 1.5708, "mass": 0.1}, 0.06 * scale / 0.7
+
+
+def like_known(entry: dict[str, Any], margin: float = UNKNOWN_MARGIN) -> bool:
+    """Whether a scene entry's shape is within ``margin`` of a known model in every dimension."""
+    for _, model, _ in KNOWN_MODELS:
+        if entry["shape"] != model["shape"]:
+            continue
+        if entry["shape"] == "box":
+            a, b = sorted(entry["size"][:2]), sorted(model["size"][:2])
+            if all(abs(x - y) < margin for x, y in zip([*a, entry["size"][2]], [*b, model["size"][2]], strict=True)):
+                return True
+        elif entry["shape"] == "cylinder":
+            if abs(entry["radius"] - model["radius"]) < margin and abs(entry["height"] - model["height"]) < margin:
+                return True
+    return False
+
+
+def _known_scene(rng: np.random.Generator, index: int) -> BenchScene:
+    """A scene of the ``known`` kind (see the module docstring)."""
+    k = int(rng.integers(len(KNOWN_MODELS)))
+    name, entry, r = KNOWN_MODELS[k]
+    xy = np.array([rng.uniform(0.4, 0.6), rng.uniform(-0.18, 0.18)])
+    target = {"name": "target", **entry, "known": True, "xy": [round(float(xy[0]), 4), round(float(xy[1]), 4)],
+              "yaw": round(float(rng.uniform(-math.pi, math.pi)), 4)}
+    objects, placed = [target], [(float(xy[0]), float(xy[1]), r)]
+    for j in range(int(rng.integers(1, 4))):
+        if rng.random() < 0.4:
+            _, other_entry, rr = KNOWN_MODELS[1 - k]
+            other: dict[str, Any] = {"name": f"neighbour{j}", **other_entry, "known": True}
+        else:
+            while True:
+                other, rr = _object(rng, f"neighbour{j}", str(rng.choice(("box", "cylinder", "sphere", "duck"))))
+                if not like_known(other):
+                    break
+        for _ in range(200):
+            if j == 0:  # the first neighbour close: 2 to 5 cm between the footprints
+                ang = rng.uniform(-math.pi, math.pi)
+                p = xy + (r + rr + rng.uniform(0.02, 0.05)) * np.array([math.cos(ang), math.sin(ang)])
+            else:
+                p = np.array([rng.uniform(0.3, 0.66), rng.uniform(-0.3, 0.3)])
+            if 0.3 <= p[0] <= 0.68 and abs(p[1]) <= 0.32 and _free(p, rr, placed):
+                other.update(xy=[round(float(p[0]), 4), round(float(p[1]), 4)],
+                             yaw=round(float(rng.uniform(-math.pi, math.pi)), 4))
+                objects.append(other)
+                placed.append((float(p[0]), float(p[1]), rr))
+                break
+    p = _place_location(rng, xy, r, placed[1:], x_range=(0.4, 0.6), min_distance=0.14)
+    obstacles: list[dict[str, Any]] = []
+    if rng.random() < 0.5:  # a wall beside the place location, its face 4 to 7 cm from the footprint
+        ang = rng.uniform(-math.pi, math.pi)
+        d = r + rng.uniform(0.04, 0.07) + 0.01
+        c = p + d * np.array([math.cos(ang), math.sin(ang)])
+        wall_r = math.hypot(0.01, 0.1)
+        if all(math.hypot(c[0] - x, c[1] - y) >= wall_r + rr + 0.02 for x, y, rr in placed):
+            obstacles.append({"name": "wall", "shape": "box", "size": [0.02, 0.2, 0.15],
+                              "position": [round(float(c[0]), 4), round(float(c[1]), 4), 0.075],
+                              "yaw": round(float(ang), 4)})
+    data = {"description": f"bench scene {index} (known)", "robot": "panda", "table": dict(TABLE),
+            "objects": objects, "obstacles": obstacles}
+    return BenchScene(data, "target", (round(float(p[0]), 4), round(float(p[1]), 4)),
+                      round(float(rng.uniform(-math.pi, math.pi)), 4), entry["shape"])
 
 
 def _free(xy: np.ndarray, r: float, placed: list[tuple[float, float, float]], gap: float = 0.015) -> bool:
@@ -256,6 +332,8 @@ def random_scene(rng: np.random.Generator, kind: str = "single", index: int = 0)
         raise ValueError(f"unknown scene kind '{kind}'; valid: {', '.join(KINDS)}")
     if kind == "tight":
         return _tight_scene(rng, index)
+    if kind == "known":
+        return _known_scene(rng, index)
     shapes = ("box", "cylinder") if kind != "mixed" else ("box", "cylinder", "sphere", "duck")
     shape = str(rng.choice(shapes))
     target, r = _object(rng, "target", shape)
@@ -286,10 +364,11 @@ def random_scene(rng: np.random.Generator, kind: str = "single", index: int = 0)
 
 
 def _place_location(rng: np.random.Generator, xy: np.ndarray, r: float,
-                    others: list[tuple[float, float, float]]) -> np.ndarray:
+                    others: list[tuple[float, float, float]], x_range: tuple[float, float] = (0.38, 0.62),
+                    min_distance: float = 0.12) -> np.ndarray:
     for _ in range(1000):
-        p = np.array([rng.uniform(0.38, 0.62), rng.uniform(-0.25, 0.25)])
-        if math.hypot(*(p - xy)) >= 0.12 and _free(p, r, others, gap=0.06):
+        p = np.array([rng.uniform(*x_range), rng.uniform(-0.25, 0.25)])
+        if math.hypot(*(p - xy)) >= min_distance and _free(p, r, others, gap=0.06):
             return p
     raise RuntimeError("no free place location")  # pragma: no cover - the distribution always leaves room
 

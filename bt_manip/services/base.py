@@ -382,11 +382,27 @@ class PerceptionResult:
     objects: tuple[GraspableObject, ...]
     collision_objects: tuple[CollisionObject, ...]
     support_surface: str
+    #: (collision name, :class:`~bt_manip.services.recognition.Recognition`) of every cluster the
+    #: recogniser was asked about, in the order of ``objects``.
+    recognitions: tuple[tuple[str, Any], ...] = ()
 
 
 @runtime_checkable
 class Perception(Protocol):
     def perceive(self) -> PerceptionResult: ...
+
+
+@runtime_checkable
+class Recogniser(Protocol):
+    """Recognises known object models in a segmented cluster (``bt_manip.services.recognition``).
+
+    ``recognise(points, view, support_z)``: the cluster (N, 3) in a z-up frame, the
+    :class:`~bt_manip.services.recognition.CameraView` it was seen by, the height of the support it
+    stands on (``None``: unknown) -> a :class:`~bt_manip.services.recognition.Recognition` (the
+    accepted model id, pose ``T_frame_model`` and score, or ``None`` and why).
+    """
+
+    def recognise(self, points: FloatArray, view: Any, support_z: float | None = None) -> Any: ...
 
 
 @runtime_checkable

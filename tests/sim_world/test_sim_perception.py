@@ -154,8 +154,9 @@ def test_known_objects_come_with_a_model_and_their_own_shape(mixed: SimWorld) ->
     model = can.potential_models[0]
     assert model.model_id == model_id_of(model_key(spec)) == model_id_of("cylinder r=0.0300 h=0.1200")
     truth = mixed.object_pose("can")
-    seen = mixed.robot_base_pose() @ model.pose
-    assert np.linalg.norm(seen.p - truth.p) < 1e-6 and quat_angle(seen.q, truth.q) < 1e-6
+    seen = mixed.robot_base_pose() @ model.pose  # fitted to the cluster, not read from the world
+    assert np.linalg.norm(seen.p - truth.p) < 2e-3 and quat_angle(seen.q, truth.q) < 0.01  # the can's yaw is free
+    assert 0.9 < model.confidence <= 1.0
     assert shapes["can"].shape == "cylinder" and shapes["can"].dimensions == (0.03, 0.12)
     for name in ("box1", "ball", "duck"):
         assert objects[name].potential_models == ()
@@ -170,7 +171,7 @@ def test_pose_noise_is_seeded_and_bounded(mixed: SimWorld) -> None:
     a, b, c = model_pose(4), model_pose(4), model_pose(5)
     assert a == b and a != c
     truth = mixed.robot_base_pose().inverse() @ mixed.object_pose("can")
-    assert 0 < np.linalg.norm(a.p - truth.p) < 0.03 and a.p[2] == pytest.approx(truth.p[2])
+    assert 0 < np.linalg.norm(a.p - truth.p) < 0.03 and a.p[2] == pytest.approx(truth.p[2], abs=2e-3)
 
 
 def test_obstacles_are_reported_as_they_are(clutter: SimWorld) -> None:
@@ -197,7 +198,7 @@ def test_points_are_transformed_into_a_moved_robot_frame(tmp_path: Path) -> None
         d = surface_distance(world.specs["box1"], world.object_pose("box1"), pts_world)
         assert np.abs(d).max() < 2e-3
         seen = T_world_robot @ objects["can"].potential_models[0].pose
-        assert np.linalg.norm(seen.p - world.object_pose("can").p) < 1e-6
+        assert np.linalg.norm(seen.p - world.object_pose("can").p) < 2e-3
 
 
 def test_fit_box_is_tight_for_a_rotated_rectangle() -> None:
