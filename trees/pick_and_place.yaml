@@ -1,5 +1,6 @@
 # Pick up an object and place it: the pickup and place trees composed as subtrees; the grasp and
-# the way the object is held flow from pickup into place through port remapping.
+# the way the object is held flow from pickup into place through port remapping. The place section
+# goes to the pickup too: its OrderGraspsByPlace tries first the grasps that leave a feasible place.
 tree: pick_and_place
 description: pick up the pickup goal's object and place it where the place goal says
 inputs:
@@ -14,7 +15,8 @@ root:
   Sequence:
     name: pick_and_place
     children:
-      - Subtree: {ref: pickup, name: pickup, ports: {pickup: $pickup, seed: $seed, pickup_result: $pickup_result,
+      - Subtree: {ref: pickup, name: pickup, ports: {pickup: $pickup, place: $place, seed: $seed,
+                                                    pickup_result: $pickup_result,
                                                     object_in_hand: $object_in_hand, object_pose: $object_pose}}
       - Subtree: {ref: place, name: place, ports: {place: $place, pickup: $pickup, grasp: $pickup_result.grasp,
                                                   object_in_hand: $object_in_hand, object_pose: $object_pose,

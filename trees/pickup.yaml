@@ -7,6 +7,8 @@ description: pick up the goal's target object (PickupGoal -> PickupResult)
 inputs:
   pickup: {type: PickupGoal, required: true, description: the pickup goal}
   seed: {type: int, default: 0, description: motion planner seed}
+  place: {type: any, default: null, description: the place this pickup is for (pick and place) -- feasible grasps
+                                                 whose held object has a feasible place go first}
 outputs:
   pickup_result: {type: PickupResult, description: the PickupResult}
   object_in_hand: {type: pose, description: how the object is held (its pose in the hand frame)}
@@ -85,6 +87,9 @@ root:
                                            grasps: $grasps, source: $grasp_source, error: $error}
                             - TestGrasps: {name: test_cluster_grasps, goal: $pickup, grasps: $grasps, append: true,
                                            plans: $plans, tested: $tested, feasible: $feasible}
+                # With a place section (pick and place): the grasps whose held object can be placed first.
+                - OrderGraspsByPlace: {name: order_by_place, goal: $pickup, place: $place, plans: $plans,
+                                       ordered: $plans}
                 - Selector:
                     name: execute_unless_testing
                     children:

@@ -27,6 +27,24 @@ from bt_manip.services.contexts import object_name
 from bt_manip.services.place_locations import resolve_locations
 
 
+def resolve_place_goal(scene: Any, place: Any, pickup: PickupGoal, grasp: Any, object_pose: Any,
+                       release_height: float) -> PlaceGoal:
+    """The PlaceGoal of a place section (PlaceGoalSpec or PlaceGoal) for the object of ``pickup``,
+    resting at ``object_pose`` before it is picked up: its locations resolved (see
+    :func:`~bt_manip.services.place_locations.resolve_locations`), the grasp set when given.
+
+    Raises:
+        ServiceError: an unknown support, or one without a top.
+    """
+    spec = PlaceGoalSpec(goal=place) if isinstance(place, PlaceGoal) else place
+    name = object_name(pickup)
+    start_support = pickup.collision_support_surface_name
+    support = spec.goal.collision_support_surface_name or start_support
+    locations = resolve_locations(scene, spec, name, start_support, support, object_pose, release_height)
+    return replace(spec.goal, place_locations=tuple(locations), collision_object_name=name,
+                   collision_support_surface_name=support, **({"grasp": grasp} if grasp is not None else {}))
+
+
 @register_node
 class PlanPlaceLocations(BtNode):
     """Place locations of the goal (poses, or xy + yaw resting on the support), or generated in its region."""
@@ -44,25 +62,15 @@ class PlanPlaceLocations(BtNode):
     def update(self) -> Status:
         s = self.services
         assert s is not None, f"{self.name}: needs the robot's services"
-        spec = self.read("place")
-        if isinstance(spec, PlaceGoal):
-            spec = PlaceGoalSpec(goal=spec)
-        pickup: PickupGoal = self.read("pickup")
-        name = object_name(pickup)
-        start_support = pickup.collision_support_surface_name
-        support = spec.goal.collision_support_surface_name or start_support
         t0 = time.perf_counter()
         try:
-            locations = resolve_locations(s.scene, spec, name, start_support, support, self.read("object_pose"),
-                                          float(self.read("release_height")))
+            goal = resolve_place_goal(s.scene, self.read("place"), self.read("pickup"), self.read("grasp"),
+                                      self.read("object_pose"), float(self.read("release_height")))
         except ServiceError as exc:  # an unknown support, or one without a top: a planning failure
             self.feedback_message = f"cannot resolve the place locations: {exc}"
             return Status.FAILURE
         s.record("place_locations", time.perf_counter() - t0)
-        grasp = self.read("grasp")
-        goal = replace(spec.goal, place_locations=tuple(locations), collision_object_name=name,
-                       collision_support_surface_name=support,
-                       **({"grasp": grasp} if grasp is not None else {}))
+        locations = list(goal.place_locations)
         self.write("goal", goal)
         self.write("locations", locations)
         self.feedback_message = f"{len(locations)} place locations"

@@ -34,7 +34,7 @@ root:
               name: move_one_object
               children:
                 - MakePickupGoal: {name: make_pickup_goal, object: $object, section: $pickup_template, goal: $pickup_goal}
-                - Subtree: {ref: pickup, name: pick_one, ports: {pickup: $pickup_goal, seed: $seed,
+                - Subtree: {ref: pickup, name: pick_one, ports: {pickup: $pickup_goal, place: $place_goal, seed: $seed,
                                                                 pickup_result: $pickup_result,
                                                                 object_in_hand: $object_in_hand,
                                                                 object_pose: $object_pose}}

@@ -1,0 +1,80 @@
+"""The place-aware grasp order: feasible grasps ordered (or filtered) by whether their place is feasible.
+
+``OrderGraspsByPlace`` sits between ``TestGrasps`` and the ``TryEach`` of the pickup tree and is fed
+by the place section of a pick and place (``trees/pick_and_place.yaml`` passes it to the pickup
+subtree). Without a place section (the pickup tree alone) it passes the plans through unchanged.
+"""
+
+from __future__ import annotations
+
+import time
+
+from py_trees.common import Status
+
+from bt_manip.behaviours.pickup import feasibility_tester
+from bt_manip.behaviours.place import resolve_place_goal
+from bt_manip.errors import ServiceError
+from bt_manip.language import BtNode, Port, register_node
+from bt_manip.msgs import PickupGoal
+from bt_manip.services.contexts import object_name
+from bt_manip.services.place_aware import check_places, order_by_place
+
+
+@register_node
+class OrderGraspsByPlace(BtNode):
+    """Feasible grasp plans, those whose held object has a feasible place first (or only those).
+
+    Each plan is tested with the place feasibility checks against the place section's locations,
+    the object as that grasp would hold it (``bt_manip.services.place_aware``), before any pickup
+    motion. The time is recorded as the ``place_feasibility`` stage.
+    """
+
+    MODES = ("order", "filter")
+
+    PORTS = (
+        Port.input("goal", "PickupGoal", required=True, description="the pickup goal"),
+        Port.input("place", "any", default=None,
+                   description="the place section (PlaceGoalSpec or PlaceGoal); none: the plans pass unchanged"),
+        Port.input("plans", "list", required=True, description="feasible GraspPlans (from TestGrasps)"),
+        Port.input("mode", "str", default="order", choices=MODES, literal_only=True,
+                   description="order: those admitting a place first, then the rest; filter: only those"),
+        Port.input("enough", "int", default=3,
+                   description="stop testing once this many plans admit a place (0: test every plan)"),
+        Port.input("release_height", "float", default=0.003, description="height above resting to release at (m)"),
+        Port.output("ordered", "list", description="the plans in their new order"),
+        Port.output("checks", "list", description="(grasp, feasible place count or None when untested) per plan"),
+    )
+
+    def update(self) -> Status:
+        plans = list(self.read("plans") or [])
+        place = self.read("place")
+        if place is None or not plans:
+            self.write("ordered", plans)
+            self.write("checks", [])
+            self.feedback_message = "no place section: plans unchanged" if place is None else "no plans"
+            return Status.SUCCESS
+        s = self.services
+        assert s is not None, f"{self.name}: needs the robot's services"
+        pickup: PickupGoal = self.read("goal")
+        name = object_name(pickup)
+        t0 = time.perf_counter()
+        try:
+            goal = resolve_place_goal(s.scene, place, pickup, None, s.scene.object_pose(name),
+                                      float(self.read("release_height")))
+        except ServiceError as exc:  # the place tree reports it; the pickup goes on as it would alone
+            self.write("ordered", plans)
+            self.write("checks", [])
+            self.feedback_message = f"place locations unresolved ({exc}): plans unchanged"
+            return Status.SUCCESS
+        checks = check_places(s.robot, s.kinematics, s.scene, feasibility_tester(s), plans, goal, name,
+                              rng=s.rng, enough=max(0, int(self.read("enough"))))
+        s.record("place_feasibility", time.perf_counter() - t0)
+        ordered = order_by_place(checks, str(self.read("mode")))
+        self.write("ordered", ordered)
+        self.write("checks", [(c.plan.grasp, c.feasible) for c in checks])
+        admit = sum(1 for c in checks if c.feasible)
+        tested = sum(1 for c in checks if c.feasible is not None)
+        moved = sum(1 for a, b in zip(plans, ordered, strict=False) if a is not b)
+        self.feedback_message = (f"{admit} of {tested} tested grasps admit a place ({len(goal.place_locations)} "
+                                 f"locations); {moved} plans moved in {1e3 * (time.perf_counter() - t0):.0f} ms")
+        return Status.SUCCESS
