@@ -48,9 +48,10 @@ def orientation_error(target: Pose, final: Pose, symmetry: float) -> float:
     return best
 
 
-def run_scene(scene: BenchScene, seed: int, known: bool = False, faults: Any = None) -> dict[str, Any]:
-    """Run pick and place on one scene (with a fault table, when given: see :mod:`bt_manip.faults`);
-    the row of figures the report aggregates."""
+def run_scene(scene: BenchScene, seed: int, known: bool = False, faults: Any = None,
+              tree: str = "pick_and_place") -> dict[str, Any]:
+    """Run pick and place (``tree``: a shipped tree's name or a file) on one scene (with a fault
+    table, when given: see :mod:`bt_manip.faults`); the row of figures the report aggregates."""
     from bt_manip.api import open_task
 
     data = scene.data
@@ -61,7 +62,7 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False, faults: Any = N
         path.write_text(yaml.safe_dump(data, sort_keys=False))
         t0 = time.perf_counter()
         # warm_up: the one-off first-call costs (toppra, the collision kernel) stay out of the planning times
-        with open_task("pick_and_place", path, goal_for(scene), seed=seed, options={"warm_up": True},
+        with open_task(tree, path, goal_for(scene), seed=seed, options={"warm_up": True},
                        faults=faults) as task:
             start = task.session.object_poses()
             out = task.run()
@@ -108,29 +109,30 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False, faults: Any = N
     return row
 
 
-def _job(args: tuple[int, int, str, bool, Any]) -> dict[str, Any]:
-    index, seed, kind, known, faults = args
+def _job(args: tuple[int, int, str, bool, Any, str]) -> dict[str, Any]:
+    index, seed, kind, known, faults, tree = args
     scene = random_scene(np.random.default_rng([seed, index]), kind, index)
-    row = run_scene(scene, seed + index, known, faults)
+    row = run_scene(scene, seed + index, known, faults, tree)
     row["index"] = index
     return row
 
 
-def _actor_job(state: None, args: tuple[int, int, str, bool, Any]) -> dict[str, Any]:
+def _actor_job(state: None, args: tuple[int, int, str, bool, Any, str]) -> dict[str, Any]:
     return _job(args)
 
 
 def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = False, workers: int | None = 1,
               progress: Callable[[int, int, dict[str, Any]], None] | None = None,
-              ray: str | None = None, faults: Any = None) -> list[dict[str, Any]]:
+              ray: str | None = None, faults: Any = None, tree: str = "pick_and_place") -> list[dict[str, Any]]:
     """Run ``scenes`` randomised scenes (scene i from seed ``[seed, i]``), each with the fault table
     ``faults`` when given (a file or plain data); rows in scene order.
 
     ``workers``: processes (None: 1); with ``ray``, the scenes run on Ray actors instead
     (:mod:`bt_manip.bench.scale_out`; ``"local"`` or a cluster address), at most ``workers`` of
-    them (None: one per CPU; a local instance gets ``workers`` CPUs).
+    them (None: one per CPU; a local instance gets ``workers`` CPUs). ``tree``: the pick-and-place
+    tree (a shipped tree's name or a file).
     """
-    jobs = [(i, seed, kind, known, faults) for i in range(scenes)]
+    jobs = [(i, seed, kind, known, faults, tree) for i in range(scenes)]
     rows: list[dict[str, Any]] = []
     results: Iterable[dict[str, Any]]
     if ray is not None:
@@ -195,6 +197,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "wall_s": {"median": pct([r["wall_s"] for r in rows], 50)},
         "ticks": {"median": pct([r["ticks"] for r in rows], 50)},
         "attempts": {"mean": float(np.mean([r["attempts"] for r in rows])) if rows else 0.0},
+        # a pickup that succeeded with a grasp whose place then was unfeasible at every location
+        "picked_but_place_unfeasible": sum(1 for r in rows if r["pickup"] == "SUCCESS" and r["place"] == "UNFEASIBLE"),
         "place_error_m": {"median": pct([r["place_error_m"] for r in rows if "place_error_m" in r], 50),
                           "max": max((r["place_error_m"] for r in rows if "place_error_m" in r), default=None)},
         "others_moved_m": {"max": max((r["others_moved_m"] for r in rows if "others_moved_m" in r), default=None),

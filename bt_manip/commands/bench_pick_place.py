@@ -23,6 +23,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None,
                    help="scenes run in this many processes (default 1); with --ray: at most this many actors "
                         "(default one per CPU)")
+    p.add_argument("--tree", default="pick_and_place", help="the pick-and-place tree (a shipped name or a file)")
     p.add_argument("--json", metavar="OUT", help="write the figures (and the per-scene rows) here")
     add_ray_argument(p)
     p.add_argument("--faults", metavar="FILE", default=None,
@@ -53,7 +54,7 @@ def _run(args: argparse.Namespace) -> int:
 
         t0 = time.perf_counter()
         rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress, ray=args.ray,
-                         faults=faults)
+                         faults=faults, tree=args.tree)
         total = time.perf_counter() - t0
     figures = summarise(rows)
     lo, hi = figures["ci95"]
@@ -61,7 +62,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"pick and place, {figures['scenes']} {args.kind} scenes (seed {args.seed}{', known' if args.known else ''})")
     print(f"  succeeded {figures['succeeded']}/{figures['scenes']} = {100 * figures['success_rate']:.1f}% "
           f"(95% CI {100 * lo:.1f}-{100 * hi:.1f}%); pickups succeeded {pick_ok}/{figures['scenes']}")
-    print(f"  failures: {figures['failures'] or 'none'}")
+    print(f"  failures: {figures['failures'] or 'none'}; pickups whose place was then unfeasible: "
+          f"{figures['picked_but_place_unfeasible']}")
     print(f"  planning per task: median {figures['planning_ms']['median']:.0f} ms, p95 {figures['planning_ms']['p95']:.0f} ms")
     print(f"  simulated time per task: median {figures['motion_s']['median']:.2f} s; wall per task: median "
           f"{figures['wall_s']['median']:.2f} s; ticks median {figures['ticks']['median']:.0f}; "
