@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 from py_trees.common import Status
 
 from bt_manip.behaviours.pickup import feasibility_tester
@@ -38,7 +39,7 @@ class OrderGraspsByPlace(BtNode):
         Port.input("plans", "list", required=True, description="feasible GraspPlans (from TestGrasps)"),
         Port.input("mode", "str", default="order", choices=MODES, literal_only=True,
                    description="order: those admitting a place first, then the rest; filter: only those"),
-        Port.input("enough", "int", default=3,
+        Port.input("enough", "int", default=2,
                    description="stop testing once this many plans admit a place (0: test every plan)"),
         Port.input("release_height", "float", default=0.003, description="height above resting to release at (m)"),
         Port.output("ordered", "list", description="the plans in their new order"),
@@ -66,8 +67,12 @@ class OrderGraspsByPlace(BtNode):
             self.write("checks", [])
             self.feedback_message = f"place locations unresolved ({exc}): plans unchanged"
             return Status.SUCCESS
+        # IK seeds from a stream of its own: the services' stream (and so the rest of the task) stays
+        # as it would be without this node
+        seq = s.rng.bit_generator.seed_seq
+        rng = np.random.default_rng(seq.spawn(1)[0] if isinstance(seq, np.random.SeedSequence) else 0)
         checks = check_places(s.robot, s.kinematics, s.scene, feasibility_tester(s), plans, goal, name,
-                              rng=s.rng, enough=max(0, int(self.read("enough"))))
+                              rng=rng, enough=max(0, int(self.read("enough"))))
         s.record("place_feasibility", time.perf_counter() - t0)
         ordered = order_by_place(checks, str(self.read("mode")))
         self.write("ordered", ordered)
