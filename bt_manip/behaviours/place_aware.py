@@ -49,14 +49,15 @@ class OrderGraspsByPlace(BtNode):
     def update(self) -> Status:
         plans = list(self.read("plans") or [])
         place = self.read("place")
-        if place is None or not plans:
+        pickup: PickupGoal = self.read("goal")
+        if place is None or not plans or pickup.only_perform_feasibility_test:
             self.write("ordered", plans)
             self.write("checks", [])
-            self.feedback_message = "no place section: plans unchanged" if place is None else "no plans"
+            self.feedback_message = ("no place section: plans unchanged" if place is None else "no plans" if not plans
+                                     else "feasibility test only: plans unchanged")
             return Status.SUCCESS
         s = self.services
         assert s is not None, f"{self.name}: needs the robot's services"
-        pickup: PickupGoal = self.read("goal")
         name = object_name(pickup)
         t0 = time.perf_counter()
         try:
