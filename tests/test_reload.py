@@ -111,7 +111,8 @@ def test_step_reload(files: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch,
     line = good[: good.index("tree: pickup")].count("\n") + 2
     assert f"{tree}:{line}:1: bogus" in out[failed:]
     assert "> tick\ntick 3 (t=" in out  # the old task went on: its third tick
-    assert "reloaded tree 'pickup' (37 nodes) in " in out
+    nodes = out[out.index("stepping tree 'pickup' ("):].split("(", 1)[1].split(" ", 1)[0]  # the tree as first loaded
+    assert f"reloaded tree 'pickup' ({nodes} nodes) in " in out
     after = out[out.index("reloaded tree"):]
     assert "go_to_pregrasp" in after and "move_to_pregrasp" not in after
     assert "close_hand (" in after and "<B>" in after  # the breakpoint was carried over
