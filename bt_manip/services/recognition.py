@@ -388,7 +388,7 @@ class ModelFitRecogniser:
         max_points: Clusters are subsampled to at most this many points for the fit (seeded).
     """
 
-    def __init__(self, models: Iterable[object], *, inlier_distance: float = 0.004, min_inliers: float = 0.9,
+    def __init__(self, models: Iterable[object], *, inlier_distance: float = 0.003, min_inliers: float = 0.95,
                  min_coverage: float = 0.9, min_score: float = 0.85, size_margin: float = 0.02,
                  max_points: int = 1500, step: float = SAMPLE_SPACING) -> None:
         self.inlier_distance = float(inlier_distance)

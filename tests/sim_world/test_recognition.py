@@ -196,3 +196,12 @@ def test_too_few_points_stay_unknown(recogniser: ModelFitRecogniser, panda: Robo
         view = camera_view(camera, camera.capture())
         rec = recogniser.recognise(np.zeros((5, 3)), view, 0.0)
         assert rec.accepted is None and "too few" in rec.reason
+
+
+def test_a_square_box_half_hidden_by_a_wall_is_not_the_can(panda: RobotModel) -> None:
+    # 5 x 5 x 12 cm beside a 28 cm wall: its visible faces lie within 5 mm of a 3 cm radius can
+    scene = Path(__file__).resolve().parent.parent / "fixtures" / "scenes" / "pickup" / "tight_wall_side.yaml"
+    with SimWorld(load_scene(scene), panda) as world:
+        rec = ModelFitRecogniser(models_of(CAN, BLOCK))
+        (name, r), = SimPerception(world, recogniser=rec).perceive().recognitions
+        assert r.accepted is None and r.fits[0].inlier_fraction < rec.min_inliers, r.fits[0]
