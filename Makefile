@@ -44,6 +44,7 @@ bench-smoke: $(BENCH_STAMP)
 	mkdir -p $(SMOKE)
 	$(BIN)/bt-manip bench planner --problems $(MBM_PROBLEMS) --limit 2 --timeout 0.5 --peer pybullet-planning --json $(SMOKE)/planner.json
 	$(BIN)/bt-manip bench pick-place --scenes 2 --kind single --json $(SMOKE)/pick_place.json
+	$(BIN)/bt-manip bench pick-place --scenes 1 --faults benchmarks/faults/perception_bias.yaml --reactive both --json $(SMOKE)/reactive_perception_bias.json
 	$(BIN)/bt-manip bench tick --runs 2 --json $(SMOKE)/tick.json
 	$(BIN)/bt-manip bench startup --repeats 1 --json $(SMOKE)/startup.json
 	$(BIN)/bt-manip bench faults --episodes 30 --seed 0 --json $(SMOKE)/faults.json

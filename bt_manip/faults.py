@@ -785,18 +785,22 @@ def biased(result: Any, bias: Mapping[str, Any]) -> Any:
     return dataclasses.replace(result, objects=tuple(objects), collision_objects=collision)
 
 
-def _bias_perception(inj: FaultInjector, f: Fault, proxy: ServiceProxy) -> None:
-    bias = f.params["bias"]
+def _intercept_bias(inj: FaultInjector, f: Fault, proxy: ServiceProxy, bias: Mapping[str, Any], text: str) -> None:
+    """Every triggered perception call returns its result moved by ``bias`` (``text`` says how, for the log)."""
 
     def perceive(n: int, original: Callable[..., Any]) -> Any:
         res = original()
         if not inj.triggered(f, n):
             return res
-        inj.record(f, f"perception {n}: {len(res.objects)} objects off by {flow(bias['position'])} m, "
-                      f"{bias['yaw']} rad")
+        inj.record(f, f"perception {n}: {len(res.objects)} objects off by {text}")
         return biased(res, bias)
 
     proxy.intercept("perceive", perceive)
+
+
+def _bias_perception(inj: FaultInjector, f: Fault, proxy: ServiceProxy) -> None:
+    bias = f.params["bias"]
+    _intercept_bias(inj, f, proxy, bias, f"{flow(bias['position'])} m, {bias['yaw']} rad")
 
 
 # --------------------------------------------------------------------------- node kinds
@@ -850,6 +854,71 @@ def _install_defaults() -> None:
 
 
 _install_defaults()
+
+
+# --------------------------------------------------------------------------- the reactive benchmark's cases
+def check_random_bias(c: Checker, value: Any, path: PathT) -> Any:
+    if not c.mapping(value, path, ("distance", "yaw"), ("distance",)):
+        return None
+    dist = c.number(value.get("distance"), path + ("distance",), nonneg=True)
+    yaw = c.number(value.get("yaw", 0.0), path + ("yaw",), nonneg=True)
+    if dist is None or yaw is None:
+        return None
+    return {"distance": dist, "yaw": yaw}
+
+
+def check_positive(c: Checker, value: Any, path: PathT) -> Any:
+    return c.number(value, path, positive=True)
+
+
+def check_number(c: Checker, value: Any, path: PathT) -> Any:
+    return c.number(value, path)
+
+
+def _random_bias_perception(inj: FaultInjector, f: Fault, proxy: ServiceProxy) -> None:
+    """A perception bias of a fixed size in a direction drawn once per run from the run's seeded generator
+    (the same draw in runs of the same seed, open loop or reactive)."""
+    rng = np.random.default_rng(int(inj.services.rng.integers(2**62)))
+    spec = f.params["random_bias"]
+    angle = float(rng.uniform(-math.pi, math.pi))
+    yaw = float(spec["yaw"]) * (1.0 if rng.random() < 0.5 else -1.0)
+    position = [spec["distance"] * math.cos(angle), spec["distance"] * math.sin(angle), 0.0]
+    _intercept_bias(inj, f, proxy, {"position": position, "yaw": yaw},
+                    f"{flow([round(v, 4) for v in position])} m, {yaw:.3f} rad")
+
+
+def _install_case_kinds() -> None:
+    register_kind(FaultKind(
+        "perception.random_bias",
+        (Param("random_bias", check_random_bias, description="{distance: m, yaw: rad}"),),
+        _random_bias_perception,
+        "objects are reported moved by this distance in a random horizontal direction and turned by +-yaw "
+        "(drawn once per run from its seed)",
+        "open loop: fingers land on the object (MOVE_ARM_FAILED) or the hand closes beside it (GRASP_FAILED); "
+        "the reactive grasp side-steps (use_reactive_execution)"))
+    register_kind(FaultKind(
+        "world.target_dynamics",
+        (Param("friction", check_positive, required=False, description="Coulomb friction of the target"),
+         Param("mass", check_positive, required=False, description="kg")), None,
+        "the target's friction and mass change (the robot is not told)",
+        "a slippery heavy object slides out of a gentle grasp: open loop reports SUCCESS with the object left "
+        "behind; the reactive lift servos the grip on slip (use_reactive_lift)"))
+    register_kind(FaultKind(
+        "world.raise_support",
+        (Param("height", check_number, description="m, up (negative: down)"),), None,
+        "the support surface (and what rests on it) is moved up by this height; the planning scene keeps "
+        "the old surface",
+        "open loop: the descent pushes the object into the surface (PLACE_FAILED on a tracking error); the "
+        "reactive place stops on contact (use_reactive_place)"))
+
+
+_install_case_kinds()
+
+
+def catalogue() -> list[dict[str, Any]]:
+    """Every kind with its keys and descriptions (for docs and ``--help``)."""
+    return [{"kind": k.name, "keys": [p.name for p in k.params], "description": k.description,
+             "expected": k.expected} for k in KINDS.values()]
 
 
 __all__ = ["KINDS", "SERVICES", "Fault", "FaultError", "FaultInjectionError", "FaultInjector", "FaultKind",

@@ -34,7 +34,7 @@ SECTIONS = ("pickup", "place", "inputs")
 PICKUP_KEYS = tuple(f.name for f in msgs.PickupGoal.__dataclass_fields__.values())
 PLACE_KEYS = ("locations", "region", "approach", "desired_retreat_distance", "min_retreat_distance",
               "place_padding", "allow_gripper_support_collision", "collision_support_surface_name",
-              "only_perform_feasibility_test", "additional_link_padding")
+              "only_perform_feasibility_test", "additional_link_padding", "use_reactive_place")
 REGION_KEYS = ("surface", "min", "max", "yaws", "spacing", "max_locations")
 
 
@@ -217,7 +217,7 @@ def _place(c: Checker, sec: Any, frame: str) -> PlaceGoalSpec | None:
     for key in ("desired_retreat_distance", "min_retreat_distance", "place_padding"):
         if key in sec:
             kwargs[key] = c.number(sec[key], ("place", key), nonneg=True)
-    for key in ("allow_gripper_support_collision", "only_perform_feasibility_test"):
+    for key in ("allow_gripper_support_collision", "only_perform_feasibility_test", "use_reactive_place"):
         if key in sec:
             kwargs[key] = c.boolean(sec[key], ("place", key))
     if "collision_support_surface_name" in sec:

@@ -25,6 +25,14 @@ HAND_KEYS = ("hand_frame", "robot_frame", "attached_objects_name", "attach_link"
              "hand_fingertip_links", "hand_approach_direction", "arm_joints")
 GRIPPER_KEYS = ("open_position", "closed_position", "max_effort", "velocity", "finger_depth",
                 "finger_width", "occupied_threshold")
+#: The optional ``hand.sensors`` section: the simulated tactile hand (every key required when present).
+SENSOR_KEYS = ("palm_link", "pad_x", "pad_z", "face_depth", "noise", "contact_threshold", "slip_cutoff_hz",
+               "slip_fraction", "slip_min_force", "slip_min_signal", "slip_vibration")
+#: The optional ``hand.reactive`` section: the numbers of the reactive grasp, lift and place.
+REACTIVE_KEYS = ("approach_velocity_scale", "stop_distance", "back_off", "side_step", "max_tries", "close_step",
+                 "adjust_forward", "adjust_shift", "max_adjustments", "distal_rows", "grasp_force", "force_gain",
+                 "slip_lift_ticks", "hold_margin", "place_overshoot", "place_velocity_scale", "effort_change", "wrist_force_change")
+INTEGER_KEYS = ("max_tries", "max_adjustments", "distal_rows", "slip_lift_ticks")
 LIMIT_KEYS = ("lower", "upper", "velocity", "acceleration", "effort")
 TOP_KEYS = ("name", "urdf", "base_pose", "control_rate_hz", "home", "joint_limits", "hand", "gripper",
             "collision")
@@ -67,6 +75,88 @@ class HandDescription:
     hand_fingertip_links: tuple[str, ...]
     hand_approach_direction: tuple[float, float, float]
     arm_joints: tuple[str, ...]
+    #: The tactile hand, or None: a hand without sensors cannot run the reactive trees.
+    sensors: HandSensorConfig | None = None
+    #: The reactive behaviours' numbers (present whenever ``sensors`` is).
+    reactive: ReactiveConfig | None = None
+
+
+@dataclass(frozen=True)
+class HandSensorConfig:
+    """The simulated fingertip sensing of ``hand.sensors`` (PR2 layout: 22 cells per fingertip).
+
+    Attributes:
+        palm_link: The link whose contacts are the wrist/palm contact.
+        pad_x: (min, max) of the front pad across the finger (m, fingertip link frame): 3 columns.
+        pad_z: (min, max) of the front pad along the finger (m, fingertip link frame): 5 rows, row 0 distal.
+        face_depth: Contacts further than this behind the pad plane (m) are on the back.
+        noise: Std (N) of the Gaussian noise added to every cell each sample (seeded).
+        contact_threshold: A cell (or the palm) with more than this force (N) is in contact.
+        slip_cutoff_hz: Corner frequency of the slip detector's first-order high-pass filter.
+        slip_fraction: Slip when the filtered pad-force change exceeds this fraction of the grip force.
+        slip_min_force: No slip is reported while the grip force is below this (N) (not holding).
+        slip_min_signal: Nor while the filtered change is below this (N): the floor above the cells' noise.
+        slip_vibration: The modelled skin vibration while sliding: std of a loaded cell's force per m/s
+            of sliding speed, as a fraction of the cell's force (0: none).
+    """
+
+    palm_link: str
+    pad_x: tuple[float, float]
+    pad_z: tuple[float, float]
+    face_depth: float
+    noise: float
+    contact_threshold: float
+    slip_cutoff_hz: float
+    slip_fraction: float
+    slip_min_force: float
+    slip_min_signal: float
+    slip_vibration: float
+
+
+@dataclass(frozen=True)
+class ReactiveConfig:
+    """The reactive grasp, lift and place numbers of ``hand.reactive`` (the PR2's, chosen for this hand).
+
+    Attributes:
+        approach_velocity_scale: Fraction of the joint velocity limits of guarded motions.
+        stop_distance: The reactive approach stops this close to the grasp (m).
+        back_off: Back-off distance after a one-finger contact (m).
+        side_step: Side step toward the touching finger (m); halved after contacts on both sides.
+        max_tries: Approaches at most.
+        close_step: Finger travel per compliant-close step (m, each finger).
+        adjust_forward: Forward move when the contact is only on the distal rows (m).
+        adjust_shift: Shift toward the side of a one-sided pad contact (m).
+        max_adjustments: Grasp adjustments at most.
+        distal_rows: Pad rows (from the tip) that count as "only at the tip".
+        grasp_force: Grip force (N) of the reactive grasp when the goal gives none.
+        force_gain: Grip-force factor per control cycle while slipping.
+        slip_lift_ticks: Control cycles of slip servo after the lift motion ends (the grip settles).
+        hold_margin: After the lift, the grip force the servo found is multiplied by this (within the hand's
+            limit) for the transport, whose accelerations exceed the slow lift's.
+        place_overshoot: The reactive place descends this far below the place pose (m).
+        place_velocity_scale: Fraction of the joint velocity limits of the reactive descent.
+        effort_change: Finger effort change (fraction of the grip force) that means contact while placing.
+        wrist_force_change: Change (N) of the wrist force from the descent's start that means contact.
+    """
+
+    approach_velocity_scale: float
+    stop_distance: float
+    back_off: float
+    side_step: float
+    max_tries: int
+    close_step: float
+    adjust_forward: float
+    adjust_shift: float
+    max_adjustments: int
+    distal_rows: int
+    grasp_force: float
+    force_gain: float
+    slip_lift_ticks: int
+    hold_margin: float
+    place_overshoot: float
+    place_velocity_scale: float
+    effort_change: float
+    wrist_force_change: float
 
 
 @dataclass(frozen=True)
@@ -163,6 +253,60 @@ def _urdf_names(path: Path) -> tuple[list[str], dict[str, dict[str, Any]]]:
     return links, joints
 
 
+def _tactile(c: Checker, hand: dict[str, Any],
+             check_link: Any) -> tuple[HandSensorConfig | None, ReactiveConfig | None]:
+    """The optional ``hand.sensors`` and ``hand.reactive`` sections (both or neither)."""
+    hp = ("hand",)
+    if ("sensors" in hand) != ("reactive" in hand):
+        have, lack = ("sensors", "reactive") if "sensors" in hand else ("reactive", "sensors")
+        c.error(hp + (have,), f"a hand with '{have}' needs '{lack}' too (the reactive behaviours need both)")
+        return None, None
+    if "sensors" not in hand:
+        return None, None
+    n = len(c.problems)
+    sens, react = hand["sensors"], hand["reactive"]
+    sensors = reactive = None
+    sp = hp + ("sensors",)
+    if c.mapping(sens, sp, SENSOR_KEYS, SENSOR_KEYS):
+        if c.string(sens.get("palm_link"), sp + ("palm_link",)) is not None:
+            check_link(sens["palm_link"], sp + ("palm_link",))
+        ranges = {}
+        for key in ("pad_x", "pad_z"):
+            v = c.vector(sens.get(key), sp + (key,), 2)
+            if v is not None and not v[0] < v[1]:
+                c.error(sp + (key,), f"expected [min, max] with min < max, got {v}")
+            ranges[key] = v
+        vals = {k: c.number(sens.get(k), sp + (k,), nonneg=k in ("noise", "slip_vibration"),
+                         positive=k not in ("noise", "slip_vibration"))
+                for k in SENSOR_KEYS[3:]}
+        if vals.get("slip_fraction") is not None and not vals["slip_fraction"] < 1:  # type: ignore[operator]
+            c.error(sp + ("slip_fraction",), f"must be below 1, got {vals['slip_fraction']}")
+        if len(c.problems) == n:
+            sensors = HandSensorConfig(sens["palm_link"], tuple(ranges["pad_x"]), tuple(ranges["pad_z"]),  # type: ignore[arg-type]
+                                       **{k: float(v) for k, v in vals.items()})  # type: ignore[arg-type]
+    rp = hp + ("reactive",)
+    if c.mapping(react, rp, REACTIVE_KEYS, REACTIVE_KEYS):
+        rv: dict[str, Any] = {}
+        for k in REACTIVE_KEYS:
+            x = c.number(react.get(k), rp + (k,), positive=True)
+            if k in INTEGER_KEYS and x is not None and int(x) != x:
+                c.error(rp + (k,), f"expected a whole number, got {x}")
+            rv[k] = x
+        if rv.get("hold_margin") is not None and rv["hold_margin"] < 1:
+            c.error(rp + ("hold_margin",), f"must be at least 1, got {rv['hold_margin']}")
+        if rv.get("force_gain") is not None and not rv["force_gain"] > 1:
+            c.error(rp + ("force_gain",), f"must be greater than 1 (a factor per control cycle), got {rv['force_gain']}")
+        for k in ("approach_velocity_scale", "place_velocity_scale"):
+            if rv.get(k) is not None and rv[k] > 1:
+                c.error(rp + (k,), f"must be at most 1 (a fraction of the velocity limits), got {rv[k]}")
+        if rv.get("distal_rows") is not None and rv["distal_rows"] >= 5:
+            c.error(rp + ("distal_rows",), f"must be below 5 (the pad has 5 rows), got {rv['distal_rows']}")
+        if len(c.problems) == n:
+            values: dict[str, Any] = {k: int(x) if k in INTEGER_KEYS else float(x) for k, x in rv.items()}
+            reactive = ReactiveConfig(**values)
+    return sensors, reactive
+
+
 def load_robot(name_or_path: str | Path = "panda") -> RobotModel:
     """Load and validate a robot configuration.
 
@@ -232,7 +376,9 @@ def robot_from_doc(doc: YamlDoc, base_dir: Path) -> RobotModel:
 
     hand = d.get("hand")
     hand_desc: HandDescription | None = None
-    if c.mapping(hand, ("hand",), HAND_KEYS, HAND_KEYS):
+    sensors: HandSensorConfig | None = None
+    reactive: ReactiveConfig | None = None
+    if c.mapping(hand, ("hand",), (*HAND_KEYS, "sensors", "reactive"), HAND_KEYS):
         hp = ("hand",)
         for key in ("hand_frame", "robot_frame", "attach_link"):
             if c.string(hand.get(key), hp + (key,)) is not None:
@@ -252,13 +398,14 @@ def robot_from_doc(doc: YamlDoc, base_dir: Path) -> RobotModel:
         approach = c.vector(hand.get("hand_approach_direction"), hp + ("hand_approach_direction",), 3)
         if approach is not None and np.linalg.norm(approach) < 1e-9:
             c.error(hp + ("hand_approach_direction",), "must not be the zero vector")
+        sensors, reactive = _tactile(c, hand, check_link)
         if not c.problems and approach is not None:
             a = np.asarray(approach) / np.linalg.norm(approach)
             hand_desc = HandDescription(
                 hand["hand_frame"], hand["robot_frame"], hand["attached_objects_name"], hand["attach_link"],
                 hand["hand_group_name"], hand["arm_group_name"], hand["hand_database_name"],
                 tuple(hand["hand_joints"]), tuple(hand["hand_touch_links"]), tuple(hand["hand_fingertip_links"]),
-                (float(a[0]), float(a[1]), float(a[2])), tuple(hand["arm_joints"]))
+                (float(a[0]), float(a[1]), float(a[2])), tuple(hand["arm_joints"]), sensors, reactive)
 
     arm_joints = [j for j in (hand.get("arm_joints") or []) if isinstance(j, str)] \
         if isinstance(hand, dict) and isinstance(hand.get("arm_joints"), list) else []

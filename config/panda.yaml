@@ -30,6 +30,43 @@ hand:
   hand_fingertip_links: [panda_leftfinger, panda_rightfinger]
   hand_approach_direction: [0.0, 0.0, 1.0]   # in hand_frame
   arm_joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7]
+  # Simulated fingertip sensing after the PR2's pressure arrays (22 cells per fingertip: back, 2 x 2
+  # side cells, 2 tip cells, the front pad 5 rows x 3 columns), on each hand_fingertip_link. The pad
+  # is the finger's inner face in its link frame (the Panda's collision mesh: 1.8 cm across, 5.4 cm long).
+  sensors:
+    palm_link: panda_hand            # its contacts are the wrist/palm contact
+    pad_x: [-0.009, 0.009]           # m, across the finger: 3 columns
+    pad_z: [0.0, 0.054]              # m, along the finger: 5 rows, row 0 at the tip
+    face_depth: 0.005                # m; contacts further behind the pad plane are on the back cell
+    noise: 0.05                      # N, Gaussian, per cell and sample (seeded)
+    contact_threshold: 0.5           # N, a cell or the palm above this is touching
+    slip_cutoff_hz: 5.0              # the slip detector's high-pass corner
+    slip_fraction: 0.08              # slip: filtered pad-force change above this fraction of the grip force
+    slip_min_force: 1.0              # N of grip force below which nothing is held (no slip reported)
+    slip_min_signal: 1.0             # N, the detector's floor above the cells' noise (15 cells x 0.05 N)
+    slip_vibration: 20.0             # modelled skin vibration while sliding: std per m/s, fraction of the cell force
+  # The reactive grasp, lift and place (pr2_gripper_reactive_approach's behaviour, the Panda's numbers:
+  # the PR2 used 3 cm back-off, 1.5 cm side step, 2 cm forward and 1.5 cm shift adjustments, x1.002 per
+  # cycle; the Panda's pads are shorter and narrower, and the control loop runs at 120 Hz).
+  reactive:
+    approach_velocity_scale: 0.15    # guarded motions, fraction of the joint velocity limits
+    stop_distance: 0.01              # m, the approach stops this close to the grasp
+    back_off: 0.02                   # m, after a one-finger contact
+    side_step: 0.015                 # m, toward the touching finger; halved after contacts on both sides
+    max_tries: 5
+    close_step: 0.002                # m per finger and compliant-close step
+    adjust_forward: 0.01             # m, when only the tip row touches
+    adjust_shift: 0.005              # m, toward the side of a one-sided pad contact
+    max_adjustments: 3
+    distal_rows: 1                   # pad rows from the tip that count as "touching with the tip only"
+    grasp_force: 10.0                # N, the reactive grasp's force when the goal's max_contact_force is 0 (gentle: slip servo adds)
+    force_gain: 1.02                 # grip force factor per control cycle while slipping
+    slip_lift_ticks: 30              # control cycles of slip servo after the lift (the grip settles)
+    hold_margin: 1.5                 # the grip the servo found, times this, for the transport (full-speed moves)
+    place_overshoot: 0.015           # m below the place pose the descent may go
+    place_velocity_scale: 0.05       # the reactive descent, fraction of the joint velocity limits
+    effort_change: 0.25              # finger effort change (fraction of the grip force) that means contact
+    wrist_force_change: 4.0          # N, wrist force change from the descent's start that means contact
 
 gripper:
   open_position: 0.04                # each finger joint (m); opening = 2 x 0.04 = 8 cm

@@ -26,6 +26,7 @@ from sim_world.camera import SimCamera
 from sim_world.controllers import SimArmController, SimClock, SimHandController
 from sim_world.perception import ModelRegistry, SimPerception
 from sim_world.scene import Scene, load_scene
+from sim_world.sensors import SimHandSensors
 from sim_world.world import SimWorld
 
 log = logging.getLogger(__name__)
@@ -135,6 +136,7 @@ class SimSession:
         self.camera, self.models = parts["camera"], parts["models"]
         s.perception, s.arm, s.hand, s.clock, s.rng = (parts["perception"], parts["arm"], parts["hand"],
                                                        parts["clock"], parts["rng"])
+        s.sensors = parts["sensors"]
         s.extras["models"] = self.models
         s.extras["recogniser"] = parts["recogniser"]
         s.timings.clear()
@@ -241,9 +243,12 @@ def _world_parts(sc: Scene, world: SimWorld, seed: int, opts: dict[str, Any],
     perception = SimPerception(world, camera, np.random.default_rng([seed, 1]),
                                position_noise=float(opts["position_noise"]), yaw_noise=float(opts["yaw_noise"]),
                                box_padding=float(opts["box_padding"]), registry=models, recogniser=recogniser)
-    return {"camera": camera, "models": models, "perception": perception, "recogniser": recogniser,
-            "arm": SimArmController(world, tracking_tolerance=float(opts["tracking_tolerance"])),
-            "hand": SimHandController(world), "clock": SimClock(world), "rng": np.random.default_rng(seed)}
+    arm = SimArmController(world, tracking_tolerance=float(opts["tracking_tolerance"]))
+    hand = SimHandController(world)
+    # after the controllers: the sensors sample what a control period did
+    sensors = SimHandSensors(world, np.random.default_rng([seed, 2])) if world.robot.hand.sensors is not None else None
+    return {"camera": camera, "models": models, "perception": perception, "recogniser": recogniser, "arm": arm,
+            "hand": hand, "sensors": sensors, "clock": SimClock(world), "rng": np.random.default_rng(seed)}
 
 
 def _check_options(options: dict[str, Any] | None) -> dict[str, Any]:
@@ -361,13 +366,15 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
         parts = _world_parts(sc, world, seed, opts, database_planner)
         camera, models, perception = parts["camera"], parts["models"], parts["perception"]
         arm, hand, clock, rng = parts["arm"], parts["hand"], parts["clock"], parts["rng"]
+        sensors = parts["sensors"]
         planning = build_default_services(model, startup)
         if opts["planner_check_budget"] is not None and hasattr(planning["motion_planner"], "check_budget"):
             planning["motion_planner"].check_budget = int(opts["planner_check_budget"])
         services = Services(robot=model, kinematics=planning["kinematics"], scene=planning["scene"],
                             motion_planner=planning["motion_planner"], cartesian=planning["cartesian"],
                             retimer=planning["retimer"], arm=arm, hand=hand, perception=perception, clock=clock,
-                            cluster_planner=planning["cluster_planner"], database_planner=database_planner, rng=rng,
+                            cluster_planner=planning["cluster_planner"], database_planner=database_planner,
+                            sensors=sensors, rng=rng,
                             extras={"models": models, "recogniser": parts["recogniser"]})
         session = SimSession(sc, model, world, services, camera, models)
         session.startup = startup

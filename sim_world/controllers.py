@@ -250,6 +250,40 @@ class SimHandController:
         self._still = 0.0
         self._status, self._reason = ExecStatus.RUNNING, ""
 
+    def move_fingers(self, position: float, max_effort: float) -> None:
+        """Drive each finger joint to ``position`` (m) with at most ``max_effort`` (N); returns at once.
+
+        A closing move (below the current opening) counts as a grasp: it succeeds when the fingers
+        stop against something, and :meth:`is_occupied` tells after it. Opening moves fail when blocked.
+
+        Raises:
+            ServiceError: a position outside the finger travel, or a non-positive effort.
+        """
+        lo, hi = sorted((self.g.closed_position, self.g.open_position))
+        if not lo - 1e-9 <= position <= hi + 1e-9:
+            raise ServiceError(f"finger position {position} m outside the travel [{lo}, {hi}] m")
+        if not max_effort > 0:
+            raise ServiceError(f"max_effort must be positive, got {max_effort}")
+        closing = position < float(np.mean(self.world.finger_positions()))
+        self._posture = HandPosture.GRASP if closing else HandPosture.PRE_GRASP
+        self._target = float(position)
+        self._force = float(max_effort)
+        self._timeout = abs(position - float(np.mean(self.world.finger_positions()))) / max(self.g.velocity, 1e-6) + 1.0
+        self._elapsed = 0.0
+        self._still = 0.0
+        self._status, self._reason = ExecStatus.RUNNING, ""
+
+    def set_grip_effort(self, max_effort: float) -> None:
+        """Change the effort limit (N) of the current command without restarting it (grip-force servo)."""
+        if not max_effort > 0:
+            raise ServiceError(f"max_effort must be positive, got {max_effort}")
+        self._force = float(max_effort)
+
+    @property
+    def effort_limit(self) -> float:
+        """The effort limit (N) of the current command."""
+        return self._force
+
     def status(self) -> tuple[ExecStatus, str]:
         """(status, reason)."""
         return self._status, self._reason

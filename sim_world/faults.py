@@ -10,6 +10,9 @@ A world fault changes the physics world behind the robot's back (the planning sc
   point is just above the table, where it settles, and its collisions with the hand stay off until
   the hand has moved clear of it, so that the fingers, still closing, close on nothing.
 - ``push_target``: the object is moved by ``offset`` (m, robot frame), keeping its orientation.
+- ``target_dynamics``: the object's ``friction`` (Coulomb) and ``mass`` (kg) change.
+- ``raise_support``: the table moves up by ``height`` (m), with the objects resting on it (not those
+  held); the planning scene keeps the old top.
 """
 
 from __future__ import annotations
@@ -116,6 +119,35 @@ def push_target(world: SimWorld, target: str | None, params: dict[str, Any]) -> 
     shift = base.rotation @ offset
     world.set_object_pose(name, world.object_pose(name).translated(shift))
     return f"'{name}' pushed by {np.round(offset, 4).tolist()} m"
+
+
+@register_world_fault("target_dynamics")
+def target_dynamics(world: SimWorld, target: str | None, params: dict[str, Any]) -> str:
+    name = _target(world, target)
+    changes = {k: float(v) for k, v in (("lateralFriction", params.get("friction")), ("mass", params.get("mass")))
+               if v is not None}
+    if changes:
+        world.client.changeDynamics(world.body(name), -1, **changes)
+    return f"'{name}': " + ", ".join(f"{k} {v}" for k, v in changes.items())
+
+
+#: An object whose lowest point is within this height (m) of the table's top rests on it.
+RESTING = 0.005
+
+
+@register_world_fault("raise_support")
+def raise_support(world: SimWorld, target: str | None, params: dict[str, Any]) -> str:
+    height = float(params["height"])
+    c = world.client
+    top = float(c.getAABB(world.table_id)[1][2])
+    held = set(held_objects(world))
+    resting = [n for n in world.movable_names
+               if n not in held and abs(float(c.getAABB(world.body(n))[0][2]) - top) < RESTING]
+    pos, orn = c.getBasePositionAndOrientation(world.table_id)
+    c.resetBasePositionAndOrientation(world.table_id, [pos[0], pos[1], pos[2] + height], orn)
+    for n in resting:
+        world.set_object_pose(n, world.object_pose(n).translated([0.0, 0.0, height]))
+    return f"the table moved {height:+.3f} m" + (f" with {', '.join(resting)}" if resting else "")
 
 
 def apply_world_fault(world: SimWorld, name: str, params: dict[str, Any], target: str | None) -> str:

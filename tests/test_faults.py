@@ -74,7 +74,7 @@ def test_the_issue_table_loads_with_kinds_triggers_and_defaults(tmp_path: Path) 
     ("{service: retimer, fail: true}", "faults[0].service: no fault kind for service 'retimer' yet"),
     ("{call: 1}", "faults[0]: a fault names a 'service' (and optionally the 'node' whose calls count) or a 'node'"),
     ("{service: arm, node: lift, abort_at: 0.5, world: drop_target}", "faults[0].world: unknown key 'world'"),
-    ("{node: lift, world: drop_object}", "3:18: faults[0].world: unknown value 'drop_object'; valid: 'drop_target', 'push_target', 'remove_target'"),
+    ("{node: lift, world: drop_object}", "3:18: faults[0].world: unknown value 'drop_object'; valid: 'drop_target', 'push_target', 'raise_support', 'remove_target', 'target_dynamics'"),
     ("{node: lift, world: drop_target, at: -1}", "faults[0].at: expected a fraction in [0, 1]"),
     ("{node: approach, world: push_target}", "faults[0]: missing required key 'offset'"),
     ("{node: approach, world: push_target, offset: [1, 2]}", "faults[0].offset: expected a list of 3 numbers"),

@@ -105,3 +105,36 @@ def test_all_problems_reported_at_once(tmp_path: Path) -> None:
         "default_padding: 0.02", "default_padding: -1")
     msgs = problems(tmp_path, text)
     assert len(msgs) >= 2
+
+
+def test_hand_sensors_and_reactive_sections() -> None:
+    r = load_robot("panda")
+    assert r.hand.sensors is not None and r.hand.reactive is not None
+    assert r.hand.sensors.pad_z == (0.0, 0.054)
+    assert r.hand.reactive.max_tries == 5 and isinstance(r.hand.reactive.max_tries, int)
+
+
+def test_a_hand_without_sensors_loads_without_them(tmp_path: Path) -> None:
+    start, end = GOOD.index("  # Simulated fingertip sensing"), GOOD.index("gripper:")
+    bare = GOOD[:start] + "\n" + GOOD[end:]
+    r = load_robot(write(tmp_path, bare.replace("urdf: franka_panda", "urdf: franka_panda")))
+    assert r.hand.sensors is None and r.hand.reactive is None
+
+
+def test_bad_sensor_and_reactive_values_are_located(tmp_path: Path) -> None:
+    text = (GOOD.replace("slip_fraction: 0.08", "slip_fraction: 1.5")
+            .replace("max_tries: 5", "max_tries: 2.5")
+            .replace("force_gain: 1.02", "force_gain: 0.9")
+            .replace("pad_x: [-0.009, 0.009]", "pad_x: [0.009, -0.009]"))
+    found = problems(tmp_path, text)
+    assert any(f":{line_of(text, 'slip_fraction:')}:" in p and "below 1" in p for p in found), found
+    assert any(f":{line_of(text, 'max_tries:')}:" in p and "whole number" in p for p in found), found
+    assert any(f":{line_of(text, 'force_gain:')}:" in p and "greater than 1" in p for p in found), found
+    assert any(f":{line_of(text, 'pad_x:')}:" in p and "min < max" in p for p in found), found
+
+
+def test_sensors_without_reactive_is_refused(tmp_path: Path) -> None:
+    start, end = GOOD.index("  # The reactive grasp, lift"), GOOD.index("gripper:")
+    text = GOOD[:start] + "\n" + GOOD[end:]
+    found = problems(tmp_path, text)
+    assert any("needs 'reactive' too" in p for p in found), found

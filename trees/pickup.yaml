@@ -15,6 +15,7 @@ outputs:
   object_pose: {type: pose, description: where the object rested before it was lifted}
   current_grasp: {type: int, description: index (1-based) of the grasp being tried}
   total_grasps: {type: int, description: number of feasible grasps}
+include: [reactive.yaml]
 subtrees:
   execute_grasp:
     description: execute one feasible grasp; failures report their GraspResult code
@@ -32,23 +33,52 @@ subtrees:
           - MoveArmTo: {name: move_to_pregrasp, joints: $plan.pregrasp_q, goal: $goal, stage: move, seed: $seed,
                         failure_code: MOVE_ARM_FAILED, continuation: true}
           - SetHandPosture: {name: open_hand, posture: PRE_GRASP}
-          - InterpolatedMove: {name: approach, along: approach, distance: $plan.approach_distance,
-                               min_distance: $plan.grasp.min_approach_distance, goal: $goal, stage: grasp,
-                               failure_code: MOVE_ARM_FAILED}
-          - SetHandPosture: {name: close_hand, posture: GRASP, max_effort: $goal.max_contact_force}
+          # use_reactive_execution: the reactive grasp of reactive.yaml instead of approach, close, check
           - Selector:
-              name: check_grasp
+              name: grasp
+              memory: true
               children:
-                - CheckGrasp: {name: hand_occupied}
                 - Sequence:
-                    name: empty_hand
+                    name: open_loop_grasp
                     children:
-                      - SetHandPosture: {name: release, posture: RELEASE}
-                      - InterpolatedMove: {name: retreat_empty, along: retreat, distance: $plan.grasp.min_approach_distance,
-                                           min_distance: 0.0, goal: $goal, stage: retreat, failure_code: GRASP_FAILED}
-                      - Fail: {name: grasp_failed, code: GRASP_FAILED, message: the hand closed on nothing}
+                      - CheckBlackboard: {name: open_loop_grasp_asked, key: $goal.use_reactive_execution, value: false}
+                      - InterpolatedMove: {name: approach, along: approach, distance: $plan.approach_distance,
+                                           min_distance: $plan.grasp.min_approach_distance, goal: $goal, stage: grasp,
+                                           failure_code: MOVE_ARM_FAILED}
+                      - SetHandPosture: {name: close_hand, posture: GRASP, max_effort: $goal.max_contact_force}
+                      - Selector:
+                          name: check_grasp
+                          children:
+                            - CheckGrasp: {name: hand_occupied}
+                            - Sequence:
+                                name: empty_hand
+                                children:
+                                  - SetHandPosture: {name: release, posture: RELEASE}
+                                  - InterpolatedMove: {name: retreat_empty, along: retreat, distance: $plan.grasp.min_approach_distance,
+                                                       min_distance: 0.0, goal: $goal, stage: retreat, failure_code: GRASP_FAILED}
+                                  - Fail: {name: grasp_failed, code: GRASP_FAILED, message: the hand closed on nothing}
+                - Sequence:
+                    name: reactive_grasp
+                    children:
+                      - CheckBlackboard: {name: reactive_grasp_asked, key: $goal.use_reactive_execution, value: true}
+                      - Subtree: {ref: reactive.grasp, ports: {goal: $goal, plan: $plan}}
           - AttachObject: {name: attach, goal: $goal, object_in_hand: $object_in_hand, object_pose: $object_pose}
-          - InterpolatedMove: {name: lift, translation: $goal.lift, goal: $goal, stage: lift, failure_code: LIFT_FAILED}
+          # use_reactive_lift: lift servoing the grip force on slip
+          - Selector:
+              name: lift_open_loop_or_reactive
+              memory: true
+              children:
+                - Sequence:
+                    name: open_loop_lift
+                    children:
+                      - CheckBlackboard: {name: open_loop_lift_asked, key: $goal.use_reactive_lift, value: false}
+                      - InterpolatedMove: {name: lift, translation: $goal.lift, goal: $goal, stage: lift,
+                                           failure_code: LIFT_FAILED}
+                - Sequence:
+                    name: reactive_lift_branch
+                    children:
+                      - CheckBlackboard: {name: reactive_lift_asked, key: $goal.use_reactive_lift, value: true}
+                      - ReactiveLift: {name: reactive_lift_servo, goal: $goal, failure_code: LIFT_FAILED}
           # the object may have slipped out during the lift: the hand must still hold it (the original's
           # LIFT_FAILED); the planning scene then no longer holds it attached, nor knows where it went
           - Selector:
@@ -70,6 +100,11 @@ root:
             Sequence:
               name: plan_and_try
               children:
+                # a reactive option on a hand without sensors: ERROR, with the reason
+                - RequireHandSensors: {name: reactive_needs_sensors, when: $pickup.use_reactive_execution,
+                                       option: use_reactive_execution, error: $error}
+                - RequireHandSensors: {name: reactive_lift_needs_sensors, when: $pickup.use_reactive_lift,
+                                       option: use_reactive_lift, error: $error}
                 - PlanGrasps: {goal: $pickup, grasps: $grasps, source: $grasp_source, error: $error}
                 - TestGrasps: {goal: $pickup, grasps: $grasps, plans: $plans, tested: $tested, feasible: $feasible}
                 # No database grasp feasible (a neighbour in the way of every one): a second pass with

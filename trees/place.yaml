@@ -28,8 +28,23 @@ subtrees:
         children:
           - MoveArmTo: {name: move_to_preplace, joints: $plan.preplace_q, goal: $goal, stage: move, seed: $seed,
                         failure_code: MOVE_ARM_FAILED, continuation: true}
-          - InterpolatedMove: {name: descend, translation: $goal.approach, distance: $plan.approach_distance,
-                               goal: $goal, stage: place, failure_code: PLACE_FAILED}
+          # use_reactive_place: descend past the place pose until the hand's sensors feel the surface
+          - Selector:
+              name: descend_open_loop_or_reactive
+              memory: true
+              children:
+                - Sequence:
+                    name: open_loop_descend
+                    children:
+                      - CheckBlackboard: {name: open_loop_descend_asked, key: $goal.use_reactive_place, value: false}
+                      - InterpolatedMove: {name: descend, translation: $goal.approach, distance: $plan.approach_distance,
+                                           goal: $goal, stage: place, failure_code: PLACE_FAILED}
+                - Sequence:
+                    name: reactive_descend_branch
+                    children:
+                      - CheckBlackboard: {name: reactive_descend_asked, key: $goal.use_reactive_place, value: true}
+                      - ReactiveDescend: {name: reactive_descend_guarded, goal: $goal, distance: $plan.approach_distance,
+                                          failure_code: PLACE_FAILED}
           - SetHandPosture: {name: release, posture: RELEASE}
           - DetachObject: {name: detach, goal: $goal}
           # the hand may start touching a neighbour by 2 mm (tracking after the descent), moving away
@@ -48,6 +63,8 @@ root:
               children:
                 - PlanPlaceLocations: {place: $place, pickup: $pickup, grasp: $grasp, object_pose: $object_pose,
                                        goal: $goal, locations: $locations}
+                - RequireHandSensors: {name: reactive_needs_sensors, when: $goal.use_reactive_place,
+                                       option: use_reactive_place, error: $error}
                 - TestPlaceLocations: {goal: $goal, object_in_hand: $object_in_hand, plans: $plans, tested: $tested}
                 - Selector:
                     name: execute_unless_testing
@@ -69,4 +86,4 @@ root:
                               continuation: $continuation
                               child:
                                 Subtree: {ref: execute_place, ports: {goal: $goal, plan: $plan, seed: $seed}}
-      - MakePlaceResult: {goal: $goal, tested: $tested, attempts: $attempts, result: $place_result}
+      - MakePlaceResult: {goal: $goal, tested: $tested, attempts: $attempts, error: $error, result: $place_result}

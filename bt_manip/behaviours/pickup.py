@@ -38,15 +38,6 @@ def _support_z(s: Services, goal: PickupGoal) -> float | None:
     return support_height(scene.object(name), s.robot.base_pose)
 
 
-def unsupported_options(goal: PickupGoal) -> str:
-    """Why a goal cannot be served (options not implemented), or an empty string."""
-    asked = [n for n in ("use_reactive_execution", "use_reactive_lift") if getattr(goal, n)]
-    if asked:
-        return (f"{' and '.join(asked)} requested, but reactive grasping is not implemented; "
-                "set them to false")
-    return ""
-
-
 @register_node
 class PlanGrasps(BtNode):
     """Grasp candidates: the goal's desired_grasps, else the database planner, else the cluster planner.
@@ -91,9 +82,6 @@ class PlanGrasps(BtNode):
     def update(self) -> Status:
         s = self.services
         goal: PickupGoal = self.read("goal")
-        why = unsupported_options(goal)
-        if why:
-            return self._error(why)
         if self.read("planner") == "cluster":
             return self._cluster_only(goal)
         if goal.desired_grasps:

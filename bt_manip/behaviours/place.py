@@ -104,9 +104,12 @@ class TestPlaceLocations(BtNode):
 
 
 def place_result(goal: PlaceGoal, tested: list[tuple[Any, PlaceLocationResult]],
-                 attempts: list[tuple[Any, PlaceLocationResult]]) -> PlaceResult:
+                 attempts: list[tuple[Any, PlaceLocationResult]], error: str | None = None) -> PlaceResult:
     """The PlaceResult: locations in order up to the executed attempt that ended the action, each with
-    its feasibility code or execution result, the successful one last (see ``AttemptHistory``)."""
+    its feasibility code or execution result, the successful one last (see ``AttemptHistory``); ERROR
+    when the goal could not be served (``error``)."""
+    if error:
+        return PlaceResult(ManipulationResult.ERROR)
     h = attempt_history(tested, attempts, goal.only_perform_feasibility_test, "location")
     if goal.only_perform_feasibility_test:
         ok = h.first_feasible is not None
@@ -129,11 +132,13 @@ class MakePlaceResult(BtNode):
         Port.input("goal", "PlaceGoal", required=True, description="the resolved place goal"),
         Port.input("tested", "list", default=None, description="(location, result) from TestPlaceLocations"),
         Port.input("attempts", "list", default=None, description="(plan, result) from Attempt"),
+        Port.input("error", "str", default="", description="set when the goal could not be served"),
         Port.output("result", "PlaceResult", description="the PlaceResult"),
     )
 
     def update(self) -> Status:
-        result = place_result(self.read("goal"), list(self.read("tested") or []), list(self.read("attempts") or []))
+        result = place_result(self.read("goal"), list(self.read("tested") or []), list(self.read("attempts") or []),
+                              self.read("error") or None)
         self.write("result", result)
         self.feedback_message = result.manipulation_result.name
         self.failure_code = result.manipulation_result.name  # read by Executive.failure()

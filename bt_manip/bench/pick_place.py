@@ -26,6 +26,34 @@ from bt_manip.geometry import Pose, quat_to_matrix
 POSITION_TOLERANCE = 0.02
 ANGLE_TOLERANCE = 0.1
 DISTURBANCE_TOLERANCE = 0.01
+#: ``--reactive`` modes: the open-loop trees, the reactive ones (every use_reactive_* flag), or both
+#: on the same seeded scenes.
+REACTIVE_MODES = ("off", "on", "both")
+#: A pickup that reports SUCCESS while the target rose less than this fraction of the lift's minimum
+#: distance is an unreported drop.
+LIFTED_FRACTION = 0.5
+
+
+def reactive_goal(goal: dict[str, Any], reactive: bool) -> dict[str, Any]:
+    """The bench goal with every use_reactive_* flag set to ``reactive``."""
+    return {"pickup": {**goal["pickup"], "use_reactive_execution": reactive, "use_reactive_lift": reactive},
+            "place": {**goal["place"], "use_reactive_place": reactive}}
+
+
+def object_height(obj: dict[str, Any]) -> float | None:
+    """The vertical extent (m) of a bench scene object standing upright, or None (a mesh)."""
+    if obj["shape"] == "box":
+        return float(obj["size"][2])
+    if obj["shape"] == "cylinder":
+        return float(obj["height"])
+    if obj["shape"] == "sphere":
+        return 2.0 * float(obj["radius"])
+    return None
+
+
+def _place_release(executive: Any) -> list[Any]:
+    """The place subtree's release node(s) (not the pickup's empty-hand release)."""
+    return [n for n in executive.find("release") if "execute_place" in n.path]
 
 
 def orientation_error(target: Pose, final: Pose, symmetry: float) -> float:
@@ -48,29 +76,63 @@ def orientation_error(target: Pose, final: Pose, symmetry: float) -> float:
     return best
 
 
-def run_scene(scene: BenchScene, seed: int, known: bool = False, faults: Any = None,
-              tree: str = "pick_and_place") -> dict[str, Any]:
+def surface_offset(faults: Any) -> float:
+    """How far (m) a fault table moves the support surface behind the planning scene's back (its
+    ``world.raise_support`` entries)."""
+    from bt_manip.faults import table_of
+
+    return float(sum(f.params["height"] for f in table_of(faults).faults if f.kind == "world.raise_support"))
+
+
+def run_scene(scene: BenchScene, seed: int, known: bool = False, reactive: bool = False,
+              faults: Any = None, tree: str = "pick_and_place") -> dict[str, Any]:
     """Run pick and place (``tree``: a shipped tree's name or a file) on one scene (with a fault
-    table, when given: see :mod:`bt_manip.faults`); the row of figures the report aggregates."""
+    table, when given: see :mod:`bt_manip.faults`); the row of figures the report aggregates.
+
+    Besides the verdict, the row says whether the target was truly lifted when the place began
+    (``lifted``; a pickup SUCCESS without it is an ``unreported_drop``), how high above the true
+    support surface (the scene's top, moved by the table's ``world.raise_support`` faults) the
+    target's bottom was when the hand began to open (``release_height_m``), and how far it fell
+    after (``fall_m``).
+    """
     from bt_manip.api import open_task
 
     data = scene.data
     if known:
         data = {**data, "objects": [{**data["objects"][0], "known": True}, *data["objects"][1:]]}
+    height = object_height(data["objects"][0])
+    top = float(data["table"]["top_z"]) + surface_offset(faults)
+    probes: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"bench_{seed}.yaml"
         path.write_text(yaml.safe_dump(data, sort_keys=False))
         t0 = time.perf_counter()
         # warm_up: the one-off first-call costs (toppra, the collision kernel) stay out of the planning times
-        with open_task(tree, path, goal_for(scene), seed=seed, options={"warm_up": True},
-                       faults=faults) as task:
+        with open_task(tree, path, reactive_goal(goal_for(scene), reactive), seed=seed,
+                       options={"warm_up": True}, faults=faults) as task:
             start = task.session.object_poses()
-            out = task.run()
+            ex = task.executive
+            place_node = ex.add_breakpoint("place")[0]   # the place subtree (pick_and_place.yaml)
+            release = [n.index for n in _place_release(ex)]
+            for n in _place_release(ex):
+                ex.add_breakpoint(n.path)
+            lift = float(goal_for(scene)["pickup"]["lift"]["min_distance"])
+            while True:
+                out = task.run()
+                if ex.paused is None:
+                    break
+                z = task.session.object_poses()[scene.target].position[2]
+                node = ex.paused.node
+                if node.index == place_node.index and "lifted" not in probes:
+                    probes["lifted"] = bool(z - start[scene.target].position[2] >= LIFTED_FRACTION * lift)
+                elif node.index in release and height is not None:
+                    probes["release_z"] = z   # the last release tried is the one that counts
             perceived_start = task.executive.get("object_pose")
         wall = time.perf_counter() - t0
-    row: dict[str, Any] = {"seed": seed, "shape": scene.shape, "status": out.status.name, "ticks": out.ticks,
-                           "wall_s": wall, "motion_s": out.sim_time_s, "planning_ms": 1e3 * out.planning_time_s,
-                           "stages": {}, "faults_injected": out.faults_injected}
+    row: dict[str, Any] = {"seed": seed, "shape": scene.shape, "reactive": reactive, "status": out.status.name,
+                           "ticks": out.ticks, "wall_s": wall, "motion_s": out.sim_time_s,
+                           "planning_ms": 1e3 * out.planning_time_s, "stages": {},
+                           "faults_injected": out.faults_injected}
     for stage, seconds in out.timings:
         row["stages"].setdefault(stage, []).append(1e3 * seconds)
     pick, place = out.results.get("pickup"), out.results.get("place")
@@ -81,6 +143,12 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False, faults: Any = N
     moved = max((float(np.linalg.norm(np.subtract(out.objects[n].position, start[n].position)))
                  for n in start if n != scene.target and n in out.objects), default=0.0)
     row["others_moved_m"] = moved
+    picked = pick is not None and pick.manipulation_result.name == "SUCCESS"
+    row["lifted"] = probes.get("lifted", False) if picked else None
+    row["unreported_drop"] = picked and not probes.get("lifted", False)
+    if "release_z" in probes and height is not None:
+        row["release_height_m"] = probes["release_z"] - 0.5 * height - top
+        row["fall_m"] = probes["release_z"] - out.objects[scene.target].position[2]
     failure = None
     if pick is None or pick.manipulation_result.name != "SUCCESS":
         failure = f"PICKUP_{pick.manipulation_result.name if pick else 'NONE'}"
@@ -109,30 +177,36 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False, faults: Any = N
     return row
 
 
-def _job(args: tuple[int, int, str, bool, Any, str]) -> dict[str, Any]:
-    index, seed, kind, known, faults, tree = args
+def _job(args: tuple[int, int, str, bool, bool, Any, str]) -> dict[str, Any]:
+    index, seed, kind, known, reactive, faults, tree = args
     scene = random_scene(np.random.default_rng([seed, index]), kind, index)
-    row = run_scene(scene, seed + index, known, faults, tree)
+    row = run_scene(scene, seed + index, known, reactive, faults, tree)
     row["index"] = index
     return row
 
 
-def _actor_job(state: None, args: tuple[int, int, str, bool, Any, str]) -> dict[str, Any]:
+def _actor_job(state: None, args: tuple[int, int, str, bool, bool, Any, str]) -> dict[str, Any]:
     return _job(args)
 
 
 def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = False, workers: int | None = 1,
               progress: Callable[[int, int, dict[str, Any]], None] | None = None,
-              ray: str | None = None, faults: Any = None, tree: str = "pick_and_place") -> list[dict[str, Any]]:
+              ray: str | None = None, reactive: str = "off", faults: Any = None,
+              tree: str = "pick_and_place") -> list[dict[str, Any]]:
     """Run ``scenes`` randomised scenes (scene i from seed ``[seed, i]``), each with the fault table
-    ``faults`` when given (a file or plain data); rows in scene order.
+    ``faults`` when given (a file or plain data); rows in scene order (with ``reactive="both"``, each
+    scene open loop then reactive).
 
     ``workers``: processes (None: 1); with ``ray``, the scenes run on Ray actors instead
     (:mod:`bt_manip.bench.scale_out`; ``"local"`` or a cluster address), at most ``workers`` of
     them (None: one per CPU; a local instance gets ``workers`` CPUs). ``tree``: the pick-and-place
     tree (a shipped tree's name or a file).
     """
-    jobs = [(i, seed, kind, known, faults, tree) for i in range(scenes)]
+    if reactive not in REACTIVE_MODES:
+        raise ValueError(f"unknown reactive mode '{reactive}'; valid: {', '.join(REACTIVE_MODES)}")
+    modes = {"off": (False,), "on": (True,), "both": (False, True)}[reactive]
+    table = faults if faults is None or isinstance(faults, dict) else str(faults)  # picklable for the workers
+    jobs = [(i, seed, kind, known, r, table, tree) for i in range(scenes) for r in modes]
     rows: list[dict[str, Any]] = []
     results: Iterable[dict[str, Any]]
     if ray is not None:
@@ -152,11 +226,11 @@ def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = Fa
         for row in results:
             rows.append(row)
             if progress is not None:
-                progress(len(rows), scenes, row)
+                progress(len(rows), len(jobs), row)
     finally:
         if pool is not None:
             pool.shutdown()
-    return sorted(rows, key=lambda r: r["index"])
+    return sorted(rows, key=lambda r: (r["index"], r["reactive"]))
 
 
 def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -203,4 +277,59 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
                           "max": max((r["place_error_m"] for r in rows if "place_error_m" in r), default=None)},
         "others_moved_m": {"max": max((r["others_moved_m"] for r in rows if "others_moved_m" in r), default=None),
                            "over_tolerance": sum(1 for r in rows if r.get("others_moved_m", 0.0) > DISTURBANCE_TOLERANCE)},
+        "lifted": sum(1 for r in rows if r.get("lifted")),
+        "unreported_drops": sum(1 for r in rows if r.get("unreported_drop")),
+        "release_height_m": _spread([r["release_height_m"] for r in rows if "release_height_m" in r]),
+        "fall_m": _spread([r["fall_m"] for r in rows if "fall_m" in r]),
+        "releases_within_5mm": sum(1 for r in rows if "release_height_m" in r and abs(r["release_height_m"]) <= 0.005),
+        "falls_over_1cm": sum(1 for r in rows if r.get("fall_m", 0.0) > 0.01),
     }
+
+
+def _spread(values: list[float]) -> dict[str, Any]:
+    if not values:
+        return {"count": 0, "median": None, "min": None, "max": None}
+    return {"count": len(values), "median": float(np.median(values)), "min": float(min(values)),
+            "max": float(max(values))}
+
+
+def summarise_modes(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """:func:`summarise` per mode (``open_loop``, ``reactive``) of the rows present, and with both the
+    extra time reactive execution costs (medians of the per-scene differences, simulated and wall, over
+    the scenes both succeeded in)."""
+    out: dict[str, Any] = {}
+    for key, flag in (("open_loop", False), ("reactive", True)):
+        part = [r for r in rows if bool(r.get("reactive")) is flag]
+        if part:
+            out[key] = summarise(part)
+    if len(out) == 2:
+        pairs: dict[int, dict[bool, dict[str, Any]]] = {}
+        for r in rows:
+            pairs.setdefault(r["index"], {})[bool(r.get("reactive"))] = r
+        # over the scenes both succeeded in (a failed run stops early and is shorter)
+        both = [p for p in pairs.values() if len(p) == 2 and p[True]["success"] and p[False]["success"]]
+        if not both:
+            out["extra_time"] = {"scenes": 0, "motion_s_median": None, "wall_s_median": None, "motion_s_ratio": None}
+            return out
+        out["extra_time"] = {
+            "scenes": len(both),
+            "motion_s_median": float(np.median([p[True]["motion_s"] - p[False]["motion_s"] for p in both])),
+            "wall_s_median": float(np.median([p[True]["wall_s"] - p[False]["wall_s"] for p in both])),
+            "motion_s_ratio": float(np.median([p[True]["motion_s"] / max(p[False]["motion_s"], 1e-9) for p in both])),
+        }
+    return out
+
+
+def figures_json(rows: list[dict[str, Any]], *, kind: str, seed: int, known: bool, faults: str | None,
+                 reactive: str, planned: int | None = None) -> dict[str, Any]:
+    """The JSON ``bench pick-place --json`` writes: the figures of the mode run (with ``reactive="both"``,
+    the reactive figures at the top, ``open_loop`` and ``extra_time`` beside them), the options and
+    the rows. ``planned``: the scenes asked for, when the rows are those of an interrupted run."""
+    if reactive == "both":
+        modes = summarise_modes(rows)
+        figures = {**modes.get("reactive", {}), "open_loop": modes.get("open_loop"), "extra_time": modes.get("extra_time")}
+    else:
+        figures = summarise(rows)
+    extra = {"scenes_planned": planned} if planned is not None else {}
+    return {**figures, "kind": kind, "seed": seed, "known": known, "faults": faults, "reactive": reactive, **extra,
+            "rows": rows}

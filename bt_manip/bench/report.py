@@ -7,6 +7,8 @@ Inputs (any subset, at least one) in one directory:
 * ``pick_place*.json``: ``bt-manip bench pick-place --json ...`` (one section each, e.g.
   ``pick_place_single_50.json`` and ``pick_place_clutter_30.json``)
 * ``tick.json``: ``bt-manip bench tick --json ...``
+* ``reactive_*.json``: ``bt-manip bench pick-place --faults benchmarks/faults/CASE.yaml --reactive both|on
+  --json ...`` (the reactive grasp, lift and place against a fault case; one table row each)
 
 The report holds the machine (from the JSON when the bench recorded it, else the machine writing
 the report), the commands, the figures, a PNG of the time distributions and the published
@@ -29,7 +31,8 @@ from bt_manip.errors import BtManipError
 
 log = logging.getLogger(__name__)
 
-FILES = {"planner": "planner*.json", "pick_place": "pick_place*.json", "tick": "tick.json"}
+FILES = {"planner": "planner*.json", "pick_place": "pick_place*.json", "tick": "tick.json",
+         "reactive": "reactive_*.json"}
 PACKAGES = ("bt_manip", "numpy", "py-trees", "pybullet", "ompl", "toppra", "torch", "pytorch-kinematics", "scipy",
             "pybullet-planning", "matplotlib")
 
@@ -145,7 +148,8 @@ def load_results(directory: Path) -> dict[str, dict[str, Any]]:
     pick_place = sorted(directory.glob(FILES["pick_place"]),
                         key=lambda f: (min((v for k, v in order.items() if k in f.stem), default=3), f.stem))
     planner = sorted(directory.glob(FILES["planner"]), key=lambda f: (f.stem != "planner", f.stem))
-    paths = [*planner, *pick_place, directory / FILES["tick"]]
+    reactive = sorted(directory.glob(FILES["reactive"]), key=lambda f: (REACTIVE_ORDER.get(f.stem, 9), f.stem))
+    paths = [*planner, *pick_place, directory / FILES["tick"], *reactive]
     for path in paths:
         if not path.exists():
             continue
@@ -198,6 +202,10 @@ def _commands_section(results: dict[str, dict[str, Any]]) -> list[str]:
     for key, r in results.items():
         if r.get("command"):
             lines.append(r["command"])
+        elif key.startswith("reactive_"):
+            lines.append(f"bt-manip bench pick-place --scenes {r.get('scenes_planned') or r.get('scenes')} --seed "
+                         f"{r.get('seed', 0)} --faults {r.get('faults')} --reactive {r.get('reactive')} "
+                         f"--json benchmarks/results/{key}.json")
         elif key.startswith("pick_place"):
             lines.append(f"bt-manip bench pick-place --scenes {r['scenes']} --kind {r.get('kind', 'single')} --seed "
                          f"{r.get('seed', 0)}{' --known' if r.get('known') else ''} "
@@ -339,6 +347,74 @@ def _pick_place_section(pp: dict[str, Any], last: bool = True) -> list[str]:
     return lines
 
 
+#: The reactive benchmark's cases, by result file: (title, what the fault table does, what is required).
+REACTIVE_CASES = {
+    "reactive_perception_bias": (
+        "1. Perception bias", "every object perceived 1.5 cm off and turned 0.1 rad, in a direction drawn per "
+        "scene (`perception.random_bias`)", "reactive success >= 95% and >= 20 points above open loop"),
+    "reactive_slippery_heavy": (
+        "2. Slippery and heavy", "the target's friction 0.3 and mass 0.8 kg, unknown to the robot "
+        "(`world.target_dynamics` at `move_to_pregrasp`)", "reactive lift >= 95%, no unreported drop"),
+    "reactive_misjudged_surface": (
+        "3. Misjudged surface", "the table 1 cm higher than the planning scene believes once the object is "
+        "held (`world.raise_support` at `move_to_preplace`)", "release within 5 mm of the true surface, no "
+        "object falls more than 1 cm"),
+}
+REACTIVE_ORDER = {k: i for i, k in enumerate(REACTIVE_CASES)}
+
+
+def _reactive_row(label: str, f: dict[str, Any]) -> list[str]:
+    n = f["scenes"]
+    rel = f.get("release_height_m") or {}
+    fall = f.get("fall_m") or {}
+    release = (f"{f.get('releases_within_5mm', 0)} / {rel['count']} (median {1e3 * rel['median']:.1f} mm)"
+               if rel.get("count") else "-")
+    falls = f"{f.get('falls_over_1cm', 0)} (max {1e3 * fall['max']:.1f} mm)" if fall.get("count") else "-"
+    return [label, f"{f['succeeded']} / {n} = {100 * f['success_rate']:.1f}%", f"{f.get('lifted', 0)} / {n}",
+            str(f.get("unreported_drops", 0)), release, falls, _f(f["motion_s"]["median"], ".2f"),
+            _f(f["wall_s"]["median"], ".2f")]
+
+
+def _reactive_section(results: dict[str, dict[str, Any]]) -> list[str]:
+    keys = [k for k in results if k.startswith("reactive_")]
+    lines = ["## Reactive grasp, lift and place against perception error, slip and a misjudged surface", "",
+             "Single scenes (`bt_manip/bench/scenes.py`, seed 0), the pick-and-place tree with every "
+             "`use_reactive_*` flag set (the reactive approach, compliant close, grasp adjustment, slip-servoed "
+             "lift and contact-stopped descent of `trees/reactive.yaml`, `pickup.yaml`, `place.yaml`; the numbers "
+             "in `config/panda.yaml`'s `hand.reactive`), under a fault table of `benchmarks/faults/`; open loop "
+             "(the same seeded scenes, flags off) beside it where it was run. *Lifted*: the target truly rose "
+             "at least half the lift's minimum when the place began; an *unreported drop* is a pickup "
+             "SUCCESS without that. *Release*: the target's bottom above the true surface when the hand "
+             "began to open (within 5 mm); *falls*: how far it dropped after.", ""]
+    for key in keys:
+        r = results[key]
+        title, fault, need = REACTIVE_CASES.get(key, (key, "", ""))
+        planned = r.get("scenes_planned")
+        partial = (f" The run was stopped after {r['scenes']} of the {planned} scenes asked for (a loaded "
+                   "machine; the rows of each finished scene are kept)." if planned and planned > r["scenes"] else "")
+        lines += [f"### {title}", "", f"Fault: {fault}. Required: {need}.{partial}", ""]
+        table = []
+        if r.get("open_loop"):
+            table.append(_reactive_row("open loop", r["open_loop"]))
+        table.append(_reactive_row("reactive", r))
+        lines += _table(["mode", "succeeded", "lifted", "unreported drops", "release within 5 mm", "falls > 1 cm",
+                         "simulated s (median)", "wall s (median)"], table)
+        fails = r.get("failures") or {}
+        lines.append("")
+        lines.append("Reactive failures: " + (", ".join(f"`{k}` {v}" for k, v in fails.items()) or "none") + ".")
+        if r.get("open_loop"):
+            ofails = r["open_loop"].get("failures") or {}
+            lines.append("Open-loop failures: " + (", ".join(f"`{k}` {v}" for k, v in ofails.items()) or "none")
+                         + ".")
+        ex = r.get("extra_time") or {}
+        if ex.get("scenes"):
+            lines.append(f"Extra time of reactive execution (median over the {ex['scenes']} scenes both "
+                         f"succeeded in): +{ex['motion_s_median']:.2f} s simulated (x{ex['motion_s_ratio']:.2f}), "
+                         f"+{ex['wall_s_median']:.2f} s wall.")
+        lines.append("")
+    return lines
+
+
 def _tick_section(t: dict[str, Any]) -> list[str]:
     from bt_manip.commands.bench_extra import LABELS
 
@@ -436,6 +512,8 @@ def render(results: dict[str, dict[str, Any]], plot_name: str | None) -> str:
         lines += _pick_place_section(results[key], last=key == pick_place[-1])
     if "tick" in results:
         lines += _tick_section(results["tick"])
+    if any(k.startswith("reactive_") for k in results):
+        lines += _reactive_section(results)
     return "\n".join(lines).rstrip() + "\n"
 
 

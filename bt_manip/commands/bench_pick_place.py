@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bt_manip.bench.pick_place import REACTIVE_MODES
 from bt_manip.bench.scale_out import add_ray_argument
 from bt_manip.bench.scenes import KINDS
 from bt_manip.commands._progress import progress_bar
@@ -24,42 +25,82 @@ def _configure(p: argparse.ArgumentParser) -> None:
                    help="scenes run in this many processes (default 1); with --ray: at most this many actors "
                         "(default one per CPU)")
     p.add_argument("--tree", default="pick_and_place", help="the pick-and-place tree (a shipped name or a file)")
-    p.add_argument("--json", metavar="OUT", help="write the figures (and the per-scene rows) here")
+    p.add_argument("--json", metavar="OUT", help="write the figures (and the per-scene rows) here; each row is "
+                   "also appended to OUT.rows.jsonl as it completes")
     add_ray_argument(p)
-    p.add_argument("--faults", metavar="FILE", default=None,
-                   help="fault table injected into every scene (see docs/faults.md)")
+    p.add_argument("--faults", metavar="FILE", help="a fault table applied to every scene (see docs/benchmarks.md)")
+    p.add_argument("--reactive", choices=REACTIVE_MODES, default="off",
+                   help="off: the open-loop trees; on: every use_reactive_* flag set; both: each scene both ways "
+                        "(the same seeds), reported side by side")
 
 
 def _run(args: argparse.Namespace) -> int:
-    from bt_manip.bench.pick_place import run_bench, summarise
+    from bt_manip.bench.pick_place import figures_json, run_bench, summarise, summarise_modes
 
     if args.scenes < 1 or (args.workers is not None and args.workers < 1):
         print("error: --scenes and --workers must be at least 1", file=sys.stderr)
         return 2
-
-    faults = getattr(args, "faults", None)
-    if faults is not None:
+    if args.faults:
         from bt_manip.faults import load_faults
 
-        load_faults(faults)  # bad input exits 2 before any scene runs (node names: at the first scene)
-    with progress_bar(args.scenes, "scenes", "scene") as bar:
+        load_faults(args.faults)  # a bad table: every problem located, exit 2 (BtManipError)
+
+    partial = Path(f"{args.json}.rows.jsonl") if args.json else None
+    if partial is not None:
+        partial.parent.mkdir(parents=True, exist_ok=True)
+        partial.write_text("")
+
+    runs = args.scenes * (2 if args.reactive == "both" else 1)
+    with progress_bar(runs, "scenes", "scene") as bar:
         def progress(done: int, total: int, row: dict[str, Any]) -> None:
+            if partial is not None:  # each row as it comes: an interrupted run keeps what it measured
+                with partial.open("a") as f:
+                    f.write(json.dumps(row) + "\n")
             verdict = "ok" if row["success"] else row["failure"]
+            mode = " reactive" if row.get("reactive") else ""
             if bar.disable:
-                print(f"[{done}/{total}] scene {row['index']} ({row['shape']}): {verdict}  "
+                print(f"[{done}/{total}] scene {row['index']} ({row['shape']}{mode}): {verdict}  "
                       f"planning {row['planning_ms']:.0f} ms  wall {row['wall_s']:.1f} s", file=sys.stderr, flush=True)
             else:
-                bar.set_postfix_str(f"scene {row['index']}: {verdict}", refresh=False)
+                bar.set_postfix_str(f"scene {row['index']}{mode}: {verdict}", refresh=False)
                 bar.update()
 
         t0 = time.perf_counter()
         rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress, ray=args.ray,
-                         faults=faults, tree=args.tree)
+                         reactive=args.reactive, faults=args.faults, tree=args.tree)
         total = time.perf_counter() - t0
-    figures = summarise(rows)
+    modes = summarise_modes(rows)
+    if args.reactive != "both":
+        _print(summarise(rows), rows, args, "reactive" if args.reactive == "on" else "open loop")
+    else:
+        for key, label in (("open_loop", "open loop"), ("reactive", "reactive")):
+            _print(modes[key], [r for r in rows if bool(r["reactive"]) is (key == "reactive")], args, label)
+        ex = modes["extra_time"]
+        if ex["scenes"]:
+            print(f"reactive costs per scene (median over the {ex['scenes']} scenes both succeeded in): "
+                  f"+{ex['motion_s_median']:.2f} s simulated (x{ex['motion_s_ratio']:.2f}), "
+                  f"+{ex['wall_s_median']:.2f} s wall")
+    n = args.workers or 1
+    where = f"Ray {args.ray}" if args.ray else f"{n} process{'es' if n > 1 else ''}"
+    print(f"  throughput: {len(rows)} runs in {total:.1f} s = {len(rows) / total:.3f} runs per "
+          f"second ({where}, start-up included)")
+    if args.json:
+        out = Path(args.json)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(figures_json(rows, kind=args.kind, seed=args.seed, known=args.known,
+                                               faults=args.faults, reactive=args.reactive), indent=2) + "\n")
+        print(f"wrote {out}")
+        if partial is not None:
+            partial.unlink(missing_ok=True)
+    return 0
+
+
+def _print(figures: dict[str, Any], rows: list[dict[str, Any]], args: argparse.Namespace, mode: str) -> None:
     lo, hi = figures["ci95"]
     pick_ok = sum(1 for r in rows if r["pickup"] == "SUCCESS")
-    print(f"pick and place, {figures['scenes']} {args.kind} scenes (seed {args.seed}{', known' if args.known else ''})")
+    faults = f", faults {args.faults}" if args.faults else ""
+    print(f"pick and place, {mode}, {figures['scenes']} {args.kind} scenes (seed {args.seed}"
+          f"{', known' if args.known else ''}{faults})")
     print(f"  succeeded {figures['succeeded']}/{figures['scenes']} = {100 * figures['success_rate']:.1f}% "
           f"(95% CI {100 * lo:.1f}-{100 * hi:.1f}%); pickups succeeded {pick_ok}/{figures['scenes']}")
     print(f"  failures: {figures['failures'] or 'none'}; pickups whose place was then unfeasible: "
@@ -71,22 +112,19 @@ def _run(args: argparse.Namespace) -> int:
     err = figures["place_error_m"]
     if err["median"] is not None:
         print(f"  placement error: median {1e3 * err['median']:.1f} mm, max {1e3 * err['max']:.1f} mm")
-    n = args.workers or 1
-    where = f"Ray {args.ray}" if args.ray else f"{n} process{'es' if n > 1 else ''}"
-    print(f"  throughput: {figures['scenes']} scenes in {total:.1f} s = {figures['scenes'] / total:.3f} scenes per "
-          f"second ({where}, start-up included)")
     moved = figures["others_moved_m"]
     if moved["max"] is not None:
         print(f"  other objects moved: max {1e3 * moved['max']:.1f} mm; {moved['over_tolerance']} scenes over 10 mm")
+    picked = sum(1 for r in rows if r["pickup"] == "SUCCESS")
+    print(f"  lifted (ground truth) {figures['lifted']}/{figures['scenes']}; unreported drops "
+          f"{figures['unreported_drops']} of {picked} pickups reported SUCCESS")
+    rel, fall = figures["release_height_m"], figures["fall_m"]
+    if rel["count"]:
+        print(f"  release above the true surface: median {1e3 * rel['median']:.1f} mm, range "
+              f"{1e3 * rel['min']:.1f} to {1e3 * rel['max']:.1f} mm; within 5 mm {figures['releases_within_5mm']}/"
+              f"{rel['count']}; falls over 1 cm {figures['falls_over_1cm']} (max {1e3 * fall['max']:.1f} mm)")
     for name, st in figures["stages"].items():
         print(f"  stage {name:<16} median {st['median_ms']:7.1f} ms  p95 {st['p95_ms']:7.1f} ms  (n={st['count']})")
-    if args.json:
-        out = Path(args.json)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps({**figures, "kind": args.kind, "seed": args.seed, "known": args.known,
-                                   **({"faults": faults} if faults else {}), "rows": rows}, indent=2) + "\n")
-        print(f"wrote {out}")
-    return 0
 
 
 def register(subparsers: Any) -> None:

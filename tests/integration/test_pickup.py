@@ -105,12 +105,6 @@ def test_grasp_closing_on_nothing_ends_grasp_failed() -> None:
     assert run.moved("box1") < 0.01
 
 
-def test_reactive_execution_is_refused_with_error() -> None:
-    run = run_task("pickup", "tabletop", {"pickup": {"target": "box1", "use_reactive_execution": True}})
-    assert run.outcome.results["pickup"].manipulation_result is M.ERROR
-    assert "reactive grasping is not implemented" in run.blackboard["error"]
-
-
 def test_no_feasible_database_grasp_falls_back_to_the_cluster_planner(tmp_path: Path) -> None:
     robot = load_robot("panda")
     can = ModelRecord(862996, "cylinder r=0.0300 h=0.1200", "can", "cylinder", (0.03, 0.12))

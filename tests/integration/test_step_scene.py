@@ -17,7 +17,7 @@ def test_step_pickup_in_a_scene_stops_before_the_grasp_closes() -> None:
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     assert "paused before 'pickup/pickup_main/plan_and_try/execute_unless_testing/try_grasps/grasp_attempt/" \
-           "execute_grasp/execute_grasp/close_hand'" in out
+           "execute_grasp/execute_grasp/grasp/open_loop_grasp/close_hand'" in out
     assert "--> approach (InterpolatedMove) [✓]" in out and "--> close_hand (SetHandPosture) [-]" in out
     assert "current_grasp = 1" in out
     assert "tree finished: SUCCESS" in out

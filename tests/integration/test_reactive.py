@@ -1,0 +1,174 @@
+"""The reactive grasp, lift and place in scripted scenes (the goal's use_reactive_* flags)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from py_trees.common import Status
+
+from bt_manip.api import TaskOutcome, open_task
+from bt_manip.msgs import ManipulationResult as M
+from bt_manip.robot import CONFIG_DIR
+from sim_world.scene import load_scene
+from tests.integration.conftest import LIFT
+
+PLACE = {"locations": [{"xy": [0.45, -0.25], "yaw": 0.0}],
+         "approach": {"direction": [0, 0, -1], "desired_distance": 0.10, "min_distance": 0.05},
+         "desired_retreat_distance": 0.10, "min_retreat_distance": 0.05}
+
+
+def overhead_goal(reactive: bool, **extra: Any) -> dict[str, Any]:
+    """box1 of the tabletop scene, grasped from above at its believed centre (0.5, 0)."""
+    return {"pickup": {"target": "box1", "lift": LIFT, "allow_gripper_support_collision": True,
+                       "use_reactive_execution": reactive, "use_reactive_lift": reactive,
+                       "desired_grasps": [{"grasp_pose": {"position": [0.5, 0.0, 0.065], "orientation": [1, 0, 0, 0]},
+                                           "desired_approach_distance": 0.10, "min_approach_distance": 0.05}],
+                       **extra}}
+
+
+def feedback(task: Any, name: str) -> str:
+    return str(task.executive.find(name)[-1].behaviour.feedback_message)
+
+
+def run_with_box_moved(goal: dict[str, Any], dy: float, friction: float | None = None,
+                       mass: float | None = None) -> tuple[TaskOutcome, Any, Any]:
+    """Pick box1 after moving it ``dy`` sideways in the world once perception has seen it (the
+    planning scene keeps the old pose: a perception error); returns the outcome, the task's
+    blackboard and the node feedback by name."""
+    with open_task("pickup", "tabletop", goal, seed=1) as task:
+        w = task.session.world
+        if friction is not None or mass is not None:
+            w.client.changeDynamics(w.body("box1"), -1, **({"lateralFriction": friction} if friction else {}),
+                                    **({"mass": mass} if mass else {}))
+        task.executive.add_breakpoint("move_to_pregrasp")
+        task.executive.run()
+        task.executive.remove_breakpoint("move_to_pregrasp")
+        w.set_object_pose("box1", w.object_pose("box1").translated([0.0, dy, 0.0]))
+        start = w.object_pose("box1")
+        out = task.run()
+        names = ("reactive_approach", "compliant_close", "adjust_grasp", "reactive_lift_servo", "approach")
+        fb = {n: feedback(task, n) for n in names}
+        bb = dict(task.executive.blackboard.items())
+        for n in names[:-1]:
+            bb.update(getattr(task.executive.find(n)[-1].behaviour, "outputs", {}))
+        bb["start"] = start
+        bb["sensors"] = task.session.services.sensors
+        return out, bb, fb
+
+
+def test_a_one_finger_touch_side_steps_toward_that_finger() -> None:
+    # 2.5 cm off: the right finger (finger 1, world +y for this hand) lands on the box's top
+    out, bb, fb = run_with_box_moved(overhead_goal(True), 0.025)
+    assert out.status is Status.SUCCESS, fb
+    assert "2 approaches, 1 side steps" in fb["reactive_approach"], fb
+    side = np.asarray(bb["sensors"].finger_side(1))
+    step = np.asarray(bb["side_steps"][0])
+    assert float(step @ side) == pytest.approx(0.015, abs=0.003), "1.5 cm toward the touching finger"
+    assert out.objects["box1"].position[2] > bb["start"].position[2] + LIFT["min_distance"]
+    # the same scene open loop: the finger stubs on the box's top
+    out, _, _ = run_with_box_moved(overhead_goal(False), 0.025)
+    assert out.results["pickup"].manipulation_result is M.FAILED
+    assert out.results["pickup"].attempted_grasp_results[-1].result_code.name == "MOVE_ARM_FAILED"
+
+
+@pytest.mark.slow
+def test_compliant_close_does_not_push_the_object() -> None:
+    # 1.2 cm off: both fingers pass beside the box; one touches first when closing
+    out, bb, fb = run_with_box_moved(overhead_goal(True), 0.012)
+    assert out.status is Status.SUCCESS, fb
+    assert "touched first; the arm followed it" in fb["compliant_close"], fb
+    # the box was not shoved sideways toward the hand's centre before it was held
+    lifted = out.objects["box1"]
+    assert abs(lifted.position[1] - bb["start"].position[1]) < 0.004, (lifted.position, bb["start"].position)
+    out, bb, _ = run_with_box_moved(overhead_goal(False), 0.012)
+    assert abs(out.objects["box1"].position[1] - bb["start"].position[1]) > 0.008, "open loop pushes it"
+
+
+def test_slip_raises_the_grip_force_and_the_heavy_slippery_box_is_lifted() -> None:
+    out, bb, fb = run_with_box_moved(overhead_goal(True), 0.0, friction=0.3, mass=0.8)
+    assert out.status is Status.SUCCESS, fb
+    # the reactive grasp closes gently (hand.reactive.grasp_force, 10 N: 2 x 0.3 x 10 N < 7.8 N)
+    assert bb["slips"] > 0 and bb["grip_force"] > 13.0, fb["reactive_lift_servo"]
+    assert out.objects["box1"].position[2] > bb["start"].position[2] + LIFT["min_distance"]
+    # open loop with the same 10 N grip: it reports success while the box stayed on the table
+    out, bb, _ = run_with_box_moved(overhead_goal(False, max_contact_force=10.0), 0.0, friction=0.3, mass=0.8)
+    assert out.status is Status.SUCCESS
+    assert out.objects["box1"].position[2] < bb["start"].position[2] + 0.02, "the unreported drop"
+
+
+@pytest.mark.slow
+def test_a_drop_while_lifting_is_lift_failed() -> None:
+    # far too heavy for the hand's 70 N at this friction: the servo cannot hold it
+    out, bb, fb = run_with_box_moved(overhead_goal(True), 0.0, friction=0.05, mass=3.0)
+    result = out.results["pickup"]
+    assert result.manipulation_result is M.LIFT_FAILED, fb
+    assert result.attempted_grasp_results[-1].result_code.name == "LIFT_FAILED"
+    assert "dropped the object while lifting" in fb["reactive_lift_servo"]
+    assert bb["slips"] > 0 and bb["grip_force"] > 10.0, "the servo raised the grip before the drop"
+
+
+def place_on_raised_table(reactive: bool, raise_by: float) -> tuple[TaskOutcome, float, str]:
+    """Pick and place box1 with the world's table raised by ``raise_by`` after the pickup (the
+    planning scene keeps the old top); returns the outcome, the box's bottom above the true top at
+    the release, and the descent's feedback."""
+    goal = {"pickup": {"target": "box1", "lift": LIFT, "allow_gripper_support_collision": True},
+            "place": {**PLACE, "use_reactive_place": reactive}}
+    with open_task("pick_and_place", "tabletop", goal, seed=1) as task:
+        ex, w = task.executive, task.session.world
+        ex.add_breakpoint("move_to_preplace")
+        ex.run()
+        ex.remove_breakpoint("move_to_preplace")
+        pos, orn = w.client.getBasePositionAndOrientation(w.table_id)
+        w.client.resetBasePositionAndOrientation(w.table_id, [pos[0], pos[1], pos[2] + raise_by], orn)
+        top = w.scene.table.top_z + raise_by
+        ex.add_breakpoint("detach")
+        ex.run()
+        height = w.object_pose("box1").position[2] - 0.05 - top
+        out = task.run()
+        name = "reactive_descend_guarded" if reactive else "descend"
+        return out, height, feedback(task, name)
+
+
+def test_an_early_contact_stops_the_descent() -> None:
+    out, height, fb = place_on_raised_table(True, 0.01)
+    assert out.status is Status.SUCCESS, fb
+    assert "stopped by contact" in fb
+    assert abs(height) < 0.005, height
+    assert out.objects["box1"].position[2] == pytest.approx(0.06, abs=0.003), "resting on the raised table"
+
+
+def bare_robot_scene(tmp_path: Path) -> Path:
+    """The tabletop scene with a Panda whose hand has no sensors."""
+    text = (CONFIG_DIR / "panda.yaml").read_text()
+    start, end = text.index("  # Simulated fingertip sensing"), text.index("gripper:")
+    robot = tmp_path / "panda_bare.yaml"
+    robot.write_text(text[:start] + "\n" + text[end:])
+    scene = load_scene("tabletop")
+    data = yaml.safe_load(Path(scene.file).read_text())
+    data["robot"] = str(robot)
+    path = tmp_path / "tabletop_bare.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+@pytest.mark.parametrize("flag", ["use_reactive_execution", "use_reactive_lift"])
+def test_a_hand_without_sensors_is_refused_for_reactive_pickup(tmp_path: Path, flag: str) -> None:
+    goal = {"pickup": {"target": "box1", "lift": LIFT, flag: True}}
+    with open_task("pickup", bare_robot_scene(tmp_path), goal, seed=0) as task:
+        out = task.run()
+        error = task.executive.get("error")
+    assert out.results["pickup"].manipulation_result is M.ERROR
+    assert f"{flag} requested" in error and "panda_bare.yaml" in error and "has no sensors" in error
+
+
+def test_a_hand_without_sensors_is_refused_for_reactive_place(tmp_path: Path) -> None:
+    goal = {"pickup": {"target": "box1", "lift": LIFT, "allow_gripper_support_collision": True},
+            "place": {**PLACE, "use_reactive_place": True}}
+    with open_task("pick_and_place", bare_robot_scene(tmp_path), goal, seed=0) as task:
+        out = task.run()
+    assert out.results["pickup"].manipulation_result is M.SUCCESS
+    assert out.results["place"].manipulation_result is M.ERROR
