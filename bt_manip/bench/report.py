@@ -385,7 +385,10 @@ def _reactive_section(results: dict[str, dict[str, Any]]) -> list[str]:
              "(the same seeded scenes, flags off) beside it where it was run. *Lifted*: the target truly rose "
              "at least half the lift's minimum when the place began; an *unreported drop* is a pickup "
              "SUCCESS without that. *Release*: the target's bottom above the true surface when the hand "
-             "began to open (within 5 mm); *falls*: how far it dropped after.", ""]
+             "began to open (within 5 mm); *falls*: how far it dropped after. `PLACEMENT_OFF` is the bench's "
+             "usual check (2 cm, 0.1 rad) against where the object should be if it kept its pose relative to "
+             "the belief; under a yaw bias, a box the closing fingers square to the hand lands at the believed "
+             "orientation instead, about 0.1 rad from that.", ""]
     for key in keys:
         r = results[key]
         title, fault, need = REACTIVE_CASES.get(key, (key, "", ""))
