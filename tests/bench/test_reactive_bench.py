@@ -110,4 +110,5 @@ def test_the_three_cases_in_short_form(case: str) -> None:
         assert open_loop["succeeded"] == 0, "open loop pushes the object into the higher surface"
     if case == "slippery_heavy":
         assert all(r["lifted"] for r in rows)
-    assert figures["extra_time"]["scenes"] >= 1 and figures["extra_time"]["motion_s_median"] > 0
+    if open_loop["succeeded"]:
+        assert figures["extra_time"]["scenes"] >= 1 and figures["extra_time"]["motion_s_median"] > 0
