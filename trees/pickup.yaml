@@ -15,7 +15,6 @@ outputs:
   object_pose: {type: pose, description: where the object rested before it was lifted}
   current_grasp: {type: int, description: index (1-based) of the grasp being tried}
   total_grasps: {type: int, description: number of feasible grasps}
-include: [reactive.yaml]
 subtrees:
   execute_grasp:
     description: execute one feasible grasp; failures report their GraspResult code
@@ -33,7 +32,7 @@ subtrees:
           - MoveArmTo: {name: move_to_pregrasp, joints: $plan.pregrasp_q, goal: $goal, stage: move, seed: $seed,
                         failure_code: MOVE_ARM_FAILED, continuation: true}
           - SetHandPosture: {name: open_hand, posture: PRE_GRASP}
-          # use_reactive_execution: the reactive grasp of reactive.yaml instead of approach, close, check
+          # use_reactive_execution: the reactive grasp (reactive_grasp below) instead of approach, close, check
           - Selector:
               name: grasp
               memory: true
@@ -61,7 +60,7 @@ subtrees:
                     name: reactive_grasp
                     children:
                       - CheckBlackboard: {name: reactive_grasp_asked, key: $goal.use_reactive_execution, value: true}
-                      - Subtree: {ref: reactive.grasp, ports: {goal: $goal, plan: $plan}}
+                      - Subtree: {ref: reactive_grasp, ports: {goal: $goal, plan: $plan}}
           - AttachObject: {name: attach, goal: $goal, object_in_hand: $object_in_hand, object_pose: $object_pose}
           # use_reactive_lift: lift servoing the grip force on slip
           - Selector:
@@ -90,6 +89,32 @@ subtrees:
                     children:
                       - DetachObject: {name: forget_object, goal: $goal, forget: true}
                       - Fail: {name: object_dropped, code: LIFT_FAILED, message: the object slipped out of the hand during the lift}
+  # The reactive grasp (pr2_gripper_reactive_approach's behaviour) over the hand's sensors; the numbers
+  # are the robot config's hand.reactive section.
+  reactive_grasp:
+    description: approach, close and check one grasp reactively; failures report their GraspResult code
+    inputs:
+      goal: {type: PickupGoal, required: true}
+      plan: {type: any, required: true, description: a GraspPlan from TestGrasps}
+    root:
+      Sequence:
+        name: reactive_grasp_steps
+        children:
+          - ReactiveApproach: {name: reactive_approach, goal: $goal, plan: $plan, failure_code: MOVE_ARM_FAILED}
+          - CompliantClose: {name: compliant_close, goal: $goal}
+          - AdjustGrasp: {name: adjust_grasp, goal: $goal}
+          - Selector:
+              name: reactive_check_grasp
+              children:
+                - ReactiveCheckGrasp: {name: hand_occupied_reactive}
+                - Sequence:
+                    name: empty_hand_reactive
+                    children:
+                      - SetHandPosture: {name: release_empty, posture: RELEASE}
+                      - InterpolatedMove: {name: retreat_empty_reactive, along: retreat, distance: $plan.grasp.min_approach_distance,
+                                           min_distance: 0.0, goal: $goal, stage: retreat, anchor_contact: 0.005,
+                                           failure_code: GRASP_FAILED}
+                      - Fail: {name: grasp_failed_reactive, code: GRASP_FAILED, message: the hand closed on nothing}
 root:
   Sequence:
     name: pickup
@@ -100,11 +125,6 @@ root:
             Sequence:
               name: plan_and_try
               children:
-                # a reactive option on a hand without sensors: ERROR, with the reason
-                - RequireHandSensors: {name: reactive_needs_sensors, when: $pickup.use_reactive_execution,
-                                       option: use_reactive_execution, error: $error}
-                - RequireHandSensors: {name: reactive_lift_needs_sensors, when: $pickup.use_reactive_lift,
-                                       option: use_reactive_lift, error: $error}
                 - PlanGrasps: {goal: $pickup, grasps: $grasps, source: $grasp_source, error: $error}
                 - TestGrasps: {goal: $pickup, grasps: $grasps, plans: $plans, tested: $tested, feasible: $feasible}
                 # No database grasp feasible (a neighbour in the way of every one): a second pass with

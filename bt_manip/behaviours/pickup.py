@@ -10,6 +10,7 @@ import numpy as np
 from py_trees.common import Status
 
 from bt_manip.behaviours.outcome import attempt_history
+from bt_manip.behaviours.reactive import sensing_problem
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, GraspResult, GraspResultCode, ManipulationResult, PickupGoal, PickupResult
 from bt_manip.reasons import summarise_results
@@ -82,6 +83,10 @@ class PlanGrasps(BtNode):
     def update(self) -> Status:
         s = self.services
         goal: PickupGoal = self.read("goal")
+        asked = [n for n in ("use_reactive_execution", "use_reactive_lift") if getattr(goal, n)]
+        why = sensing_problem(s) if asked else ""
+        if why:  # a reactive option on a hand without sensors: ERROR, with the reason
+            return self._error(f"{' and '.join(asked)} requested, but {why}")
         if self.read("planner") == "cluster":
             return self._cluster_only(goal)
         if goal.desired_grasps:

@@ -380,7 +380,7 @@ def _reactive_section(results: dict[str, dict[str, Any]]) -> list[str]:
     lines = ["## Reactive grasp, lift and place against perception error, slip and a misjudged surface", "",
              "Single scenes (`bt_manip/bench/scenes.py`, seed 0), the pick-and-place tree with every "
              "`use_reactive_*` flag set (the reactive approach, compliant close, grasp adjustment, slip-servoed "
-             "lift and contact-stopped descent of `trees/reactive.yaml`, `pickup.yaml`, `place.yaml`; the numbers "
+             "lift and contact-stopped descent of `trees/pickup.yaml` and `place.yaml`; the numbers "
              "in `config/panda.yaml`'s `hand.reactive`), under a fault table of `benchmarks/faults/`; open loop "
              "(the same seeded scenes, flags off) beside it where it was run. *Lifted*: the target truly rose "
              "at least half the lift's minimum when the place began; an *unreported drop* is a pickup "

@@ -19,9 +19,7 @@ from bt_manip.language.spec import NodeSpec, Ref, TreeSpec
 
 ROOT = Path(__file__).resolve().parents[2]
 VALID = ROOT / "tests" / "fixtures" / "trees" / "valid"
-# every shipped tree with a root (a subtree library such as trees/reactive.yaml is exported through its includer)
-TREES = sorted(p for p in glob.glob(str(ROOT / "trees" / "**" / "*.yaml"), recursive=True)
-               if "\nroot:" in Path(p).read_text()) + [
+TREES = sorted(glob.glob(str(ROOT / "trees" / "**" / "*.yaml"), recursive=True)) + [
     str(VALID / "pick_and_place.yaml"), str(VALID / "scripted.yaml")]
 
 
