@@ -94,10 +94,11 @@ def test_slip_raises_the_grip_force_and_the_heavy_slippery_box_is_lifted() -> No
     # the reactive grasp closes gently (hand.reactive.grasp_force, 10 N: 2 x 0.3 x 10 N < 7.8 N)
     assert bb["slips"] > 0 and bb["grip_force"] > 13.0, fb["reactive_lift_servo"]
     assert out.objects["box1"].position[2] > bb["start"].position[2] + LIFT["min_distance"]
-    # open loop with the same 10 N grip: it reports success while the box stayed on the table
+    # open loop with the same 10 N grip: the box stays on the table (the tree's check after the lift
+    # reports it, LIFT_FAILED)
     out, bb, _ = run_with_box_moved(overhead_goal(False, max_contact_force=10.0), 0.0, friction=0.3, mass=0.8)
-    assert out.status is Status.SUCCESS
-    assert out.objects["box1"].position[2] < bb["start"].position[2] + 0.02, "the unreported drop"
+    assert out.results["pickup"].manipulation_result is M.LIFT_FAILED
+    assert out.objects["box1"].position[2] < bb["start"].position[2] + 0.02
 
 
 @pytest.mark.slow
