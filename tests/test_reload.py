@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import io
-import re
 import shutil
 from collections.abc import Callable
 from pathlib import Path
