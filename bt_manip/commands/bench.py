@@ -9,17 +9,16 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from bt_manip.bench.scale_out import add_ray_argument
+from bt_manip.commands._common import write_json
 from bt_manip.commands._progress import is_terminal, progress_bar
 from bt_manip.errors import BtManipError
 
@@ -261,11 +260,7 @@ def run_planner_bench(args: argparse.Namespace) -> int:
     if peer_name is not None:
         _print_peer(report["peer"], head)
     if args.json:
-        out = Path(args.json)
-        try:
-            out.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
-        except OSError as exc:
-            raise BtManipError(f"cannot write {out}: {exc}") from None
+        write_json(args.json, report)
     return 0
 
 

@@ -4,12 +4,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from bt_manip.commands._common import write_json
 from bt_manip.commands._progress import progress_bar
 from bt_manip.commands.bench import add_bench
 from bt_manip.errors import BtManipError
@@ -85,12 +85,7 @@ def run_tick_bench(args: argparse.Namespace) -> int:
         print(f"{LABELS[name]:40s} {v['us_per_tick_best']:13.1f} {v['us_per_tick_median']:8.1f} "
               f"{v['ratio_best']:6.2f} {v['ratio_median']:9.2f}")
     if args.json:
-        out = Path(args.json)
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
-        except OSError as exc:
-            raise BtManipError(f"cannot write {out}: {exc}") from None
+        write_json(args.json, report)
     return 0
 
 

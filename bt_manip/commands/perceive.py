@@ -10,15 +10,13 @@ score) and the box it gets in the planning scene. ``--json OUT`` writes the same
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from bt_manip.errors import BtManipError
+from bt_manip.commands._common import write_json
 from bt_manip.msgs import to_dict
 
 
@@ -103,13 +101,7 @@ def _main(args: argparse.Namespace) -> int:
         session.close()
     print(format_report(report))
     if args.json:
-        out = Path(args.json)
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
-        except OSError as exc:
-            raise BtManipError(f"--json {out}: cannot write it ({exc.strerror or exc})") from exc
-        print(f"wrote {out}")
+        print(f"wrote {write_json(args.json, report)}")
     return 0
 
 
