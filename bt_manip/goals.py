@@ -306,10 +306,12 @@ def resolve_pickup(goal_file: GoalFile, objects: dict[str, msgs.GraspableObject]
     """The pickup goal with its target replaced by what perception saw of that object.
 
     Raises:
+        GoalError: the goal file has no pickup section.
         TargetNotPerceived: the named target is not among the perceived objects (listed).
     """
     goal = goal_file.pickup
-    assert goal is not None
+    if goal is None:
+        raise GoalError([goal_file.doc.problem((), "no 'pickup' section: there is no pickup goal to resolve")])
     name = goal.collision_object_name or goal.target.collision_name
     if name not in objects:
         line = goal_file.doc.problem(("pickup", "target"), "")

@@ -22,16 +22,15 @@ class SetHandPosture(BtNode):
     )
 
     def initialise(self) -> None:
-        assert self.services is not None, f"{self.name}: needs the robot's services"
+        s = self.need_services()
         effort = float(self.read("max_effort") or 0.0)
-        limit = self.services.robot.gripper.max_effort
+        limit = s.robot.gripper.max_effort
         effort = limit if effort <= 0 else min(effort, limit)
-        self.services.hand.set_posture(HandPosture[self.read("posture")], effort)
+        s.hand.set_posture(HandPosture[self.read("posture")], effort)
         self.feedback_message = f"{self.read('posture')} (max effort {effort:.0f} N)"
 
     def update(self) -> Status:
-        assert self.services is not None
-        status, why = self.services.hand.status()
+        status, why = self.need_services().hand.status()
         if status is ExecStatus.RUNNING:
             return Status.RUNNING
         if status is ExecStatus.SUCCEEDED:
@@ -48,9 +47,9 @@ class CheckGrasp(BtNode):
     )
 
     def update(self) -> Status:
-        assert self.services is not None, f"{self.name}: needs the robot's services"
-        fingers = self.services.hand.finger_positions()
-        if self.services.hand.is_occupied():
+        hand = self.need_services().hand
+        fingers = hand.finger_positions()
+        if hand.is_occupied():
             self.feedback_message = f"holding (fingers at {', '.join(f'{f:.3f}' for f in fingers)} m)"
             return Status.SUCCESS
         return report_failure(self, self.read("failure_code"), False,

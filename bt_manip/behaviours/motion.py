@@ -24,12 +24,6 @@ from bt_manip.services.feasibility import translation_frame
 _CODE_CHOICES = ("", *CODE_NAMES)
 
 
-def _services(node: BtNode) -> Services:
-    if node.services is None:
-        raise RuntimeError(f"{node.name}: this node needs the robot's services (run the tree with a scene)")
-    return node.services
-
-
 class ArmMotion(BtNode):
     """Shared part: compute a path in :meth:`plan_path`, time it, execute it, poll the arm."""
 
@@ -43,14 +37,14 @@ class ArmMotion(BtNode):
     )
 
     def context(self) -> CollisionContext:
-        return stage_context(_services(self).robot, self.read("goal"), self.read("stage"))
+        return stage_context(self.need_services().robot, self.read("goal"), self.read("stage"))
 
     def plan_path(self, s: Services) -> tuple[np.ndarray | None, str]:
         """The (M, dof) path to execute, or (None, reason)."""
         raise NotImplementedError
 
     def initialise(self) -> None:
-        s = _services(self)
+        s = self.need_services()
         self._error = ""
         path, why = self.plan_path(s)
         if path is None:
@@ -66,7 +60,7 @@ class ArmMotion(BtNode):
     def update(self) -> Status:
         if self._error:
             return self.fail(self._error)
-        status, why = _services(self).arm.status()
+        status, why = self.need_services().arm.status()
         if status is ExecStatus.RUNNING:
             return Status.RUNNING
         if status is ExecStatus.SUCCEEDED:
@@ -154,7 +148,7 @@ class InterpolatedMove(ArmMotion):
         return []
 
     def _line(self) -> tuple[Any, str, float, float]:
-        s = _services(self)
+        s = self.need_services()
         tr = self.read("translation")
         if isinstance(tr, dict):
             tr = from_dict(GripperTranslation, tr, self.name)

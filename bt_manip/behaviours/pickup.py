@@ -64,8 +64,7 @@ class PlanGrasps(BtNode):
         return Status.FAILURE
 
     def _cluster_only(self, goal: PickupGoal) -> Status:
-        s = self.services
-        assert s is not None, f"{self.name}: needs the robot's services"
+        s = self.need_services()
         target = goal.target
         if not target.cluster.points or s.cluster_planner is None:
             self.feedback_message = (f"'{target.collision_name}' has no point cluster" if s.cluster_planner is not None
@@ -93,7 +92,7 @@ class PlanGrasps(BtNode):
             grasps = list(goal.desired_grasps)
             source = "desired_grasps"
         else:
-            assert s is not None, f"{self.name}: needs the robot's services"
+            s = self.need_services()
             t0 = time.perf_counter()
             target = goal.target
             grasps, source = [], ""
@@ -134,8 +133,7 @@ class TestGrasps(BtNode):
     )
 
     def update(self) -> Status:
-        s = self.services
-        assert s is not None, f"{self.name}: needs the robot's services"
+        s = self.need_services()
         goal: PickupGoal = self.read("goal")
         grasps: list[Grasp] = list(self.read("grasps") or [])
         t0 = time.perf_counter()

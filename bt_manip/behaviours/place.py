@@ -60,8 +60,7 @@ class PlanPlaceLocations(BtNode):
     )
 
     def update(self) -> Status:
-        s = self.services
-        assert s is not None, f"{self.name}: needs the robot's services"
+        s = self.need_services()
         t0 = time.perf_counter()
         try:
             goal = resolve_place_goal(s.scene, self.read("place"), self.read("pickup"), self.read("grasp"),
@@ -89,8 +88,7 @@ class TestPlaceLocations(BtNode):
     )
 
     def update(self) -> Status:
-        s = self.services
-        assert s is not None, f"{self.name}: needs the robot's services"
+        s = self.need_services()
         goal: PlaceGoal = self.read("goal")
         t0 = time.perf_counter()
         report = feasibility_tester(s).test_places(goal, goal.place_locations, self.read("object_in_hand"),

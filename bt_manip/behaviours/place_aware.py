@@ -56,8 +56,7 @@ class OrderGraspsByPlace(BtNode):
             self.feedback_message = ("no place section: plans unchanged" if place is None else "no plans" if not plans
                                      else "feasibility test only: plans unchanged")
             return Status.SUCCESS
-        s = self.services
-        assert s is not None, f"{self.name}: needs the robot's services"
+        s = self.need_services()
         name = object_name(pickup)
         t0 = time.perf_counter()
         try:

@@ -30,8 +30,7 @@ class AttachObject(BtNode):
              Port.output("object_pose", "pose", description="the object's pose when it was attached (robot_frame)"))
 
     def update(self) -> Status:
-        s = self.services
-        assert s is not None, f"{self.name}: needs the robot's services"
+        s = self.need_services()
         name = _name(self)
         q = s.arm.joint_positions()
         pose = s.scene.object_pose(name)
@@ -53,13 +52,13 @@ class DetachObject(BtNode):
                         description="remove the object from the planning scene too (it was lost, not placed)"))
 
     def update(self) -> Status:
-        assert self.services is not None, f"{self.name}: needs the robot's services"
+        s = self.need_services()
         name = _name(self)
-        scene = self.services.scene
+        scene = s.scene
         if self.read("forget") and name not in scene.attached_objects():
             self.feedback_message = f"'{name}' is not attached"
             return Status.SUCCESS
-        pose = scene.detach(name, self.services.arm.joint_positions())
+        pose = scene.detach(name, s.arm.joint_positions())
         self.write("pose", pose)
         if self.read("forget"):
             scene.remove_object(name)

@@ -18,8 +18,7 @@ from bt_manip.yamlio import YamlDoc
 
 
 def _section(node: BtNode, key: str, section: dict[str, Any]) -> GoalFile | None:
-    s = node.services
-    assert s is not None, f"{node.name}: needs the robot's services"
+    s = node.need_services()
     try:
         return goal_from_doc(YamlDoc(f"<{node.name}>", {key: section}), s.robot.hand.robot_frame)
     except InputError as exc:
@@ -38,8 +37,7 @@ class ListObjects(BtNode):
     )
 
     def update(self) -> Status:
-        s = self.services
-        assert s is not None, f"{self.name}: needs the robot's services"
+        s = self.need_services()
         seen = s.perception.perceive()
         exclude = set(self.read("exclude") or [])
         objects = [o for o in seen.objects if o.collision_name not in exclude and o.cluster.points]
@@ -77,8 +75,7 @@ class MakePickupGoal(BtNode):
         if isinstance(obj, GraspableObject):
             objects = {name: obj}
         else:  # a name: what perception sees now
-            assert self.services is not None, f"{self.name}: needs the robot's services"
-            objects = {o.collision_name: o for o in self.services.perception.perceive().objects}
+            objects = {o.collision_name: o for o in self.need_services().perception.perceive().objects}
         try:
             goal = resolve_pickup(goal_file, objects, self.read("support"))
         except InputError as exc:

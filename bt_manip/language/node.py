@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import py_trees
 
-from bt_manip.errors import choices_text
+from bt_manip.errors import ServiceError, choices_text
 from bt_manip.language.ports import MISSING, Port, PortError
 
 if TYPE_CHECKING:
@@ -176,6 +176,18 @@ class PortsMixin:
         self._bindings = b.ports
         self._bb = b.blackboard
         self.services = services
+
+    def need_services(self) -> Services:
+        """The services bundle, for a node that calls the robot's services.
+
+        Raises:
+            ServiceError: the tree was built without services (the executive makes it the node's
+                FAILURE with code ERROR and this message).
+        """
+        if self.services is None:
+            raise ServiceError(f"{self.name}: {type(self).__name__} needs the robot's services "
+                               "(run the tree with a scene)")
+        return self.services
 
     @property
     def blackboard(self) -> Blackboard:

@@ -182,7 +182,8 @@ def resolve_locations(scene: PlanningScene, spec: PlaceGoalSpec, held: str, star
         lift: Release height (m) above resting.
 
     Raises:
-        ServiceError: an unknown support or object, or a support without a top.
+        ServiceError: an unknown support or object, a support without a top, or a location with
+            neither a pose nor an xy.
     """
     start_top = top_z(scene.object(start_support))
     top = top_z(scene.object(support))
@@ -190,8 +191,9 @@ def resolve_locations(scene: PlanningScene, spec: PlaceGoalSpec, held: str, star
     for loc in spec.locations:
         if loc.pose is not None:
             locations.append(loc.pose)
+        elif loc.xy is None:
+            raise ServiceError("a place location gives neither a pose nor an xy")
         else:
-            assert loc.xy is not None
             locations.append(resting_location(loc.xy, loc.yaw, start_pose, start_top, top, lift))
     region = spec.region
     if region is not None:
