@@ -14,17 +14,11 @@ from bt_manip import cli
 from bt_manip.bench.mbm import finger_limits, load_problems, request_states, scene_objects
 from bt_manip.commands import bench as bench_cmd
 from bt_manip.errors import InputError
-from bt_manip.robot import load_robot
 from bt_manip.yamlio import load_yaml
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "mbm"
 PROBLEMS = FIXTURES / "problems"
 MALFORMED = FIXTURES / "malformed"
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("panda")
 
 
 def test_load_directory(robot):

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from bt_manip.errors import ServiceError
-from bt_manip.robot import load_robot
 from bt_manip.services.base import CartesianPlanner, CollisionContext, Contact, StopReason
 from bt_manip.services.cartesian import InterpolatedIK
 from bt_manip.services.kinematics import TorchKinematics, rotation_angle
@@ -30,16 +29,6 @@ class FloorScene:
 
     def contacts(self, q, ctx=None, fingers=None):
         return [Contact("panda_grasptarget", "floor", float(self.kin.fk(q)[2, 3] - self.z_min))]
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("panda")
-
-
-@pytest.fixture(scope="module")
-def kin(robot):
-    return TorchKinematics(robot)
 
 
 def planner(robot, kin, z_min=-10.0, **kw):

@@ -7,7 +7,6 @@ import pytest
 
 from bt_manip.geometry import Pose
 from bt_manip.msgs import CollisionObject
-from bt_manip.robot import load_robot
 from bt_manip.services import collision_kernel as ck
 from bt_manip.services.base import ALL, CollisionContext
 from bt_manip.services.planning_scene import PybulletPlanningScene
@@ -25,11 +24,6 @@ CONTEXTS = (
     CollisionContext(default_padding=0.0),
     CollisionContext(default_padding=0.03, allowed=frozenset({("table", ALL), ("panda_link7", "panda_hand")})),
 )
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("panda")
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bt_manip.robot import load_robot
 from bt_manip.services import disk_cache
 from bt_manip.services.kinematics import TorchKinematics
 from bt_manip.services.planning_scene import PybulletPlanningScene
@@ -25,11 +24,6 @@ def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     monkeypatch.setenv(disk_cache.ENV_DIR, str(folder))
     monkeypatch.delenv(disk_cache.ENV_DISABLE, raising=False)
     return folder
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("panda")
 
 
 def entries(folder: Path, kind: str) -> list[Path]:

@@ -20,12 +20,11 @@ from bt_manip.msgs import (
     PlaceLocationResultCode,
     Vector3Stamped,
 )
-from bt_manip.robot import load_robot
 from bt_manip.services.base import CollisionContext
 from bt_manip.services.cartesian import InterpolatedIK
 from bt_manip.services.contexts import stage_context
 from bt_manip.services.feasibility import FeasibilityTester, hand_offset
-from bt_manip.services.kinematics import TorchKinematics, rotation_angle
+from bt_manip.services.kinematics import rotation_angle
 from bt_manip.services.planning_scene import PybulletPlanningScene
 
 C = GraspResultCode
@@ -33,16 +32,6 @@ C = GraspResultCode
 TOP = Pose.of((0.5, 0.0, 0.067), (1.0, 0.0, 0.0, 0.0))
 #: Side grasp of the box: approach along +x (robot frame), fingers closing along y.
 SIDE = Pose.of((0.5, 0.0, 0.07), (0.0, np.sqrt(0.5), 0.0, np.sqrt(0.5)))
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("panda")
-
-
-@pytest.fixture(scope="module")
-def kin(robot):
-    return TorchKinematics(robot)
 
 
 @pytest.fixture(scope="module")

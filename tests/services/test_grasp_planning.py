@@ -88,11 +88,6 @@ def target(points, frame="panda_link0") -> GraspableObject:
 
 # --------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
-def robot():
-    return load_robot("panda")
-
-
-@pytest.fixture(scope="module")
 def planner(robot):
     return ClusterGraspPlanner(robot)
 

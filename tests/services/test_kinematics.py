@@ -9,19 +9,8 @@ import pytest
 
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose, quat_to_matrix
-from bt_manip.robot import load_robot
 from bt_manip.services.base import Kinematics
 from bt_manip.services.kinematics import ORIENTATION_TOLERANCE, POSITION_TOLERANCE, TorchKinematics, rotation_angle
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("panda")
-
-
-@pytest.fixture(scope="module")
-def kin(robot):
-    return TorchKinematics(robot)
 
 
 def random_configs(robot, n, seed):

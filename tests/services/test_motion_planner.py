@@ -11,7 +11,6 @@ import pytest
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose
 from bt_manip.msgs import CollisionObject
-from bt_manip.robot import load_robot
 from bt_manip.services.base import CollisionContext, MotionPlanner, PlanCode
 from bt_manip.services.motion_planner import OmplMotionPlanner, available_planners, interpolate_path, path_length
 
@@ -20,11 +19,6 @@ def checks(n: int) -> dict[str, float]:
     """A deterministic planning budget: ``n`` checked states and no time limit (the same answer on a
     loaded machine); about 100 checked states take a millisecond on a quiet one."""
     return {"time_budget": math.inf, "check_budget": n}
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("panda")
 
 
 class JointBoxScene:

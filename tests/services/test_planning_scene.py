@@ -8,7 +8,6 @@ import pytest
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose, quat_from_axis_angle
 from bt_manip.msgs import CollisionObject
-from bt_manip.robot import load_robot
 from bt_manip.services.base import ALL, CollisionContext, PlanningScene
 from bt_manip.services.planning_scene import PybulletPlanningScene, approach_context, lift_context
 
@@ -18,11 +17,6 @@ FOLDED = np.array([0.0, 1.71, -0.74, -0.94, 1.61, 0.87, -0.74])
 HAND_IN_LINK0 = np.array([2.072, 0.997, 0.079, -2.517, 1.131, 2.048, 1.329])
 HAND_IN_LINK1 = np.array([2.843, -0.396, 1.827, -2.998, 0.766, 0.991, -2.367])
 TABLE = CollisionObject("table", "box", (0.8, 1.2, 0.04), Pose.of((0.55, 0.0, -0.02)), is_support=True)
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("panda")
 
 
 @pytest.fixture

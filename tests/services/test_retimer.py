@@ -6,14 +6,8 @@ import numpy as np
 import pytest
 
 from bt_manip.errors import ServiceError
-from bt_manip.robot import load_robot
 from bt_manip.services.base import Retimer
 from bt_manip.services.retimer import RetimeError, ToppraRetimer
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("panda")
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from bt_manip.robot import RobotModel, load_robot
+from bt_manip.robot import RobotModel
 from sim_world.scene import load_scene
 from sim_world.world import SimWorld
 
@@ -15,8 +15,9 @@ FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "scenes"
 
 
 @pytest.fixture(scope="session")
-def panda() -> RobotModel:
-    return load_robot("panda")
+def panda(robot: RobotModel) -> RobotModel:
+    """The suite's robot model (``tests/conftest.py``), by this folder's name."""
+    return robot
 
 
 @pytest.fixture(scope="module")
