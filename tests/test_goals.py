@@ -63,3 +63,9 @@ def test_unknown_target_names_the_line_and_the_objects() -> None:
     seen = msgs.GraspableObject("base", cluster=msgs.PointCluster("base", ((0.5, 0.0, 0.05),)), collision_name="box1")
     goal = resolve_pickup(parse_goal("pickup:\n  target: box1\n", "base"), {"box1": seen}, "table")
     assert goal.target == seen and goal.collision_support_surface_name == "table"
+
+
+def test_resolving_the_pickup_of_a_goal_file_without_one_is_a_located_goal_error() -> None:
+    gf = parse_goal("place:\n  locations: [{xy: [0.4, 0.2]}]\n", "base", "only_place.yaml")
+    with pytest.raises(GoalError, match=r"only_place.yaml.*no 'pickup' section: there is no pickup goal to resolve"):
+        resolve_pickup(gf, {}, "table")
