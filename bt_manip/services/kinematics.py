@@ -109,14 +109,18 @@ class TorchKinematics:
         first_round_seeds: Seeds of the first round without ``q_near`` (home + random ones).
         cache: Read and write the compiled tables in the disk cache (also off with
             ``BT_MANIP_NO_CACHE=1``); a bad entry is logged and rebuilt.
+        compiled: Run the IK iterations, the IK errors and FK in the compiled loops of
+            :mod:`bt_manip.services.ik_kernel` (numba, loaded at the first call); False: the
+            numpy reference path (the same iterations; the tests compare the two).
 
     Raises:
         ServiceError: the URDF's chain does not match the robot model.
     """
 
     def __init__(self, robot: RobotModel, max_iterations: int = 60, first_round_iterations: int = 30,
-                 first_round_seeds: int = 2, cache: bool = True) -> None:
+                 first_round_seeds: int = 2, cache: bool = True, compiled: bool = True) -> None:
         self.robot = robot
+        self.compiled = compiled
         self.max_iterations = max_iterations
         self.first_round_iterations = first_round_iterations
         self.first_round_seeds = max(1, first_round_seeds)
@@ -133,7 +137,8 @@ class TorchKinematics:
             self._compile()
             if key is not None:
                 disk_cache.store("chain", key, self._tables())
-        self._tip_joint, self._tip_tail = self._tails[robot.hand.hand_frame]
+        self._tip_joint, tail = self._tails[robot.hand.hand_frame]
+        self._tip_tail = np.ascontiguousarray(tail, dtype=float)
 
     # ------------------------------------------------------------------ the chain and its tables
     @property
@@ -209,7 +214,7 @@ class TorchKinematics:
                 raise ServiceError(f"joint '{frame.joint.name}' of the arm chain is '{jt}'; only revolute "
                                    "and fixed joints are supported")
             tails[frame.name.strip()] = (joint, prev_align_t @ acc if joint >= 0 else acc.copy())
-        self._static = np.stack(static)  # (dof, 4, 4)
+        self._static = np.ascontiguousarray(np.stack(static), dtype=float)  # (dof, 4, 4)
         self._tails = tails
 
     def _tables(self) -> dict[str, np.ndarray]:
@@ -225,7 +230,7 @@ class TorchKinematics:
                 or self.robot.hand.hand_frame not in set(names.tolist())
                 or joints.size and (joints.min() < -1 or joints.max() >= self.dof)):
             return False
-        self._static = np.asarray(static, dtype=float)
+        self._static = np.ascontiguousarray(static, dtype=float)
         self._tails = {str(name): (int(j), np.asarray(m, dtype=float)) for name, j, m in zip(names, joints, mats,
                                                                                            strict=True)}
         return True
@@ -298,6 +303,10 @@ class TorchKinematics:
         j, tail = self._tails[name]
         if j < 0:
             out = np.broadcast_to(tail, (qa.shape[0], 4, 4)).copy()
+        elif self.compiled:
+            from bt_manip.services import ik_kernel
+
+            out = ik_kernel.tips(np.ascontiguousarray(qa), self._static, j, tail)
         else:
             out = self._joint_frames(qa)[:, j] @ tail
         return out[0] if single else out
@@ -322,6 +331,20 @@ class TorchKinematics:
 
     def _solve(self, target: FloatArray, q0: FloatArray, group: np.ndarray | None,
                max_iterations: int) -> FloatArray:
+        """LM iterations for P problems (target (P, 4, 4), seeds q0 (P, dof)); returns q (P, dof).
+        See :meth:`_solve_numpy`; with ``compiled``, :func:`ik_kernel.solve` (the same iterations)."""
+        if not self.compiled:
+            return self._solve_numpy(target, q0, group, max_iterations)
+        from bt_manip.services import ik_kernel
+
+        g = np.zeros(len(q0), dtype=np.int64) if group is None else np.ascontiguousarray(group, dtype=np.int64)
+        return ik_kernel.solve(np.ascontiguousarray(target, dtype=float), np.ascontiguousarray(q0, dtype=float), g,
+                               group is not None, int(max_iterations), self._static, self._tip_joint,
+                               self._tip_tail, self.lower, self.upper, 0.1 * POSITION_TOLERANCE,
+                               0.1 * ORIENTATION_TOLERANCE, STALL_WINDOW)
+
+    def _solve_numpy(self, target: FloatArray, q0: FloatArray, group: np.ndarray | None,
+                     max_iterations: int) -> FloatArray:
         """LM iterations for P problems (target (P, 4, 4), seeds q0 (P, dof)); returns q (P, dof).
 
         ``group`` (P,) ints: problems of one group stop as soon as one of them converges.
@@ -382,6 +405,11 @@ class TorchKinematics:
         return (jt @ np.linalg.solve(jac @ jt + damping, e[..., None]))[..., 0]
 
     def _errors(self, target: FloatArray, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        if self.compiled:
+            from bt_manip.services import ik_kernel
+
+            return ik_kernel.errors(np.ascontiguousarray(target, dtype=float), np.ascontiguousarray(q, dtype=float),
+                                    self._static, self._tip_joint, self._tip_tail)
         tip = self._tip(q)
         return (np.linalg.norm(target[:, :3, 3] - tip[:, :3, 3], axis=1),
                 rotation_angle(target[:, :3, :3], tip[:, :3, :3]))

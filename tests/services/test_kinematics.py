@@ -156,3 +156,28 @@ def test_ik_from_a_seed_at_a_joint_limit_moves_the_other_joints(robot, kin):
     assert robot.within_limits(res.solutions)
     ok = res.converged
     assert np.all(np.linalg.norm(kin.fk(res.solutions[ok])[:, :3, 3] - t[ok, :3, 3], axis=1) <= POSITION_TOLERANCE)
+
+
+def test_compiled_ik_and_fk_agree_with_the_numpy_path(robot, kin):
+    """The compiled IK iterations (ik_kernel) and the numpy reference path: the same solutions to
+    rounding, on reachable and unreachable targets, with and without q_near, and seeds at joint
+    limits (the active set); FK of every chain link the same."""
+    ref = TorchKinematics(robot, compiled=False)
+    assert kin.compiled and not ref.compiled
+    rng = np.random.default_rng(4)
+    q = random_configs(robot, 60, seed=21)
+    t = kin.fk(q)
+    assert np.allclose(t, ref.fk(q), atol=1e-12)
+    for link in kin.link_names:
+        assert np.allclose(kin.fk(q[:5], link), ref.fk(q[:5], link), atol=1e-12)
+    t[:20, :3, 3] += rng.normal(0.0, 0.05, size=(20, 3))  # some perturbed, some out of reach
+    t[-3:, :3, 3] += 1.5
+    near = q + rng.normal(0.0, 0.3, size=q.shape)
+    near[::7, 3] = robot.lower[3]
+    for kwargs in ({}, {"q_near": near, "num_seeds": 4}, {"q_near": near, "num_seeds": 1}):
+        a = kin.ik(t, rng=np.random.default_rng(1), **kwargs)
+        b = ref.ik(t, rng=np.random.default_rng(1), **kwargs)
+        assert np.array_equal(a.converged, b.converged)
+        assert np.allclose(a.solutions, b.solutions, atol=1e-6)
+        assert np.allclose(a.position_error, b.position_error, atol=1e-9)
+        assert np.allclose(a.orientation_error, b.orientation_error, atol=1e-9)
