@@ -7,6 +7,7 @@ A :class:`Pose` ``T_a_b`` maps points of frame ``b`` into frame ``a``; ``T_a_b @
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -37,23 +38,37 @@ def quat_to_matrix(q: ArrayLike) -> FloatArray:
 
 
 def matrix_to_quat(m: ArrayLike) -> FloatArray:
-    """Quaternion ``[x, y, z, w]`` (w >= 0) of a 3x3 rotation matrix."""
-    m = np.asarray(m, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    """Quaternion ``[x, y, z, w]`` (w >= 0) of a 3x3 rotation matrix (scalar Python: called per pose)."""
+    return np.array(quat_of_rows(np.asarray(m, dtype=float).tolist()))
+
+
+def quat_of_rows(m: Sequence[Sequence[float]]) -> tuple[float, float, float, float]:
+    """:func:`matrix_to_quat` of a matrix given as rows of floats (its upper-left 3 x 3 is read), as a tuple."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = (row[:3] for row in m[:3])
+    tr = m00 + m11 + m22
     if tr > 0:
-        s = np.sqrt(tr + 1.0) * 2
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+        s = math.sqrt(tr + 1.0) * 2
+        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
+    elif m00 > m11 and m00 > m22:
+        s = math.sqrt(1.0 + m00 - m11 - m22) * 2
+        q = (0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
+    elif m11 > m22:
+        s = math.sqrt(1.0 + m11 - m00 - m22) * 2
+        q = ((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s)
     else:
-        s = np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    out = quat_normalize(q)
-    return -out if out[3] < 0 else out
+        s = math.sqrt(1.0 + m22 - m00 - m11) * 2
+        q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
+    x, y, z, w = _unit_quat(q)
+    return (-x, -y, -z, -w) if w < 0 else (x, y, z, w)
+
+
+def _unit_quat(q: Sequence[float]) -> tuple[float, float, float, float]:
+    """``q`` (4 floats) normalised, in scalar Python; ValueError for a zero (or non-finite) quaternion."""
+    x, y, z, w = q
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not n >= 1e-12:
+        raise ValueError("zero quaternion")
+    return float(x / n), float(y / n), float(z / n), float(w / n)
 
 
 def quat_from_axis_angle(axis: ArrayLike, angle: float) -> FloatArray:
@@ -114,10 +129,8 @@ class Pose:
     @staticmethod
     def of(position: ArrayLike = (0, 0, 0), orientation: ArrayLike = (0, 0, 0, 1)) -> Pose:
         """A pose from array-likes (the quaternion is normalised)."""
-        p = np.asarray(position, dtype=float).reshape(3)
-        q = quat_normalize(np.asarray(orientation, dtype=float).reshape(4))
-        return Pose((float(p[0]), float(p[1]), float(p[2])),
-                    (float(q[0]), float(q[1]), float(q[2]), float(q[3])))
+        p = np.asarray(position, dtype=float).reshape(3).tolist()
+        return Pose((p[0], p[1], p[2]), _unit_quat(np.asarray(orientation, dtype=float).reshape(4).tolist()))
 
     @staticmethod
     def from_matrix(m: ArrayLike) -> Pose:
@@ -141,11 +154,13 @@ class Pose:
         return quat_to_matrix(self.q)
 
     def matrix(self) -> FloatArray:
-        """Homogeneous matrix (4, 4)."""
-        m = np.eye(4)
-        m[:3, :3] = self.rotation
-        m[:3, 3] = self.position
-        return m
+        """Homogeneous matrix (4, 4) (scalar Python: called per pose)."""
+        x, y, z, w = _unit_quat(self.orientation)
+        px, py, pz = self.position
+        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w), px],
+                         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w), py],
+                         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y), pz],
+                         [0.0, 0.0, 0.0, 1.0]], dtype=float)
 
     def __matmul__(self, other: Pose) -> Pose:
         return Pose.from_matrix(self.matrix() @ other.matrix())

@@ -159,6 +159,13 @@ class PlanningScene(Protocol):
         """The floating hand alone (no arm) with ``hand_frame`` at ``hand_pose``: collision-free?"""
         ...
 
+    def hand_valid_many(self, hand_poses: Sequence[Pose], fingers: Sequence[float],
+                        ctx: CollisionContext | None = None,
+                        contacts: dict[int, list[Contact]] | None = None) -> np.ndarray:
+        """:meth:`hand_valid` of N poses: (N,) bool; with ``contacts``, the rejected poses'
+        contacts (as :meth:`hand_contacts` gives them) put there by index, from the same pass."""
+        ...
+
     def contacts(self, q: FloatArray, ctx: CollisionContext | None = None,
                  fingers: Sequence[float] | None = None) -> list[Contact]:
         """The disallowed contacts at q, for explanations."""

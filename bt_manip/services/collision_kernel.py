@@ -331,3 +331,22 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
             if stop:
                 break
     return status, cand, worst
+
+
+@njit(cache=True)
+def classify_bases(bases: np.ndarray, qf_extra: np.ndarray, *tables: np.ndarray,
+                   ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """:func:`classify` of a floating body (no arm joints: ``Q`` is (1, 0)) at N base poses
+    ``bases`` (N, 4, 4), in one call: verdicts (N,) int8 and candidate pairs (N, P) bool.
+    ``tables`` are :func:`classify`'s arguments after ``base``."""
+    N = bases.shape[0]
+    Q = np.zeros((1, 0))
+    status = np.empty(N, dtype=np.int8)
+    cand = np.zeros((N, 0), dtype=np.bool_)
+    for n in range(N):
+        s, c, _ = classify(Q, qf_extra, False, bases[n], *tables)
+        if n == 0:
+            cand = np.zeros((N, c.shape[1]), dtype=np.bool_)
+        status[n] = s[0]
+        cand[n] = c[0]
+    return status, cand

@@ -25,6 +25,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -290,11 +291,27 @@ class FeasibilityTester:
                     out[i] = sol[rows[np.argmin(np.linalg.norm(sol[rows] - near, axis=1))]]
         return out
 
+    def _hand_stage(self, idx: list[int], poses: Sequence[Pose], fingers: Sequence[float], ctx: CollisionContext,
+                    codes: list[Any], why: dict[int, _Evidence], code: Any, stage: str) -> None:
+        """One floating-hand check of candidates ``idx`` (hand at ``poses``, in ``idx`` order) in one
+        batched ``hand_valid_many`` query: the rejected get ``code`` and their evidence, with their
+        contacts from the same pass when ``reasons`` is on."""
+        if not idx:
+            return
+        found: dict[int, list[Contact]] | None = {} if self.reasons else None
+        ok = self.scene.hand_valid_many(poses, fingers, ctx, found)
+        for k in np.flatnonzero(~np.asarray(ok, dtype=bool)).tolist():
+            i = idx[k]
+            codes[i] = code
+            why[i] = _Evidence(stage, poses[k], None, ctx, tuple(fingers),
+                               contacts=None if found is None else tuple(found.get(k, ())))
+
     def _explain(self, why: dict[int, _Evidence]) -> dict[int, FailureReason]:
         """The reasons of the rejected candidates (none when ``reasons`` is off)."""
         if not self.reasons:
             return {}
-        hands = [i for i, ev in why.items() if ev.hand_pose is not None]  # the hand placed once for these
+        # the hand placed once for those whose contacts the batched pass did not keep
+        hands = [i for i, ev in why.items() if ev.hand_pose is not None and ev.contacts is None]
         found = self.scene.hand_contacts_many([(why[i].hand_pose or Pose(), why[i].fingers, why[i].ctx) for i in hands])
         contacts = dict(zip(hands, found, strict=True))
         return {i: explain(self.scene, ev, contacts.get(i)) for i, ev in why.items()}
@@ -354,21 +371,16 @@ class FeasibilityTester:
             return [i for i in range(n) if codes[i] is None]
 
         why: dict[int, _Evidence] = {}
-        for i, g in enumerate(grasps):
-            pose = g.grasp_pose
-            if not self.scene.hand_valid(pose, opened, grasp_ctx):
-                codes[i] = GraspResultCode.GRASP_IN_COLLISION
-                why[i] = _Evidence("floating_hand_grasp", pose, None, grasp_ctx, opened)
-                continue
-            lift_pose = translation_pose(r, pose, goal.lift, goal.lift.desired_distance)
-            if not self.scene.hand_valid(lift_pose, closed, lift_ctx):
-                codes[i] = GraspResultCode.LIFT_IN_COLLISION
-                why[i] = _Evidence("floating_hand_lift", lift_pose, None, lift_ctx, closed)
-                continue
-            pre_pose = hand_offset(pose, -approach, g.desired_approach_distance)
-            if not self.scene.hand_valid(pre_pose, opened, pre_ctx):
-                codes[i] = GraspResultCode.PREGRASP_IN_COLLISION
-                why[i] = _Evidence("floating_hand_pregrasp", pre_pose, None, pre_ctx, opened)
+        poses = [g.grasp_pose for g in grasps]
+        self._hand_stage(list(range(n)), poses, opened, grasp_ctx, codes, why, GraspResultCode.GRASP_IN_COLLISION,
+                         "floating_hand_grasp")
+        idx = alive()
+        lift_poses = {i: translation_pose(r, poses[i], goal.lift, goal.lift.desired_distance) for i in idx}
+        self._hand_stage(idx, [lift_poses[i] for i in idx], closed, lift_ctx, codes, why,
+                         GraspResultCode.LIFT_IN_COLLISION, "floating_hand_lift")
+        idx = alive()
+        self._hand_stage(idx, [hand_offset(poses[i], -approach, grasps[i].desired_approach_distance) for i in idx],
+                         opened, pre_ctx, codes, why, GraspResultCode.PREGRASP_IN_COLLISION, "floating_hand_pregrasp")
         t1 = time.perf_counter()
         report.timings["floating_hand"] = t1 - t0
 
@@ -494,18 +506,16 @@ class FeasibilityTester:
             return [i for i in range(n) if codes[i] is None]
 
         why: dict[int, _Evidence] = {}
-        for i, hp in enumerate(hand_at):
-            pre = translation_pose(r, hp, goal.approach, -goal.approach.desired_distance)
-            ret = hand_offset(hp, -approach, goal.desired_retreat_distance)
-            if not self.scene.hand_valid(hp, held, place_ctx):
-                codes[i] = PlaceLocationResultCode.PLACE_IN_COLLISION
-                why[i] = _Evidence("floating_hand_place", hp, None, place_ctx, held)
-            elif not self.scene.hand_valid(pre, held, move_ctx):
-                codes[i] = PlaceLocationResultCode.PREPLACE_IN_COLLISION
-                why[i] = _Evidence("floating_hand_preplace", pre, None, move_ctx, held)
-            elif not self.scene.hand_valid(ret, opened, retreat_ctx):
-                codes[i] = PlaceLocationResultCode.RETREAT_IN_COLLISION
-                why[i] = _Evidence("floating_hand_retreat", ret, None, retreat_ctx, opened)
+        self._hand_stage(list(range(n)), hand_at, held, place_ctx, codes, why,
+                         PlaceLocationResultCode.PLACE_IN_COLLISION, "floating_hand_place")
+        idx = alive()
+        self._hand_stage(idx, [translation_pose(r, hand_at[i], goal.approach, -goal.approach.desired_distance)
+                               for i in idx], held, move_ctx, codes, why,
+                         PlaceLocationResultCode.PREPLACE_IN_COLLISION, "floating_hand_preplace")
+        idx = alive()
+        self._hand_stage(idx, [hand_offset(hand_at[i], -approach, goal.desired_retreat_distance) for i in idx],
+                         opened, retreat_ctx, codes, why, PlaceLocationResultCode.RETREAT_IN_COLLISION,
+                         "floating_hand_retreat")
         t1 = time.perf_counter()
         report.timings["floating_hand"] = t1 - t0
 
@@ -607,6 +617,7 @@ class _Evidence:
     fingers: tuple[float, ...] = ()
     residual: tuple[float, float] | None = None
     path: CartesianResult | None = None
+    contacts: tuple[Contact, ...] | None = None  # kept by the batched pass (floating-hand checks)
 
 
 def _pairs(contacts: Sequence[Contact]) -> tuple[ContactPair, ...]:
@@ -626,6 +637,8 @@ def explain(scene: PlanningScene, ev: _Evidence, contacts: Sequence[Contact] | N
                              ik_angle_error_rad=float(ev.residual[1]))
     if contacts is not None:
         pass
+    elif ev.contacts is not None:
+        contacts = ev.contacts
     elif ev.hand_pose is not None:
         contacts = scene.hand_contacts(ev.hand_pose, ev.fingers, ev.ctx)
     elif ev.q is not None:

@@ -88,7 +88,7 @@ from typing import Any
 import numpy as np
 
 from bt_manip.errors import ServiceError, choices_text, suggest
-from bt_manip.geometry import FloatArray, Pose
+from bt_manip.geometry import FloatArray, Pose, quat_of_rows
 from bt_manip.msgs import CollisionObject
 from bt_manip.robot import RobotModel, resolve_asset
 from bt_manip.services.base import ALL, CollisionContext, Contact
@@ -140,18 +140,6 @@ def _origin(elem: ET.Element | None) -> FloatArray:
 
 def _pose_matrix(pose: Pose) -> FloatArray:
     return pose.matrix()
-
-
-def _matrix_of(pose: Pose) -> FloatArray:
-    """``pose.matrix()`` in scalar Python (a tenth of the time; for per-candidate loops)."""
-    x, y, z, w = pose.orientation
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    x, y, z, w = x / n, y / n, z / n, w / n
-    px, py, pz = pose.position
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w), px],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w), py],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y), pz],
-                     [0.0, 0.0, 0.0, 1.0]])
 
 
 def _skew(a: FloatArray) -> FloatArray:
@@ -1056,8 +1044,8 @@ class PybulletPlanningScene:
         return T
 
     def _set_base(self, body: int, inertial: FloatArray, T: FloatArray) -> None:
-        M = T @ inertial
-        self._pb.resetBasePositionAndOrientation(body, M[:3, 3].tolist(), Pose.from_matrix(M).orientation,
+        M = (T @ inertial).tolist()
+        self._pb.resetBasePositionAndOrientation(body, (M[0][3], M[1][3], M[2][3]), quat_of_rows(M),
                                                  physicsClientId=self.cid)
 
     def _unknown(self, name: str, pool: Sequence[str], what: str = "object") -> ServiceError:
@@ -2084,37 +2072,83 @@ class PybulletPlanningScene:
             fingers: Finger joint positions (``hand_joints`` order, m).
             ctx: Allowed pairs and padding (per hand link); attached objects move with the hand.
         """
+        return bool(self.hand_valid_many([hand_pose], fingers, ctx)[0])
+
+    def hand_valid_many(self, hand_poses: Sequence[Pose], fingers: Sequence[float],
+                        ctx: CollisionContext | None = None,
+                        contacts: dict[int, list[Contact]] | None = None) -> np.ndarray:
+        """:meth:`hand_valid` of N hand poses (one finger vector and context): (N,) bool.
+
+        The broad phase and the contact proofs of every pose run in one compiled call
+        (:func:`collision_kernel.classify_bases`); pybullet is asked about the pairs it leaves
+        undecided, pose by pose. With ``contacts`` (a dict), the rejected poses' contacts (as
+        :meth:`hand_contacts` gives them) are put there under their index, from the same pass:
+        the narrow phase of a rejected pose asks its remaining candidate pairs too, and the poses
+        rejected by a proof get their candidate pairs from one more compiled call without proofs.
+        """
         ctx = ctx or CollisionContext()
         f = self._check_fingers(fingers)
-        if ctx.ignore_all:
-            return True
-        T_att = self._T_world_rf @ hand_pose.matrix() @ self._T_hf_att
+        n = len(hand_poses)
+        ok = np.ones(n, dtype=bool)
+        if ctx.ignore_all or not n:
+            return ok
+        T_att = self._T_world_rf @ np.stack([p.matrix() for p in hand_poses]) @ self._T_hf_att
         pairs = self._pairs("hand", ctx)
         fr = self._frame("hand")
+        proven = np.zeros(0, dtype=int)
         if self.compiled and len(self._hand_cols) == self._nh:
             from bt_manip.services import collision_kernel as ck
 
-            classify: Any = ck.classify
-            status, cands, _ = classify(np.zeros((1, 0)), np.asarray(f, dtype=float), False,
-                                        *self._kernel_args(fr, pairs, "hand", base=T_att))
-            if status[0] != ck.UNDECIDED:
-                return bool(status[0] == ck.FREE)
-            cand = cands[0]
+            args = self._kernel_args(fr, pairs, "hand")[1:]
+            status, cand = ck.classify_bases(T_att, np.asarray(f, dtype=float), *args)
+            ok = status == ck.FREE
+            todo = np.flatnonzero(status == ck.UNDECIDED)
+            proven = np.flatnonzero(status == ck.CONTACT)
+            if contacts is not None and len(proven):
+                no_proofs = list(args)
+                no_proofs[-4] = np.full_like(args[-4], -1)  # every pair that may touch, unproven
+                cand[proven] = ck.classify_bases(T_att[proven], np.asarray(f, dtype=float), *no_proofs)[1]
+                todo = np.sort(np.concatenate([todo, proven]))
         else:
             qj = np.zeros((1, len(self._hand.movable)))
             qj[0, self._hand_cols] = f
-            rot, pos = self._hand.fk(T_att, qj)
-            att_T = T_att[None] if fr.attached else None
-            cand = self._candidates(self._hand, fr, pairs, rot, pos, att_T)[0][0]
-            if not cand.any():
-                return True
-        with self._hand_placed():
-            self._set_base(self._hand_body, self._hand.inertial, T_att)
+            cand = np.zeros((n, len(pairs.a)), dtype=bool)
+            for i in range(n):
+                rot, pos = self._hand.fk(T_att[i], qj)
+                cand[i] = self._candidates(self._hand, fr, pairs, rot, pos, T_att[i][None] if fr.attached else None)[0][0]
+            ok = ~cand.any(axis=1)
+            todo = np.flatnonzero(~ok)
+        if not len(todo):
+            return ok
+        by_proof = set(proven.tolist())
+        with self._hand_placed():  # the fingers set once: every pose of the batch has them
             self._pb.resetJointStatesMultiDof(self._hand_body, self._hand_joint_ids, [[float(v)] for v in f],
                                               physicsClientId=self.cid)
-            if fr.attached and pairs.uses_attached[cand].any():
-                self._place_attached(T_att)
-            return self._first_contact(pairs, cand) < 0
+            for i in todo.tolist():
+                self._set_base(self._hand_body, self._hand.inertial, T_att[i])
+                if fr.attached and pairs.uses_attached[cand[i]].any():
+                    self._place_attached(T_att[i])
+                if contacts is None:
+                    ok[i] = self._first_contact(pairs, cand[i]) < 0
+                    continue
+                found = self._pair_contacts(pairs, cand[i])
+                ok[i] = not found and i not in by_proof
+                if not ok[i]:
+                    contacts[i] = found
+        return ok
+
+    def _pair_contacts(self, pairs: _Pairs, cand: np.ndarray) -> list[Contact]:
+        """pybullet's contacts of the candidate pairs ``cand`` (P,) as the bodies stand: one per
+        pair below its padding, with its closest distance (m), closest first."""
+        gcp = self._pb.getClosestPoints
+        found: list[Contact] = []
+        for p in np.flatnonzero(cand).tolist():
+            ba, bb, thr, kw = pairs.calls[p]
+            ds = [pt[8] for pt in gcp(ba, bb, thr, physicsClientId=self.cid, **kw) or () if pt[8] < thr]
+            if ds:
+                found.append(Contact(pairs.names[p][0], pairs.names[p][1], float(min(ds))))
+        found.sort(key=lambda c: c.distance)
+        return found
 
     def contacts(self, q: FloatArray, ctx: CollisionContext | None = None,
                  fingers: Sequence[float] | None = None) -> list[Contact]:
@@ -2146,15 +2180,7 @@ class PybulletPlanningScene:
         self._set_robot(qa, f)
         if att_T is not None:
             self._place_attached(att_T[0])
-        gcp = self._pb.getClosestPoints
-        for p in np.flatnonzero(cand):
-            ba, bb, thr, kw = pairs.calls[p]
-            pts = gcp(ba, bb, thr, physicsClientId=self.cid, **kw)
-            ds = [pt[8] for pt in pts or () if pt[8] < thr]
-            if ds:
-                out.append(Contact(pairs.names[p][0], pairs.names[p][1], float(min(ds))))
-        out.sort(key=lambda c: c.distance)
-        return out
+        return self._pair_contacts(pairs, cand)
 
     def hand_contacts(self, hand_pose: Pose, fingers: Sequence[float],
                       ctx: CollisionContext | None = None) -> list[Contact]:
@@ -2171,7 +2197,6 @@ class PybulletPlanningScene:
         """:meth:`hand_contacts` of several (hand pose, fingers, context) queries, the hand parked
         once after the last."""
         out: list[list[Contact]] = []
-        gcp = self._pb.getClosestPoints
         no_proofs: dict[int, np.ndarray] = {}
         with self._hand_placed():
             for hand_pose, fingers, ctx in queries:
@@ -2181,7 +2206,7 @@ class PybulletPlanningScene:
                 out.append(found)
                 if ctx.ignore_all:
                     continue
-                T_att = self._T_world_rf @ _matrix_of(hand_pose) @ self._T_hf_att
+                T_att = self._T_world_rf @ hand_pose.matrix() @ self._T_hf_att
                 pairs = self._pairs("hand", ctx)
                 fr = self._frame("hand")
                 if self.compiled and len(self._hand_cols) == self._nh:
@@ -2202,12 +2227,7 @@ class PybulletPlanningScene:
                                                   physicsClientId=self.cid)
                 if fr.attached:
                     self._place_attached(T_att)
-                for p in np.flatnonzero(cand).tolist():
-                    ba, bb, thr, kw = pairs.calls[p]
-                    ds = [pt[8] for pt in gcp(ba, bb, thr, physicsClientId=self.cid, **kw) or () if pt[8] < thr]
-                    if ds:
-                        found.append(Contact(pairs.names[p][0], pairs.names[p][1], float(min(ds))))
-                found.sort(key=lambda c: c.distance)
+                found.extend(self._pair_contacts(pairs, cand))
         return out
 
     # ------------------------------------------------------------------ reference and helpers

@@ -376,3 +376,35 @@ def test_motion_free_is_all_valid(scene, robot):
     assert outcomes == {True, False}
     with pytest.raises(ServiceError):
         scene.motion_free(robot.home)
+
+
+def test_hand_valid_many_equals_one_by_one_and_keeps_the_contacts(robot):
+    """hand_valid_many (one compiled broad phase for every pose) answers as hand_valid pose by pose,
+    on the compiled and the numpy paths; the contacts it keeps for the rejected poses (proven ones
+    included) are hand_contacts' for those poses, and the free poses get none."""
+    rng = np.random.default_rng(5)
+    down = np.array([1.0, 0.0, 0.0, 0.0])
+    poses = []
+    for _ in range(60):
+        yaw = Pose.of((0, 0, 0), (0.0, 0.0, np.sin(rng.uniform(-1.5, 1.5)), 1.0))
+        poses.append(Pose.of(rng.uniform((0.35, -0.35, 0.0), (0.8, 0.35, 0.2)), (yaw @ Pose.of((0, 0, 0), down)).q))
+    opened = robot.hand_posture("open")
+    for compiled in (True, False):
+        s = PybulletPlanningScene(robot, compiled=compiled)
+        try:
+            clutter(s)
+            for ctx in (CollisionContext(), CollisionContext(default_padding=0.02),
+                        CollisionContext(allowed=frozenset({("table", ALL)}))):
+                one = [s.hand_valid(p, opened, ctx) for p in poses]
+                assert 10 < sum(one) < 50
+                assert s.hand_valid_many(poses, opened, ctx).tolist() == one
+                found: dict[int, list] = {}
+                assert s.hand_valid_many(poses, opened, ctx, found).tolist() == one
+                assert sorted(found) == [i for i, ok in enumerate(one) if not ok]
+                for i, contacts in found.items():
+                    ref = s.hand_contacts(poses[i], opened, ctx)
+                    assert [(c.a, c.b) for c in contacts] == [(c.a, c.b) for c in ref]
+                    assert np.allclose([c.distance for c in contacts], [c.distance for c in ref], atol=1e-9)
+            assert s.hand_valid_many([], opened).shape == (0,)
+        finally:
+            s.close()
