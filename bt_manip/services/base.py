@@ -10,7 +10,8 @@ joint vectors are in ``RobotModel.arm_joints`` order, shape (dof,) or (N, dof).
 from __future__ import annotations
 
 import enum
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
@@ -247,7 +248,7 @@ class CartesianResult:
 
     Attributes:
         path: (M, dof) the valid part, in execution order (M >= 1 when the anchor is valid).
-        poses: the hand poses of ``path`` (robot_frame).
+        poses: the hand poses of ``path`` (robot_frame), computed (by ``pose_fn``) when first read.
         distance: Distance achieved along the line (m).
         requested: Distance asked for (m).
         reason: Why it stopped.
@@ -255,16 +256,24 @@ class CartesianResult:
         stop: The stop in detail: ``""`` (complete), ``collision``, ``joint_jump``, ``joint_limit``,
             ``no_ik``, ``anchor_outside_limits``.
         contacts: At a ``collision`` stop, the contacts of the first colliding waypoint.
+        pose_fn: The hand poses of configurations (M, dof) (the planner's FK).
     """
 
     path: FloatArray
-    poses: list[Pose]
     distance: float
     requested: float
     reason: StopReason
     message: str = ""
     stop: str = ""
     contacts: tuple[Contact, ...] = ()
+    pose_fn: Callable[[FloatArray], list[Pose]] | None = field(default=None, repr=False)
+
+    @functools.cached_property
+    def poses(self) -> list[Pose]:
+        """The hand poses of ``path`` (robot_frame), in path order."""
+        if self.pose_fn is None or not len(self.path):
+            return []
+        return self.pose_fn(self.path)
 
 
 @runtime_checkable

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from bt_manip.errors import ServiceError
-from bt_manip.geometry import FloatArray, Pose, matrix_to_quat
+from bt_manip.geometry import FloatArray, Pose
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import CartesianResult, CollisionContext, Contact, Kinematics, PlanningScene, StopReason
 
@@ -86,12 +86,12 @@ class _Line:
 
     __slots__ = ("i", "q0", "distance", "n", "poses", "qs", "k", "reason", "message", "stop")
 
-    def __init__(self, i: int, q0: FloatArray, distance: float, n: int, poses: list[Pose]) -> None:
+    def __init__(self, i: int, q0: FloatArray, distance: float, n: int, poses: FloatArray) -> None:
         self.i = i
         self.q0 = q0
         self.distance = distance
         self.n = n
-        self.poses = poses
+        self.poses = poses  # (n + 1, 4, 4) the waypoints' hand poses
         self.qs: list[FloatArray] = [q0]
         self.k = 1
         self.reason = StopReason.COMPLETE
@@ -156,7 +156,7 @@ class InterpolatedIK:
         prev = np.stack([ln.qs[-1] for ln in lines])
         guess = np.stack([np.clip(2.0 * ln.qs[-1] - ln.qs[-2], robot.lower, robot.upper) if len(ln.qs) > 1
                           else ln.qs[-1] for ln in lines])
-        poses = [ln.poses[ln.k] for ln in lines]
+        poses = np.stack([ln.poses[ln.k] for ln in lines])
         res = self.kinematics.ik(poses, q_near=guess, num_seeds=1)
         sol = np.array(res.solutions, dtype=float).reshape(len(lines), dof)
         conv = np.array(res.converged, dtype=bool).reshape(len(lines))
@@ -171,8 +171,7 @@ class InterpolatedIK:
                 noise = np.random.default_rng(lines[jr].k).normal(0.0, 0.4, size=(s - 1, dof))
                 seeds[r, 0] = prev[jr]
                 seeds[r, 1:] = np.clip(prev[jr] + noise, robot.lower, robot.upper)
-            res2 = self.kinematics.ik([poses[jr] for jr in retry.tolist() for _ in range(s)],
-                                      q_near=seeds.reshape(-1, dof), num_seeds=1)
+            res2 = self.kinematics.ik(np.repeat(poses[retry], s, axis=0), q_near=seeds.reshape(-1, dof), num_seeds=1)
             sol2 = np.asarray(res2.solutions, dtype=float).reshape(len(retry), s, dof)
             conv2 = np.asarray(res2.converged, dtype=bool).reshape(len(retry), s)
             pe2 = np.asarray(res2.position_error, dtype=float).reshape(len(retry), s)
@@ -316,14 +315,13 @@ class InterpolatedIK:
             if not robot.within_limits(q0, tol=1e-9):
                 bad = [robot.arm_joints[j] for j in np.flatnonzero((q0 < robot.lower - 1e-9) |
                                                                    (q0 > robot.upper + 1e-9))]
-                results[i] = self._result(np.zeros((0, dof)), [], float(dist[i]), StopReason.OUT_OF_REACH,
+                results[i] = self._result(np.zeros((0, dof)), float(dist[i]), StopReason.OUT_OF_REACH,
                                           f"the anchor configuration is outside the joint limits of "
                                           f"{', '.join(bad)}", 1, reverse, "anchor_outside_limits")
                 continue
             n = int(math.ceil(dist[i] / self.step - 1e-9)) if dist[i] > 0 else 0
-            pts = t0[i, :3, 3] + np.outer(np.linspace(0.0, dist[i], n + 1), d[i])
-            quat = tuple(float(x) for x in matrix_to_quat(t0[i, :3, :3]))
-            poses = [Pose((float(x), float(y), float(z)), quat) for x, y, z in pts]  # type: ignore[arg-type]
+            poses = np.repeat(t0[i][None], n + 1, axis=0)  # the orientation kept along the line
+            poses[:, :3, 3] += np.linspace(0.0, dist[i], n + 1)[:, None] * d[i]
             ln = _Line(i, q0.copy(), float(dist[i]), n, poses)
             states.append(ln)
             if n >= 1:
@@ -335,7 +333,7 @@ class InterpolatedIK:
             single = [ln for ln in going if min(self.batch, ln.n + 1 - ln.k) <= 1]
             if chunked:
                 sizes = [min(self.batch, ln.n + 1 - ln.k) for ln in chunked]
-                targets = [p for ln, c in zip(chunked, sizes, strict=True) for p in ln.poses[ln.k:ln.k + c]]
+                targets = np.concatenate([ln.poses[ln.k:ln.k + c] for ln, c in zip(chunked, sizes, strict=True)])
                 near = np.repeat(np.stack([ln.qs[-1] for ln in chunked]), sizes, axis=0).astype(float)
                 res = self.kinematics.ik(targets, q_near=near, num_seeds=1)
                 sol_all = np.asarray(res.solutions, dtype=float).reshape(len(targets), dof)
@@ -372,38 +370,36 @@ class InterpolatedIK:
                 ok[0] = all(c.distance >= -anchor_contact for c in self.scene.contacts(path[0], ctx, fingers))
             cuts.append(len(path) if ok.all() else int(np.argmin(ok)))
         kept = [p[:c] for p, c in zip(paths, cuts, strict=True)]
-        kept_all = np.concatenate(kept) if kept else np.zeros((0, dof))
-        all_poses = _poses(np.asarray(self.kinematics.fk(kept_all)).reshape(-1, 4, 4)) if len(kept_all) else []
-        start = 0
         for ln, path, cut in zip(states, kept, cuts, strict=True):
-            poses = all_poses[start:start + cut]
-            start += cut
             n_steps = max(ln.n, 1)
             if cut < len(ln.qs):
                 contacts = self.scene.contacts(ln.qs[cut], ctx, fingers)
                 pairs = ", ".join(f"{c.a}-{c.b} ({c.distance * 1e3:.1f} mm)" for c in contacts[:5]) or \
                     "unknown contact"
                 where = "the anchor" if cut == 0 else f"{ln.distance * cut / n_steps:.3f} m of {ln.distance:.3f} m"
-                results[ln.i] = self._result(path, poses, ln.distance, StopReason.COLLISION,
+                results[ln.i] = self._result(path, ln.distance, StopReason.COLLISION,
                                              f"collision at {where}: {pairs}", n_steps, reverse, "collision",
                                              tuple(contacts))
             else:
-                results[ln.i] = self._result(path, poses, ln.distance, ln.reason, ln.message, n_steps, reverse,
+                results[ln.i] = self._result(path, ln.distance, ln.reason, ln.message, n_steps, reverse,
                                              ln.stop)
         return [r for r in results if r is not None]
 
-    @staticmethod
-    def _result(path: FloatArray, poses: list[Pose], distance: float, reason: StopReason, message: str,
+    def hand_poses(self, path: FloatArray) -> list[Pose]:
+        """The hand poses (robot_frame) of configurations ``path`` (M, dof)."""
+        return _poses(np.asarray(self.kinematics.fk(np.asarray(path, dtype=float))).reshape(-1, 4, 4))
+
+    def _result(self, path: FloatArray, distance: float, reason: StopReason, message: str,
                 n_steps: int, reverse: bool, stop: str = "", contacts: tuple[Contact, ...] = ()) -> CartesianResult:
         m = len(path)
         achieved = distance * (m - 1) / n_steps if m and n_steps else 0.0
         if reason is StopReason.COMPLETE:
             achieved = distance
         if reverse:
-            path, poses = path[::-1].copy(), poses[::-1]
+            path = path[::-1].copy()
         if reason is not StopReason.COMPLETE:
             log.debug("interpolated IK stopped after %.3f of %.3f m: %s (%s)", achieved, distance,
                       reason.value, message)
-        return CartesianResult(path=path, poses=poses, distance=float(achieved), requested=float(distance),
-                               reason=reason, message=message, stop=stop if reason is not StopReason.COMPLETE else "",
-                               contacts=contacts)
+        return CartesianResult(path=path, distance=float(achieved), requested=float(distance), reason=reason,
+                               message=message, stop=stop if reason is not StopReason.COMPLETE else "",
+                               contacts=contacts, pose_fn=self.hand_poses)

@@ -146,6 +146,31 @@ def _overlap(Ra: np.ndarray, Ca: np.ndarray, Ha: np.ndarray, a: int, grow: float
 
 
 @njit(cache=True, inline="always")
+def _hull_apart(T: np.ndarray, k: int, pts: np.ndarray, h0: int, h1: int, R: np.ndarray, p: np.ndarray,
+                dims: np.ndarray, o: int, grow: float, axial_only: bool) -> bool:  # pragma: no cover - compiled
+    """Whether the points ``pts[h0:h1]`` (the link's hull, link frame ``T[k]``) lie more than
+    ``grow`` outside a face of primitive ``o`` (a box; ``axial_only``: a cylinder's caps), on one of
+    its face axes: a proof that the link and the primitive are apart."""
+    for j in range(2 if axial_only else 0, 3):
+        ax, ay, az = R[o, 0, j], R[o, 1, j], R[o, 2, j]
+        ux = T[k, 0, 0] * ax + T[k, 1, 0] * ay + T[k, 2, 0] * az
+        uy = T[k, 0, 1] * ax + T[k, 1, 1] * ay + T[k, 2, 1] * az
+        uz = T[k, 0, 2] * ax + T[k, 1, 2] * ay + T[k, 2, 2] * az
+        off = ax * (T[k, 0, 3] - p[o, 0]) + ay * (T[k, 1, 3] - p[o, 1]) + az * (T[k, 2, 3] - p[o, 2])
+        lo, hi = math.inf, -math.inf
+        for i in range(h0, h1):
+            t = ux * pts[i, 0] + uy * pts[i, 1] + uz * pts[i, 2]
+            if t < lo:
+                lo = t
+            if t > hi:
+                hi = t
+        d = dims[o, j] + grow
+        if lo + off > d or hi + off < -d:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
 def _sure(p: int, sure_kind: np.ndarray, sure_a: np.ndarray, sure_b: np.ndarray, sure_t: np.ndarray,
           sc: np.ndarray, sh_R: np.ndarray, sh_p: np.ndarray, sh_dims: np.ndarray) -> bool:  # pragma: no cover
     """Whether pair p is proven in contact by its inner spheres (world centres ``sc``)."""
@@ -182,6 +207,7 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
              combo_a: np.ndarray, combo_b: np.ndarray, combo_n: np.ndarray,
              grid_of: np.ndarray, g_j: np.ndarray, g_lo: np.ndarray, g_w: np.ndarray, g_dim: np.ndarray,
              g_off: np.ndarray, g_flat: np.ndarray,
+             hull_off: np.ndarray, hull_pts: np.ndarray, hull_delta: float,
              sure_kind: np.ndarray, sure_a: np.ndarray, sure_b: np.ndarray, sure_t: np.ndarray,
              ) -> tuple[np.ndarray, np.ndarray, int]:  # pragma: no cover - compiled
     """Classify configurations; returns verdicts (N,) int8, candidate pairs (N, P) bool and the
@@ -210,6 +236,10 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
         combo_a, combo_b, combo_n: (P, W) box pairs of each pair (b: static index for static
             pairs) and their number.
         grid_of: (P,) grid index of a gridded pair, else -1; ``g_*`` the flattened grids.
+        hull_off, hull_pts: (M + 1,) offsets into (H, 3) points of each moving volume's hull
+            (owner link frame; none for attached objects); a static pair with a box (or a
+            cylinder's caps) that its boxes leave undecided is apart when the hull lies more than
+            ``grow + hull_delta`` outside a face of it (:func:`_hull_apart`).
         sure_kind, sure_a, sure_b, sure_t: (P,) / (P, W2) inner-sphere proofs per pair (kind
             0-2: sphere vs static primitive ``sure_b[p, 0]``, 3: sphere pairs, -1: none).
     """
@@ -318,6 +348,10 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
                         maybe = True
                         break
                 if not maybe:
+                    continue
+                if static and hull_off[va + 1] > hull_off[va] and sh_kind[vb - n_moving] <= 1 and _hull_apart(
+                        T, vol_owner[va], hull_pts, hull_off[va], hull_off[va + 1], sh_R, sh_p, sh_dims,
+                        vb - n_moving, g + hull_delta, sh_kind[vb - n_moving] == 1):
                     continue
             cand[n, p] = True
             verdict = UNDECIDED

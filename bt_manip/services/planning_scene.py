@@ -114,6 +114,9 @@ GRID_LEVELS = 3
 GRID_SURE_MARGIN = 0.002
 #: Inner-sphere contact proofs must beat the threshold by this much (m): Bullet's own tolerance.
 SURE_MARGIN = 1e-3
+#: A link's hull this much (m) beyond its padding outside a face of a box (or a cylinder's cap) is
+#: apart from it (the compiled broad phase's last test; pybullet's shapes carry a margin of ~1 mm).
+HULL_MARGIN = 2e-3
 #: Configurations per vectorised chunk of a batched query (bounds the temporary arrays).
 CHUNK = 1024
 
@@ -140,6 +143,19 @@ def _origin(elem: ET.Element | None) -> FloatArray:
 
 def _pose_matrix(pose: Pose) -> FloatArray:
     return pose.matrix()
+
+
+def _hull_vertices(points: FloatArray | None) -> FloatArray:
+    """The vertices (K, 3) of the convex hull of ``points`` (all of them when the hull is degenerate;
+    none without points)."""
+    if points is None or len(points) < 4:
+        return np.zeros((0, 3)) if points is None else np.asarray(points, dtype=float).reshape(-1, 3)
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        return np.asarray(points, dtype=float)[ConvexHull(points).vertices]
+    except (QhullError, ValueError):
+        return np.asarray(points, dtype=float)
 
 
 def _skew(a: FloatArray) -> FloatArray:
@@ -254,6 +270,7 @@ class _Link:
     boxes: list[_Box] = field(default_factory=list)  # tighter cover of the geometry (link frame)
     spheres: list[tuple[FloatArray, float]] = field(default_factory=list)  # inside the geometry (link frame)
     points: FloatArray | None = None  # (V, 3) points whose hull bounds the geometry (link frame)
+    hull: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))  # the vertices of their hull
 
 
 @dataclass
@@ -480,6 +497,7 @@ def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
         lk.boxes = _slab_boxes(pts)
         lk.spheres = _inner_spheres(links_xml[lk.name], urdf_dir, lk.boxes)
         lk.points = pts
+        lk.hull = _hull_vertices(pts)
     if fallback:  # bound by pybullet's world AABB at the zero configuration, expressed in the link frame
         qz = np.zeros((1, len(movable)))
         base = _body_base_matrix(pb, cid, body, model)
@@ -606,6 +624,8 @@ class _Frame:
     sph_rad: FloatArray = field(default_factory=lambda: np.zeros(0))  # radius
     vol_cen: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     vol_half: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    hull_off: np.ndarray = field(default_factory=lambda: np.zeros(1, dtype=np.int64))  # moving volumes' hull
+    hull_pts: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))  # points (owner link frame)
 
 
 class PybulletPlanningScene:
@@ -1553,6 +1573,9 @@ class PybulletPlanningScene:
         fr.vol_owner = np.array(fr.link_keys, dtype=int)
         fr.vol_cen = np.array([model.links[k].box.center for k in fr.link_keys]).reshape(-1, 3)  # type: ignore[union-attr]
         fr.vol_half = np.array([model.links[k].box.half for k in fr.link_keys]).reshape(-1, 3)  # type: ignore[union-attr]
+        hulls = [model.links[k].hull for k in fr.link_keys] + [np.zeros((0, 3))] * len(fr.attached)
+        fr.hull_off = np.concatenate([[0], np.cumsum([len(h) for h in hulls])]).astype(np.int64)
+        fr.hull_pts = np.ascontiguousarray(np.concatenate(hulls).reshape(-1, 3), dtype=float)
         fr.box_owner = np.array(owner, dtype=int)
         fr.box_vol = np.array(vol, dtype=int)
         fr.box_rot = np.array(rots).reshape(-1, 3, 3)
@@ -1918,7 +1941,8 @@ class PybulletPlanningScene:
                                                          np.full((P, 1), -1.0))
         pair_tables = (pairs.a.astype(np.int64), pairs.b.astype(np.int64), nl + len(fr.attached),
                        (pairs.thr + BROAD_PHASE_MARGIN).astype(float), skip, combo_a, combo_b, combo_n,
-                       grid_of, *grids, np.asarray(sk, dtype=np.int64), np.asarray(sa, dtype=np.int64),
+                       grid_of, *grids, fr.hull_off, fr.hull_pts, HULL_MARGIN - BROAD_PHASE_MARGIN,
+                       np.asarray(sk, dtype=np.int64), np.asarray(sa, dtype=np.int64),
                        np.asarray(sb, dtype=np.int64), np.asarray(st, dtype=float))
         pairs.kernel = (kin, moving, spheres, pair_tables)
         return pairs.kernel
