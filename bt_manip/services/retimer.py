@@ -109,6 +109,7 @@ class ToppraRetimer:
         self.max_deviation = max_deviation
         self.tolerance = tolerance
         self.duplicate_tolerance = duplicate_tolerance
+        self._constraints: dict[tuple[bytes, bytes], list[Any]] = {}
         if warm_up:
             # toppra's first solve pays its lazy imports and set-up (~1 s); pay it here, at start-up,
             # not inside the first task's planning time.
@@ -221,8 +222,12 @@ class ToppraRetimer:
             grid = np.linspace(0.0, ss[-1], max(2, int(n_grid)))
         else:
             grid = self._gridpoints(spline, ss)
-        cons = [constraint.JointVelocityConstraint(np.stack([-vlim, vlim], axis=1)),
-                constraint.JointAccelerationConstraint(np.stack([-alim, alim], axis=1))]
+        key = (vlim.tobytes(), alim.tobytes())
+        cons = self._constraints.get(key)
+        if cons is None:  # built once per pair of limits (their construction formats every joint's limits)
+            cons = [constraint.JointVelocityConstraint(np.stack([-vlim, vlim], axis=1)),
+                    constraint.JointAccelerationConstraint(np.stack([-alim, alim], axis=1))]
+            self._constraints[key] = cons
         for round_ in range(self.refinements + 1):
             instance = algo.TOPPRA(cons, spline, gridpoints=grid, solver_wrapper="seidel",
                                   parametrizer="ParametrizeConstAccel")
