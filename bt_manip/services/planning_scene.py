@@ -79,6 +79,7 @@ import math
 import os
 import tempfile
 import xml.etree.ElementTree as ET
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -117,6 +118,8 @@ SURE_MARGIN = 1e-3
 #: A link's hull this much (m) beyond its padding outside a face of a box (or a cylinder's cap) is
 #: apart from it (the compiled broad phase's last test; pybullet's shapes carry a margin of ~1 mm).
 HULL_MARGIN = 2e-3
+#: Object compositions whose frames are kept (see ``PybulletPlanningScene._frame_memo``).
+FRAME_MEMO = 8
 #: Configurations per vectorised chunk of a batched query (bounds the temporary arrays).
 CHUNK = 1024
 
@@ -528,6 +531,7 @@ class _Object:
     inertial: FloatArray  # (4, 4) object frame -> pybullet base (inertial) frame
     pose: FloatArray  # (4, 4) world pose of the object frame
     rel: FloatArray | None = None  # (4, 4) attach_link -> object frame when attached
+    serial: int = 0  # unique per added object (pybullet may reuse body ids)
 
     @property
     def name(self) -> str:
@@ -584,6 +588,7 @@ class _Pairs:
     hand_memo: dict[tuple[float, ...], bool] = field(default_factory=dict)
     proof: _Proof | None = None  # inner spheres vs primitive objects (arm only), see ``_contact_proof``
     kernel: tuple[Any, ...] | None = None  # the tables of collision_kernel.classify for this context
+    kernel_rel: tuple[bytes, ...] = ()  # the attach poses (rel) of the attached objects they were built for
 
 
 @dataclass
@@ -773,6 +778,13 @@ class PybulletPlanningScene:
         self._attached: list[str] = []
         self._version = 0
         self._frames: dict[str, _Frame] = {}
+        # The frames (and their pair tables) of the last few object compositions (which objects,
+        # which of them attached): an attach and a detach (the place checks of every grasp plan)
+        # come back to a composition whose tables were built already. Object poses are not part
+        # of them (the static boxes and shapes are read per scene version; the attached objects'
+        # boxes in the kernel tables are rebuilt when the attach pose differs).
+        self._frame_memo: OrderedDict[tuple[Any, ...], dict[str, _Frame]] = OrderedDict()
+        self._serial = 0
         self._static_cache: tuple[int, tuple[FloatArray, FloatArray, FloatArray, FloatArray]] | None = None
         self._shape_cache: tuple[Any, Any] | None = None
         self._aabb_cache: tuple[int, list[Any]] | None = None
@@ -1080,7 +1092,12 @@ class PybulletPlanningScene:
 
     def _changed(self) -> None:
         self._version += 1
-        self._frames.clear()
+        key = (tuple((n, o.serial) for n, o in self._objects.items()), tuple(self._attached))
+        frames = self._frame_memo.pop(key, None)
+        self._frames = {} if frames is None else frames
+        self._frame_memo[key] = self._frames
+        while len(self._frame_memo) > FRAME_MEMO:
+            self._frame_memo.popitem(last=False)
         self._static_cache = None
         self._shape_cache = None
         self._aabb_cache = None
@@ -1153,7 +1170,8 @@ class PybulletPlanningScene:
             body = pb.createMultiBody(0.0, s, basePosition=obj.pose.position, baseOrientation=obj.pose.orientation,
                                       physicsClientId=cid)
             box = _Box(np.zeros(3), np.eye(3), half)
-        self._objects[name] = _Object(obj, body, box, inertial, T)
+        self._serial += 1
+        self._objects[name] = _Object(obj, body, box, inertial, T, serial=self._serial)
         self._changed()
 
     def _box_from_aabbs(self, body: int, T: FloatArray) -> _Box:
@@ -1868,7 +1886,8 @@ class PybulletPlanningScene:
         """The arguments of :func:`collision_kernel.classify` that depend on the context and the
         scene's objects (not on the static objects' poses), cached on ``pairs``. For the floating
         hand (``kind`` "hand") the base pose in the tables is a placeholder: each query sets it."""
-        if pairs.kernel is not None:
+        rel_key = tuple(self._objects[n].rel.tobytes() for n in fr.attached)  # type: ignore[union-attr]
+        if pairs.kernel is not None and pairs.kernel_rel == rel_key:
             return pairs.kernel
         model = self._robot if kind == "arm" else self._hand
         cols = self._cols if kind == "arm" else self._hand_cols
@@ -1945,6 +1964,7 @@ class PybulletPlanningScene:
                        np.asarray(sk, dtype=np.int64), np.asarray(sa, dtype=np.int64),
                        np.asarray(sb, dtype=np.int64), np.asarray(st, dtype=float))
         pairs.kernel = (kin, moving, spheres, pair_tables)
+        pairs.kernel_rel = rel_key
         return pairs.kernel
 
     def motion_checker(self, ctx: CollisionContext | None = None,
