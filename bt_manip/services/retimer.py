@@ -17,6 +17,7 @@ Checks on every output:
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import logging
 import math
@@ -66,7 +67,12 @@ def _toppra() -> ModuleType:
         if spec is not None:
             sys.modules["matplotlib.pyplot"] = _DeferredPyplot(spec)
     import toppra
+    import toppra.solverwrapper as wrappers
 
+    if not hasattr(wrappers.available_solvers, "cache_info"):
+        # toppra looks for its optional solvers (importlib find_spec over sys.path) at every
+        # TOPPRA() construction, a retime's largest fixed cost after the solve: once per process.
+        wrappers.available_solvers = functools.lru_cache(maxsize=2)(wrappers.available_solvers)
     return toppra
 
 
