@@ -171,9 +171,36 @@ def _hull_apart(T: np.ndarray, k: int, pts: np.ndarray, h0: int, h1: int, R: np.
 
 
 @njit(cache=True, inline="always")
+def _sphere(T: np.ndarray, s: int, n: int, sph_at: np.ndarray, sph_owner: np.ndarray, sph_cen: np.ndarray,
+            sc: np.ndarray) -> None:  # pragma: no cover - compiled
+    """World centre sc[s] of inner sphere s, computed once per configuration ``n`` (when first needed)."""
+    if sph_at[s] == n:
+        return
+    k = sph_owner[s]
+    for i in range(3):
+        sc[s, i] = T[k, i, 3] + T[k, i, 0] * sph_cen[s, 0] + T[k, i, 1] * sph_cen[s, 1] + T[k, i, 2] * sph_cen[s, 2]
+    sph_at[s] = n
+
+
+@njit(cache=True, inline="always")
+def _box(T: np.ndarray, b: int, n: int, box_at: np.ndarray, box_owner: np.ndarray, box_R: np.ndarray,
+         box_c: np.ndarray, box_h: np.ndarray, bR: np.ndarray, bC: np.ndarray,
+         bE: np.ndarray) -> None:  # pragma: no cover - compiled
+    """World rotation, centre and AABB half extents of moving box b, once per configuration ``n``."""
+    if box_at[b] == n:
+        return
+    _place(T, box_owner[b], box_R, box_c, b, bR, bC)
+    for i in range(3):
+        bE[b, i] = abs(bR[b, i, 0]) * box_h[b, 0] + abs(bR[b, i, 1]) * box_h[b, 1] + abs(bR[b, i, 2]) * box_h[b, 2]
+    box_at[b] = n
+
+
+@njit(cache=True, inline="always")
 def _sure(p: int, sure_kind: np.ndarray, sure_a: np.ndarray, sure_b: np.ndarray, sure_t: np.ndarray,
-          sc: np.ndarray, sh_R: np.ndarray, sh_p: np.ndarray, sh_dims: np.ndarray) -> bool:  # pragma: no cover
-    """Whether pair p is proven in contact by its inner spheres (world centres ``sc``)."""
+          sc: np.ndarray, sh_R: np.ndarray, sh_p: np.ndarray, sh_dims: np.ndarray, T: np.ndarray, n: int,
+          sph_at: np.ndarray, sph_owner: np.ndarray, sph_cen: np.ndarray) -> bool:  # pragma: no cover
+    """Whether pair p is proven in contact by its inner spheres (world centres ``sc``, placed for
+    configuration ``n`` as needed)."""
     sk = sure_kind[p]
     if sk < 0:
         return False
@@ -183,8 +210,10 @@ def _sure(p: int, sure_kind: np.ndarray, sure_a: np.ndarray, sure_b: np.ndarray,
         if t <= 0.0:
             continue
         x = sure_a[p, w]
+        _sphere(T, x, n, sph_at, sph_owner, sph_cen, sc)
         if sk == 3:
             y = sure_b[p, w]
+            _sphere(T, y, n, sph_at, sph_owner, sph_cen, sc)
             d0, d1, d2 = sc[x, 0] - sc[y, 0], sc[x, 1] - sc[y, 1], sc[x, 2] - sc[y, 2]
             d2s = d0 * d0 + d1 * d1 + d2 * d2
         else:
@@ -265,6 +294,8 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
     Ns = sph_owner.shape[0]
     sc = np.empty((Ns, 3))
     vRs = np.empty((M, 3, 3))
+    box_at = np.full(B, -1, dtype=np.int64)  # the configuration each box / sphere was last placed for
+    sph_at = np.full(Ns, -1, dtype=np.int64)
     A = np.empty((3, 3))
     dv = np.empty(3)
     for n in range(N):
@@ -275,16 +306,8 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
         for i in range(dof + nf):
             qj[cols[i]] = qf[i]
         _fk(qj, base, parent, const, jtype, slot, axis, T, local)
-        for s in range(Ns):  # inner spheres' world centres
-            k = sph_owner[s]
-            for i in range(3):
-                sc[s, i] = (T[k, i, 3] + T[k, i, 0] * sph_cen[s, 0] + T[k, i, 1] * sph_cen[s, 1]
-                            + T[k, i, 2] * sph_cen[s, 2])
-        for b in range(B):  # moving boxes and volumes in the world
-            _place(T, box_owner[b], box_R, box_c, b, bR, bC)
-            for i in range(3):
-                bE[b, i] = abs(bR[b, i, 0]) * box_h[b, 0] + abs(bR[b, i, 1]) * box_h[b, 1] + abs(bR[b, i, 2]) * box_h[b, 2]
-        for v in range(M):
+        # the moving boxes and the inner spheres are placed when a pair first needs them (_box, _sphere)
+        for v in range(M):  # moving volumes in the world
             _place(T, vol_owner[v], vol_R, vol_c, v, vRs, vC)
             for i in range(3):
                 vE[v, i] = (abs(vRs[v, i, 0]) * vol_h[v, 0] + abs(vRs[v, i, 1]) * vol_h[v, 1]
@@ -316,7 +339,8 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
                     break
                 if inside and st == 0:
                     continue
-                if _sure(p, sure_kind, sure_a, sure_b, sure_t, sc, sh_R, sh_p, sh_dims):
+                if _sure(p, sure_kind, sure_a, sure_b, sure_t, sc, sh_R, sh_p, sh_dims, T, n, sph_at, sph_owner,
+                         sph_cen):
                     verdict = CONTACT
                     break
             else:
@@ -328,12 +352,16 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
                         vRs, vC, vol_h, va, g, vRs, vC, vol_h, vb, A, dv)
                 if apart:
                     continue
-                if _sure(p, sure_kind, sure_a, sure_b, sure_t, sc, sh_R, sh_p, sh_dims):
+                if _sure(p, sure_kind, sure_a, sure_b, sure_t, sc, sh_R, sh_p, sh_dims, T, n, sph_at, sph_owner,
+                         sph_cen):
                     verdict = CONTACT
                     break
                 maybe = False
                 for c in range(combo_n[p]):
                     ia, ib = combo_a[p, c], combo_b[p, c]
+                    _box(T, ia, n, box_at, box_owner, box_R, box_c, box_h, bR, bC, bE)
+                    if not static:
+                        _box(T, ib, n, box_at, box_owner, box_R, box_c, box_h, bR, bC, bE)
                     if static:
                         far = _apart(bC, bE, ia, st_C, st_E, ib, g)
                     else:
