@@ -9,6 +9,9 @@ Inputs (any subset, at least one) in one directory:
 * ``tick.json``: ``bt-manip bench tick --json ...``
 * ``reactive_*.json``: ``bt-manip bench pick-place --faults benchmarks/faults/CASE.yaml --reactive both|on
   --json ...`` (the reactive grasp, lift and place against a fault case; one table row each)
+* ``lean_planning.json``: planning costs before and after a change, measured in one interleaved
+  series (``{"title", "before", "after", "notes": [...], "rows": [{"figure", "before", "after",
+  "ratio", "target", "met", "load"}]}``; one table)
 
 The report holds the machine (from the JSON when the bench recorded it, else the machine writing
 the report), the commands, the figures, a PNG of the time distributions and the published
@@ -32,7 +35,7 @@ from bt_manip.errors import BtManipError
 log = logging.getLogger(__name__)
 
 FILES = {"planner": "planner*.json", "pick_place": "pick_place*.json", "tick": "tick.json",
-         "reactive": "reactive_*.json"}
+         "reactive": "reactive_*.json", "lean": "lean_planning.json"}
 PACKAGES = ("bt_manip", "numpy", "py-trees", "pybullet", "ompl", "toppra", "torch", "pytorch-kinematics", "scipy",
             "pybullet-planning", "matplotlib")
 
@@ -149,7 +152,7 @@ def load_results(directory: Path) -> dict[str, dict[str, Any]]:
                         key=lambda f: (min((v for k, v in order.items() if k in f.stem), default=3), f.stem))
     planner = sorted(directory.glob(FILES["planner"]), key=lambda f: (f.stem != "planner", f.stem))
     reactive = sorted(directory.glob(FILES["reactive"]), key=lambda f: (REACTIVE_ORDER.get(f.stem, 9), f.stem))
-    paths = [*planner, *pick_place, directory / FILES["tick"], *reactive]
+    paths = [*planner, *pick_place, directory / FILES["tick"], *reactive, directory / FILES["lean"]]
     for path in paths:
         if not path.exists():
             continue
@@ -517,7 +520,23 @@ def render(results: dict[str, dict[str, Any]], plot_name: str | None) -> str:
         lines += _tick_section(results["tick"])
     if any(k.startswith("reactive_") for k in results):
         lines += _reactive_section(results)
+    if "lean_planning" in results:
+        lines += _lean_section(results["lean_planning"])
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _lean_section(d: dict[str, Any]) -> list[str]:
+    """Before / after figures of one interleaved series (``lean_planning.json``)."""
+    lines = [f"## {d.get('title', 'Planning cost before and after')}", "",
+             f"Before: {d.get('before', '?')}; after: {d.get('after', '?')}; measured on the same machine in one "
+             "series, before and after runs alternating.", ""]
+    rows = [[str(r.get("figure", "")), str(r.get("before", "-")), str(r.get("after", "-")),
+             _f(r.get("ratio"), ".2f", "x") if isinstance(r.get("ratio"), (int, float)) else str(r.get("ratio", "-")),
+             str(r.get("target", "")), {True: "yes", False: "**no**"}.get(r.get("met"), "-"), str(r.get("load", ""))]
+            for r in d.get("rows", [])]
+    lines += _table(["figure", "before", "after", "after / before", "target", "met", "load (1 min)"], rows)
+    notes = d.get("notes", [])
+    return lines + ([""] + [f"- {n}" for n in notes] if notes else []) + [""]
 
 
 def write_report(inputs: Path, out: Path, plot: Path) -> list[str]:

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from bt_manip.errors import ServiceError
-from bt_manip.geometry import FloatArray, Pose
+from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, quat_to_matrix
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import CartesianResult, CollisionContext, Contact, Kinematics, PlanningScene, StopReason
 
@@ -321,6 +321,8 @@ class InterpolatedIK:
                 continue
             n = int(math.ceil(dist[i] / self.step - 1e-9)) if dist[i] > 0 else 0
             poses = np.repeat(t0[i][None], n + 1, axis=0)  # the orientation kept along the line
+            # its rotation through the unit quaternion, as the targets' Poses gave it (the same IK answers)
+            poses[:, :3, :3] = quat_to_matrix(matrix_to_quat(t0[i, :3, :3])[None])[0]
             poses[:, :3, 3] += np.linspace(0.0, dist[i], n + 1)[:, None] * d[i]
             ln = _Line(i, q0.copy(), float(dist[i]), n, poses)
             states.append(ln)

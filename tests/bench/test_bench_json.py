@@ -178,3 +178,20 @@ def test_recorder_and_replayer():
     clock.step()
     clock.step()
     assert clock.time == 2.0
+
+
+def test_report_lean_planning_section(tmp_path):
+    """lean_planning.json (before / after figures of one series) renders as its own table."""
+    (tmp_path / "lean_planning.json").write_text(json.dumps({
+        "title": "Lean planning", "before": "commit A", "after": "commit B", "notes": ["measured under load"],
+        "rows": [{"figure": "feasibility CPU ms", "before": "150", "after": "30", "ratio": 0.2, "target": "<= 0.33",
+                  "met": True, "load": "3.1"},
+                 {"figure": "MBM median ms", "before": "20", "after": "15", "ratio": 0.75, "target": "<= 0.5",
+                  "met": False, "load": "4.0"}]}))
+    from bt_manip.bench.report import load_results, render
+
+    text = render(load_results(tmp_path), None)
+    assert "## Lean planning" in text and "commit A" in text and "commit B" in text
+    assert "| feasibility CPU ms | 150 | 30 | 0.20x | <= 0.33 | yes | 3.1 |" in text
+    assert "| MBM median ms | 20 | 15 | 0.75x | <= 0.5 | **no** | 4.0 |" in text
+    assert "- measured under load" in text
