@@ -307,6 +307,9 @@ class InterpolatedIK:
         t0 = np.asarray(self.kinematics.fk(q0s), dtype=float).reshape(n_lines, 4, 4)
         if frame == "hand":
             d = np.einsum("nij,nj->ni", t0[:, :3, :3], d)
+        # The lines' rotations through their unit quaternions, as the targets' Poses gave them (the
+        # same IK answers: some outcomes turn on a difference of 1e-16 in a target)
+        rot = quat_to_matrix(np.array([matrix_to_quat(t) for t in t0[:, :3, :3]]))
         results: list[CartesianResult | None] = [None] * n_lines
         going: list[_Line] = []
         states: list[_Line] = []
@@ -321,8 +324,7 @@ class InterpolatedIK:
                 continue
             n = int(math.ceil(dist[i] / self.step - 1e-9)) if dist[i] > 0 else 0
             poses = np.repeat(t0[i][None], n + 1, axis=0)  # the orientation kept along the line
-            # its rotation through the unit quaternion, as the targets' Poses gave it (the same IK answers)
-            poses[:, :3, :3] = quat_to_matrix(matrix_to_quat(t0[i, :3, :3])[None])[0]
+            poses[:, :3, :3] = rot[i]
             poses[:, :3, 3] += np.linspace(0.0, dist[i], n + 1)[:, None] * d[i]
             ln = _Line(i, q0.copy(), float(dist[i]), n, poses)
             states.append(ln)
