@@ -104,9 +104,9 @@ class Kinematics(Protocol):
         """Link pose(s) as (4, 4) for q (dof,) or (N, 4, 4) for q (N, dof); default link hand_frame."""
         ...
 
-    def ik(self, targets: Sequence[Pose], q_near: FloatArray | None = None, num_seeds: int = 8,
+    def ik(self, targets: Sequence[Pose] | FloatArray, q_near: FloatArray | None = None, num_seeds: int = 8,
            rng: np.random.Generator | None = None) -> IKResult:
-        """IK of ``hand_frame`` poses; seeds near ``q_near`` (dof,) or (N, dof) when given."""
+        """IK of ``hand_frame`` poses (or (N, 4, 4) matrices); seeds near ``q_near`` (dof,) or (N, dof) when given."""
         ...
 
 

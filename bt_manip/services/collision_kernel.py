@@ -406,7 +406,7 @@ def classify_bases(bases: np.ndarray, qf_extra: np.ndarray, *tables: np.ndarray,
     status = np.empty(N, dtype=np.int8)
     cand = np.zeros((N, 0), dtype=np.bool_)
     for n in range(N):
-        s, c, _ = classify(Q, qf_extra, False, bases[n], *tables)
+        s, c, _ = classify(Q, qf_extra, False, bases[n], *tables)  # type: ignore[arg-type]
         if n == 0:
             cand = np.zeros((N, c.shape[1]), dtype=np.bool_)
         status[n] = s[0]

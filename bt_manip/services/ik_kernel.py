@@ -259,7 +259,6 @@ def tips(q: np.ndarray, static: np.ndarray, joint: int, tail: np.ndarray) -> np.
     out = np.zeros((P, 4, 4))
     F = np.empty((dof, 3, 4))
     L = np.empty((3, 4))
-    R = np.empty((3, 3))
     tip = np.empty((3, 4))
     for p in range(P):
         _frames(q, p, static, L, F)

@@ -2145,7 +2145,7 @@ class PybulletPlanningScene:
 
             args = self._kernel_args(fr, pairs, "hand")[1:]
             status, cand = ck.classify_bases(T_att, np.asarray(f, dtype=float), *args)
-            ok = status == ck.FREE
+            ok = np.asarray(status == ck.FREE)
             todo = np.flatnonzero(status == ck.UNDECIDED)
             proven = np.flatnonzero(status == ck.CONTACT)
             if contacts is not None and len(proven):
@@ -2160,7 +2160,7 @@ class PybulletPlanningScene:
             for i in range(n):
                 rot, pos = self._hand.fk(T_att[i], qj)
                 cand[i] = self._candidates(self._hand, fr, pairs, rot, pos, T_att[i][None] if fr.attached else None)[0][0]
-            ok = ~cand.any(axis=1)
+            ok = np.asarray(~cand.any(axis=1))
             todo = np.flatnonzero(~ok)
         if not len(todo):
             return ok
