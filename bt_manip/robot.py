@@ -31,8 +31,10 @@ SENSOR_KEYS = ("palm_link", "pad_x", "pad_z", "face_depth", "noise", "contact_th
 #: The optional ``hand.reactive`` section: the numbers of the reactive grasp, lift and place.
 REACTIVE_KEYS = ("approach_velocity_scale", "stop_distance", "back_off", "side_step", "max_tries", "close_step",
                  "adjust_forward", "adjust_shift", "max_adjustments", "distal_rows", "grasp_force", "force_gain",
-                 "slip_lift_ticks", "hold_margin", "place_overshoot", "place_velocity_scale", "effort_change", "wrist_force_change")
-INTEGER_KEYS = ("max_tries", "max_adjustments", "distal_rows", "slip_lift_ticks")
+                 "slip_lift_ticks", "hold_margin", "place_overshoot", "place_velocity_scale", "effort_change", "wrist_force_change",
+                 "place_settle_ticks", "contact_ignore_ticks", "contact_confirm_ticks")
+INTEGER_KEYS = ("max_tries", "max_adjustments", "distal_rows", "slip_lift_ticks", "place_settle_ticks",
+                "contact_ignore_ticks", "contact_confirm_ticks")
 LIMIT_KEYS = ("lower", "upper", "velocity", "acceleration", "effort")
 TOP_KEYS = ("name", "urdf", "base_pose", "control_rate_hz", "home", "joint_limits", "hand", "gripper",
             "collision")
@@ -137,6 +139,11 @@ class ReactiveConfig:
         place_velocity_scale: Fraction of the joint velocity limits of the reactive descent.
         effort_change: Finger effort change (fraction of the grip force) that means contact while placing.
         wrist_force_change: Change (N) of the wrist force from the descent's start that means contact.
+        place_settle_ticks: Control cycles the hand waits, still, before the descent (the held object's
+            swing after the transport dies down); the contact baseline is the mean of the last of them.
+        contact_ignore_ticks: Control cycles after the descent starts in which only an impact counts (the
+            arm's acceleration shakes the held object: slip, effort and wrist force transients).
+        contact_confirm_ticks: Consecutive control cycles a contact signal must last to stop the descent.
     """
 
     approach_velocity_scale: float
@@ -157,6 +164,9 @@ class ReactiveConfig:
     place_velocity_scale: float
     effort_change: float
     wrist_force_change: float
+    place_settle_ticks: int
+    contact_ignore_ticks: int
+    contact_confirm_ticks: int
 
 
 @dataclass(frozen=True)

@@ -67,6 +67,9 @@ hand:
     place_velocity_scale: 0.05       # the reactive descent, fraction of the joint velocity limits
     effort_change: 0.25              # finger effort change (fraction of the grip force) that means contact
     wrist_force_change: 4.0          # N, wrist force change from the descent's start that means contact
+    place_settle_ticks: 24           # still cycles before the descent (the transport's swing dies down; baseline)
+    contact_ignore_ticks: 12         # cycles after the descent starts with only impacts counted (start transient)
+    contact_confirm_ticks: 3         # consecutive cycles a contact signal must last to stop the descent
 
 gripper:
   open_position: 0.04                # each finger joint (m); opening = 2 x 0.04 = 8 cm

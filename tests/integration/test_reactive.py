@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +12,7 @@ import yaml
 from py_trees.common import Status
 
 from bt_manip.api import TaskOutcome, open_task
+from bt_manip.behaviours.reactive import ContactWatch
 from bt_manip.msgs import ManipulationResult as M
 from bt_manip.robot import CONFIG_DIR
 from sim_world.scene import load_scene
@@ -112,10 +114,35 @@ def test_a_drop_while_lifting_is_lift_failed() -> None:
     assert bb["slips"] > 0 and bb["grip_force"] > 10.0, "the servo raised the grip before the drop"
 
 
-def place_on_raised_table(reactive: bool, raise_by: float) -> tuple[TaskOutcome, float, str]:
+class GlitchySensors:
+    """The hand's sensors with a scripted glitch: while armed, samples ``start`` to ``start + length - 1``
+    (counted from arming) report slip, a finger effort jump and a wrist force jump that nothing caused."""
+
+    def __init__(self, sensors: Any, start: int, length: int) -> None:
+        self.sensors, self.start, self.length = sensors, start, length
+        self.armed = False
+        self.count = 0
+
+    def finger_side(self, finger: int) -> Any:
+        return self.sensors.finger_side(finger)
+
+    def sample(self) -> Any:
+        smp = self.sensors.sample()
+        if not self.armed:
+            return smp
+        self.count += 1
+        if self.start <= self.count < self.start + self.length:
+            return dataclasses.replace(smp, slip=True, finger_efforts=tuple(e + 20.0 for e in smp.finger_efforts),
+                                       wrist_force=np.asarray(smp.wrist_force) + [0.0, 0.0, 10.0])
+        return smp
+
+
+def place_on_raised_table(reactive: bool, raise_by: float,
+                          glitch: tuple[int, int] | None = None) -> tuple[TaskOutcome, float, str]:
     """Pick and place box1 with the world's table raised by ``raise_by`` after the pickup (the
     planning scene keeps the old top); returns the outcome, the box's bottom above the true top at
-    the release, and the descent's feedback."""
+    the release, and the descent's feedback. ``glitch``: (first sample, samples) of a spurious contact
+    signal during the descent (see :class:`GlitchySensors`)."""
     goal = {"pickup": {"target": "box1", "lift": LIFT, "allow_gripper_support_collision": True},
             "place": {**PLACE, "use_reactive_place": reactive}}
     with open_task("pick_and_place", "tabletop", goal, seed=1) as task:
@@ -126,7 +153,11 @@ def place_on_raised_table(reactive: bool, raise_by: float) -> tuple[TaskOutcome,
         pos, orn = w.client.getBasePositionAndOrientation(w.table_id)
         w.client.resetBasePositionAndOrientation(w.table_id, [pos[0], pos[1], pos[2] + raise_by], orn)
         top = w.scene.table.top_z + raise_by
-        ex.add_breakpoint("detach")
+        if glitch is not None:
+            services = ex.services  # the nodes' services (with the fault proxies, when any)
+            services.sensors = fake = GlitchySensors(services.sensors, *glitch)
+            fake.armed = True
+        ex.add_breakpoint("release")  # the hand is about to open: the height it lets go from
         ex.run()
         height = w.object_pose("box1").position[2] - 0.05 - top
         out = task.run()
@@ -140,6 +171,32 @@ def test_an_early_contact_stops_the_descent() -> None:
     assert "stopped by contact" in fb
     assert abs(height) < 0.005, height
     assert out.objects["box1"].position[2] == pytest.approx(0.06, abs=0.003), "resting on the raised table"
+
+
+def test_a_spurious_contact_signal_does_not_stop_the_descent() -> None:
+    # two cycles of slip, effort and wrist force that nothing caused, well after the start transient:
+    # shorter than the confirmation (hand.reactive.contact_confirm_ticks, 3), ignored; the descent goes
+    # on to the raised table
+    out, height, fb = place_on_raised_table(True, 0.01, glitch=(60, 2))
+    assert out.status is Status.SUCCESS, fb
+    assert "stopped by contact" in fb and "1 unconfirmed signals ignored" in fb, fb
+    assert abs(height) < 0.005, height
+    # the same signal lasting the confirmation stops the descent there, high above the table
+    out, height, fb = place_on_raised_table(True, 0.01, glitch=(60, 3))
+    assert "stopped by contact: slip" in fb, fb
+    assert height > 0.02, height
+
+
+def test_contact_watch_confirms_over_consecutive_cycles_after_the_start() -> None:
+    watch = ContactWatch(ignore=2, confirm=3)
+    assert not watch.started
+    assert not watch.update("") and not watch.update("")
+    assert watch.started
+    # a two-cycle blip is ignored (counted), a three-cycle signal stops, with its first reason
+    assert not watch.update("slip") and not watch.update("slip") and not watch.update("")
+    assert watch.ignored == 1
+    assert not watch.update("wrist force changed by 5.0 N") and not watch.update("slip")
+    assert watch.update("slip") and watch.why == "wrist force changed by 5.0 N"
 
 
 def bare_robot_scene(tmp_path: Path) -> Path:
