@@ -434,10 +434,16 @@ class Injection:
     tick: int
     node: str | None
     detail: str = ""
+    #: What the fault did, as data (for checks that must undo it; e.g. a perception bias's ``moved``
+    #: poses); in the dict only when given.
+    data: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"fault": self.fault, "kind": self.kind, "entry": self.entry, "tick": self.tick, "node": self.node,
-                "detail": self.detail}
+        out = {"fault": self.fault, "kind": self.kind, "entry": self.entry, "tick": self.tick, "node": self.node,
+               "detail": self.detail}
+        if self.data:
+            out["data"] = self.data
+        return out
 
 
 @dataclass
@@ -577,10 +583,12 @@ class FaultInjector:
         b._fault_gated = True
 
     # ------------------------------------------------------------------ recording
-    def record(self, fault: Fault, detail: str = "", node: str | None = None) -> None:
+    def record(self, fault: Fault, detail: str = "", node: str | None = None,
+               data: dict[str, Any] | None = None) -> None:
         """Note that ``fault`` fired (the result's list and the tick log)."""
         tick = self.executive.tick_count if self.executive is not None else 0
-        inj = Injection(fault.text(), fault.kind, fault.index, tick, node if node is not None else self.node, detail)
+        inj = Injection(fault.text(), fault.kind, fault.index, tick, node if node is not None else self.node, detail,
+                        data)
         self.injected.append(inj)
         if self.executive is not None:
             self.executive.note({"type": "fault", **inj.to_dict()})
@@ -765,10 +773,12 @@ def bias_transform(bias: Mapping[str, Any], centre: Iterable[float]) -> Pose:
         Pose.of(-c, [0, 0, 0, 1])
 
 
-def biased(result: Any, bias: Mapping[str, Any]) -> Any:
+def biased(result: Any, bias: Mapping[str, Any], moved: dict[str, Pose] | None = None) -> Any:
     """A perception result with every graspable object (its cluster, model poses and collision object)
-    moved by ``bias`` (see :func:`bias_transform`, about the cluster's centre)."""
-    objects, moved = [], {}
+    moved by ``bias`` (see :func:`bias_transform`, about the cluster's centre); ``moved``, when given,
+    receives each object's motion by its collision name."""
+    objects: list[Any] = []
+    moved = {} if moved is None else moved
     for o in result.objects:
         pts = np.asarray(o.cluster.points, dtype=float).reshape(-1, 3)
         centre = pts.mean(axis=0) if len(pts) else np.zeros(3)
@@ -792,8 +802,12 @@ def _intercept_bias(inj: FaultInjector, f: Fault, proxy: ServiceProxy, bias: Map
         res = original()
         if not inj.triggered(f, n):
             return res
-        inj.record(f, f"perception {n}: {len(res.objects)} objects off by {text}")
-        return biased(res, bias)
+        moved: dict[str, Pose] = {}
+        out = biased(res, bias, moved)
+        inj.record(f, f"perception {n}: {len(res.objects)} objects off by {text}",
+                   data={"moved": {k: {"position": [float(v) for v in T.position],
+                                       "orientation": [float(v) for v in T.orientation]} for k, T in moved.items()}})
+        return out
 
     proxy.intercept("perceive", perceive)
 

@@ -27,14 +27,15 @@ GRIPPER_KEYS = ("open_position", "closed_position", "max_effort", "velocity", "f
                 "finger_width", "occupied_threshold")
 #: The optional ``hand.sensors`` section: the simulated tactile hand (every key required when present).
 SENSOR_KEYS = ("palm_link", "pad_x", "pad_z", "face_depth", "noise", "contact_threshold", "slip_cutoff_hz",
-               "slip_fraction", "slip_min_force", "slip_min_signal", "slip_vibration")
+               "slip_fraction", "slip_min_force", "slip_min_signal", "slip_vibration", "skin_depth")
 #: The optional ``hand.reactive`` section: the numbers of the reactive grasp, lift and place.
 REACTIVE_KEYS = ("approach_velocity_scale", "stop_distance", "back_off", "side_step", "max_tries", "close_step",
                  "adjust_forward", "adjust_shift", "max_adjustments", "distal_rows", "grasp_force", "force_gain",
                  "slip_lift_ticks", "hold_margin", "place_overshoot", "place_velocity_scale", "effort_change", "wrist_force_change",
-                 "place_settle_ticks", "contact_ignore_ticks", "contact_confirm_ticks")
+                 "place_settle_ticks", "contact_ignore_ticks", "contact_confirm_ticks", "held_face_cells",
+                 "held_max_turn")
 INTEGER_KEYS = ("max_tries", "max_adjustments", "distal_rows", "slip_lift_ticks", "place_settle_ticks",
-                "contact_ignore_ticks", "contact_confirm_ticks")
+                "contact_ignore_ticks", "contact_confirm_ticks", "held_face_cells")
 LIMIT_KEYS = ("lower", "upper", "velocity", "acceleration", "effort")
 TOP_KEYS = ("name", "urdf", "base_pose", "control_rate_hz", "home", "joint_limits", "hand", "gripper",
             "collision")
@@ -100,6 +101,9 @@ class HandSensorConfig:
         slip_min_signal: Nor while the filtered change is below this (N): the floor above the cells' noise.
         slip_vibration: The modelled skin vibration while sliding: std of a loaded cell's force per m/s
             of sliding speed, as a fraction of the cell's force (0: none).
+        skin_depth: The pad's skin (m): a body within this of the pad plane loads a cell, by as much as
+            it compresses the skin there (this depth less its gap), so a face that leans on the pad
+            loads its cells unevenly.
     """
 
     palm_link: str
@@ -113,6 +117,7 @@ class HandSensorConfig:
     slip_min_force: float
     slip_min_signal: float
     slip_vibration: float
+    skin_depth: float
 
 
 @dataclass(frozen=True)
@@ -144,6 +149,10 @@ class ReactiveConfig:
         contact_ignore_ticks: Control cycles after the descent starts in which only an impact counts (the
             arm's acceleration shakes the held object: slip, effort and wrist force transients).
         contact_confirm_ticks: Consecutive control cycles a contact signal must last to stop the descent.
+        held_face_cells: Pad rows and columns (each) a pad must touch over for a face contact (the held
+            pose's re-estimate turns the object's faces onto the pads only then).
+        held_max_turn: A re-estimate that turns the held object's pose by more than this (rad) is not
+            believed (the orientation is kept).
     """
 
     approach_velocity_scale: float
@@ -167,6 +176,8 @@ class ReactiveConfig:
     place_settle_ticks: int
     contact_ignore_ticks: int
     contact_confirm_ticks: int
+    held_face_cells: int
+    held_max_turn: float
 
 
 @dataclass(frozen=True)
@@ -311,6 +322,8 @@ def _tactile(c: Checker, hand: dict[str, Any],
                 c.error(rp + (k,), f"must be at most 1 (a fraction of the velocity limits), got {rv[k]}")
         if rv.get("distal_rows") is not None and rv["distal_rows"] >= 5:
             c.error(rp + ("distal_rows",), f"must be below 5 (the pad has 5 rows), got {rv['distal_rows']}")
+        if rv.get("held_face_cells") is not None and rv["held_face_cells"] > 3:
+            c.error(rp + ("held_face_cells",), f"must be at most 3 (the pad has 3 columns), got {rv['held_face_cells']}")
         if len(c.problems) == n:
             values: dict[str, Any] = {k: int(x) if k in INTEGER_KEYS else float(x) for k, x in rv.items()}
             reactive = ReactiveConfig(**values)

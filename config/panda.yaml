@@ -45,6 +45,7 @@ hand:
     slip_min_force: 1.0              # N of grip force below which nothing is held (no slip reported)
     slip_min_signal: 1.0             # N, the detector's floor above the cells' noise (15 cells x 0.05 N)
     slip_vibration: 20.0             # modelled skin vibration while sliding: std per m/s, fraction of the cell force
+    skin_depth: 0.002                # m; a cell's load grows with the skin's compression (this less the gap)
   # The reactive grasp, lift and place (pr2_gripper_reactive_approach's behaviour, the Panda's numbers:
   # the PR2 used 3 cm back-off, 1.5 cm side step, 2 cm forward and 1.5 cm shift adjustments, x1.002 per
   # cycle; the Panda's pads are shorter and narrower, and the control loop runs at 120 Hz).
@@ -70,6 +71,8 @@ hand:
     place_settle_ticks: 24           # still cycles before the descent (the transport's swing dies down; baseline)
     contact_ignore_ticks: 12         # cycles after the descent starts with only impacts counted (start transient)
     contact_confirm_ticks: 3         # consecutive cycles a contact signal must last to stop the descent
+    held_face_cells: 2               # pad rows and columns touched (each) that make a face contact
+    held_max_turn: 0.3               # rad, a larger correction of the held pose is not believed
 
 gripper:
   open_position: 0.04                # each finger joint (m); opening = 2 x 0.04 = 8 cm

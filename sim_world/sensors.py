@@ -8,8 +8,11 @@ the palm, and takes one :class:`~bt_manip.services.base.HandSample`:
   :data:`bt_manip.services.base.PRESSURE_CELLS`). Each contact's normal force goes to one cell,
   chosen by the face its normal leaves from (in the fingertip's collision frame, where the pad faces
   -y and the finger points along +z) and, on the pad, by where its position falls in the pad's 5 x 3
-  grid (``hand.sensors.pad_x``, ``pad_z``). Seeded Gaussian noise (``noise``) is added to every cell;
-  cells never go negative.
+  grid (``hand.sensors.pad_x``, ``pad_z``). pybullet reports one to four points of a contact patch: the
+  pad's force is spread over the cells the touching body lies on (ray probes along the pad normal),
+  each in proportion to how far it compresses the skin there (``skin_depth`` less the body's gap to
+  the pad plane), so a face that leans on the pad loads it unevenly. Seeded Gaussian noise (``noise``)
+  is added to every cell; cells never go negative.
 - **Finger positions and efforts** from the finger joints (effort positive when squeezing).
 - **Slip** the PR2 way: the total force of each fingertip (pad and edge cells) through a first-order
   high-pass filter (``slip_cutoff_hz``); slip when its magnitude exceeds ``slip_fraction`` of the grip
@@ -36,9 +39,9 @@ from bt_manip.services.base import BACK_CELL, PAD_CELLS, PAD_COLUMNS, PAD_ROWS, 
 from sim_world.world import SimError, SimWorld
 
 PAD_FIRST = PAD_CELLS[0]
-#: The pad's patch probes: rays along the pad normal from this far inside the finger (m) to this
-#: far outside it; a cell is covered when the touching body is within the ray.
-PROBE_INSIDE, PROBE_OUTSIDE = 0.004, 0.002
+#: The pad's patch probes: rays along the pad normal from this far inside the finger (m) to
+#: ``skin_depth`` outside it; a cell is covered when the touching body is within the ray.
+PROBE_INSIDE = 0.004
 
 
 @dataclass(frozen=True)
@@ -92,17 +95,17 @@ def pressure_array(contacts: list[LocalContact], config: HandSensorConfig,
                    covered: np.ndarray | None = None, mirror: bool = False) -> FloatArray:
     """(22,) the noise-free cell forces (N) of one fingertip's contacts.
 
-    Each contact's normal force goes to its cell (:func:`cell_of`). ``covered`` (15,) bool, when
-    given, marks the pad cells the touching body lies on (the contact patch, in cell order): the pad's
-    force is then spread evenly over them, as a pad senses a patch where pybullet reports one to four
-    points. ``mirror``: see :func:`cell_of`.
+    Each contact's normal force goes to its cell (:func:`cell_of`). ``covered`` (15,), when given,
+    weighs the pad cells the touching body lies on (the contact patch, in cell order; 0 off it): the
+    pad's force is then spread over them in proportion, as a pad senses a patch where pybullet reports
+    one to four points (bool: evenly). ``mirror``: see :func:`cell_of`.
     """
     out = np.zeros(PRESSURE_CELLS)
     for c in contacts:
         out[cell_of(c, config, mirror)] += c.force
     if covered is not None and np.any(covered):
-        pad = out[PAD_FIRST:].sum()
-        out[PAD_FIRST:] = np.where(covered, pad / int(np.sum(covered)), 0.0)
+        weights = np.asarray(covered, dtype=float)
+        out[PAD_FIRST:] = out[PAD_FIRST:].sum() * weights / weights.sum()
     return out
 
 
@@ -225,16 +228,24 @@ class SimHandSensors:
         return out, slip
 
     def covered_cells(self) -> np.ndarray | None:
-        """(15,) bool: the pad cells of the fingertip last read by :meth:`local_contacts` that the
-        bodies touching its pad lie on (ray probes along the pad normal), or None without pad contact."""
+        """(15,) the pad cells of the fingertip last read by :meth:`local_contacts` that the bodies
+        touching its pad lie on (ray probes along the pad normal), each weighed by the skin's compression
+        there (``skin_depth`` less the gap, m; 0 off the bodies), or None without pad contact. The gaps
+        count from the nearest cell's (pybullet's collision margin keeps the contact off the mesh: the
+        nearest cell is where the body touches), so the most loaded cell is compressed the whole depth."""
         if not self._pad_bodies:
             return None
         rot, origin = self._pose
         centres = self._centres
         start = origin + (centres + [0.0, PROBE_INSIDE, 0.0]) @ rot.T
-        end = origin + (centres - [0.0, PROBE_OUTSIDE, 0.0]) @ rot.T
+        end = origin + (centres - [0.0, self.config.skin_depth, 0.0]) @ rot.T
         hits = self.world.client.rayTestBatch(start.tolist(), end.tolist(), numThreads=1)
-        return np.array([h[0] in self._pad_bodies for h in hits])
+        skin, reach = self.config.skin_depth, PROBE_INSIDE + self.config.skin_depth
+        hit = np.array([h[0] in self._pad_bodies for h in hits])
+        if not hit.any():
+            return hit
+        gap = np.array([h[2] for h in hits]) * reach      # from the ray's start; the same offset for all
+        return np.where(hit, np.clip(skin - (gap - gap[hit].min()), 0.0, skin), 0.0)
 
     def _point_velocity(self, body: int, link: int, point: FloatArray) -> FloatArray:
         c = self.world.client

@@ -62,6 +62,14 @@ subtrees:
                       - CheckBlackboard: {name: reactive_grasp_asked, key: $goal.use_reactive_execution, value: true}
                       - Subtree: {ref: reactive_grasp, ports: {goal: $goal, plan: $plan}}
           - AttachObject: {name: attach, goal: $goal, object_in_hand: $object_in_hand, object_pose: $object_pose}
+          # use_reactive_execution: how the object is held, re-estimated from the pads and the opening (the
+          # fingers square a box that perception saw turned); the planning scene's attached object follows
+          - Selector:
+              name: held_pose_believed_or_sensed
+              children:
+                - CheckBlackboard: {name: held_pose_as_believed, key: $goal.use_reactive_execution, value: false}
+                - EstimateHeldPose: {name: estimate_held_pose, goal: $goal, object_in_hand: $object_in_hand,
+                                     estimate: $object_in_hand, correction: $held_correction}
           # use_reactive_lift: lift servoing the grip force on slip
           - Selector:
               name: lift_open_loop_or_reactive

@@ -76,6 +76,16 @@ def orientation_error(target: Pose, final: Pose, symmetry: float) -> float:
     return best
 
 
+def perception_motion(injected: list[dict[str, Any]], name: str) -> Pose:
+    """How the last perception bias that fired moved object ``name`` (identity without one): the
+    ``moved`` poses a ``perception.*bias`` fault records."""
+    for inj in reversed(injected):
+        moved = (inj.get("data") or {}).get("moved", {})
+        if name in moved:
+            return Pose.of(moved[name]["position"], moved[name]["orientation"])
+    return Pose()
+
+
 def surface_offset(faults: Any) -> float:
     """How far (m) a fault table moves the support surface behind the planning scene's back (its
     ``world.raise_support`` entries)."""
@@ -163,11 +173,19 @@ def run_scene(scene: BenchScene, seed: int, known: bool = False, reactive: bool 
         assert place.place_location is not None and perceived_start is not None
         # The location is the object's pose in perception's frame of it (a fitted box's axes may be
         # labelled differently from the scene file's); the same motion applied to the true start pose
-        # is where the object should be.
-        expected = place.place_location @ perceived_start.inverse() @ start[scene.target]
+        # is where the object should be. An injected perception bias is not part of that frame: it is
+        # undone (the true start as perception would have seen it without the bias), so the object must
+        # end where the goal asked, not where carrying the bias along would put it.
+        bias = perception_motion(out.faults_injected, scene.target)
+        expected = place.place_location @ perceived_start.inverse() @ bias @ start[scene.target]
         dxy = float(np.hypot(final.position[0] - expected.position[0], final.position[1] - expected.position[1]))
         ang = orientation_error(expected, final, scene.symmetry)
         row.update(place_error_m=dxy, place_angle_rad=ang)
+        if bias != Pose():
+            # beside it, for comparison: the error against carrying the bias along rigidly
+            carried = place.place_location @ perceived_start.inverse() @ start[scene.target]
+            row.update(carry_error_m=float(np.hypot(*(np.subtract(final.position, carried.position)[:2]))),
+                       carry_angle_rad=orientation_error(carried, final, scene.symmetry))
         if dxy > POSITION_TOLERANCE or ang > ANGLE_TOLERANCE:
             failure = "PLACEMENT_OFF"
         elif moved > DISTURBANCE_TOLERANCE:

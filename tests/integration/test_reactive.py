@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +14,7 @@ from py_trees.common import Status
 
 from bt_manip.api import TaskOutcome, open_task
 from bt_manip.behaviours.reactive import ContactWatch
+from bt_manip.geometry import Pose, quat_from_axis_angle, quat_to_matrix
 from bt_manip.msgs import ManipulationResult as M
 from bt_manip.robot import CONFIG_DIR
 from sim_world.scene import load_scene
@@ -37,10 +39,10 @@ def feedback(task: Any, name: str) -> str:
 
 
 def run_with_box_moved(goal: dict[str, Any], dy: float, friction: float | None = None,
-                       mass: float | None = None) -> tuple[TaskOutcome, Any, Any]:
-    """Pick box1 after moving it ``dy`` sideways in the world once perception has seen it (the
-    planning scene keeps the old pose: a perception error); returns the outcome, the task's
-    blackboard and the node feedback by name."""
+                       mass: float | None = None, yaw: float = 0.0) -> tuple[TaskOutcome, Any, Any]:
+    """Pick box1 after moving it ``dy`` sideways (and turning it by ``yaw``) in the world once
+    perception has seen it (the planning scene keeps the old pose: a perception error); returns the
+    outcome, the task's blackboard and the node feedback by name."""
     with open_task("pickup", "tabletop", goal, seed=1) as task:
         w = task.session.world
         if friction is not None or mass is not None:
@@ -49,15 +51,28 @@ def run_with_box_moved(goal: dict[str, Any], dy: float, friction: float | None =
         task.executive.add_breakpoint("move_to_pregrasp")
         task.executive.run()
         task.executive.remove_breakpoint("move_to_pregrasp")
-        w.set_object_pose("box1", w.object_pose("box1").translated([0.0, dy, 0.0]))
+        moved = w.object_pose("box1").translated([0.0, dy, 0.0])
+        turn = Pose.of((0.0, 0.0, 0.0), quat_from_axis_angle([0, 0, 1], yaw))
+        w.set_object_pose("box1", Pose.of(moved.position, (turn @ Pose.of((0.0, 0.0, 0.0), moved.q)).q))
         start = w.object_pose("box1")
+        task.executive.add_breakpoint("attach")
+        task.executive.run()
+        task.executive.remove_breakpoint("attach")
+        task.executive.add_breakpoint("lift_open_loop_or_reactive")
+        task.executive.run()
+        task.executive.remove_breakpoint("lift_open_loop_or_reactive")
+        hand = w.link_pose(task.session.robot.hand.hand_frame)
+        held_truth = hand.inverse() @ w.object_pose("box1")
+        held_belief = hand.inverse() @ task.executive.services.scene.object_pose("box1")
         out = task.run()
-        names = ("reactive_approach", "compliant_close", "adjust_grasp", "reactive_lift_servo", "approach")
+        names = ("reactive_approach", "compliant_close", "adjust_grasp", "reactive_lift_servo", "approach",
+                 "estimate_held_pose")
         fb = {n: feedback(task, n) for n in names}
         bb = dict(task.executive.blackboard.items())
-        for n in names[:-1]:
+        for n in names:
             bb.update(getattr(task.executive.find(n)[-1].behaviour, "outputs", {}))
         bb["start"] = start
+        bb["held_truth"], bb["held_belief"] = held_truth, held_belief
         bb["sensors"] = task.session.services.sensors
         return out, bb, fb
 
@@ -75,6 +90,31 @@ def test_a_one_finger_touch_side_steps_toward_that_finger() -> None:
     out, _, _ = run_with_box_moved(overhead_goal(False), 0.025)
     assert out.results["pickup"].manipulation_result is M.FAILED
     assert out.results["pickup"].attempted_grasp_results[-1].result_code.name == "MOVE_ARM_FAILED"
+
+
+def yaw_between(a: Pose, b: Pose) -> float:
+    """The turn (rad) about the hand's approach between two held poses, modulo a box's quarter turns."""
+    ra, rb = quat_to_matrix(a.q), quat_to_matrix(b.q)
+    rel = ra.T @ rb
+    angle = math.atan2(rel[1, 0], rel[0, 0])
+    return abs((angle + math.pi / 4) % (math.pi / 2) - math.pi / 4)
+
+
+def test_the_held_pose_is_re_estimated_from_the_pads() -> None:
+    # perception saw box1 0.1 rad off: the hand closes square to the belief and the box stays turned
+    # between the pads (a face leaning on each); the pads' loads show by how much, and the planning
+    # scene's attached box follows (the place is planned with it)
+    out, bb, fb = run_with_box_moved(overhead_goal(True), 0.0, yaw=0.1)
+    assert out.status is Status.SUCCESS, fb
+    truth, belief = bb["held_truth"], bb["held_belief"]
+    assert yaw_between(truth, bb["estimate"]) < 0.015, (fb["estimate_held_pose"], truth, bb["estimate"])
+    assert yaw_between(belief, bb["estimate"]) < 1e-6, "the planning scene holds the estimate"
+    assert bb["correction"]["turn_rad"] > 0.05 and bb["correction"]["faces_felt"] == 2, fb["estimate_held_pose"]
+    assert "turned" in fb["estimate_held_pose"]
+    # open loop: the attach keeps perception's belief (no estimate)
+    out, bb, fb = run_with_box_moved(overhead_goal(False), 0.0, yaw=0.1)
+    assert "estimate" not in bb
+    assert yaw_between(bb["held_belief"], bb["held_truth"]) > 0.05
 
 
 @pytest.mark.slow

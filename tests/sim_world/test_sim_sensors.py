@@ -7,6 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from bt_manip.behaviours.reactive import face_normal
+from bt_manip.geometry import Pose, quat_from_axis_angle, quat_to_matrix
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import ExecStatus, HandPosture, HandSensors, Trajectory
 from sim_world.controllers import SimArmController, SimClock, SimHandController
@@ -87,6 +89,32 @@ def test_pad_cells_of_a_grasped_box_match_its_top(tabletop_world: SimWorld, pand
     assert expected.count(True) == 3   # rows 0-2: the case this test was written for
     assert sample.finger_positions == pytest.approx((0.025, 0.025), abs=2e-3)
     assert not sample.palm_contact
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.08, -0.05])
+def test_the_pads_loads_show_how_a_turned_box_leans_on_them(tabletop_world: SimWorld, panda: RobotModel,
+                                                           yaw: float) -> None:
+    # box1 turned and fixed (mass 0: the squeeze cannot square it), so each pad meets a face at an angle
+    world = tabletop_world
+    cfg = panda.hand.sensors
+    assert cfg is not None
+    box = world.object_pose("box1")
+    world.set_object_pose("box1", Pose.of(box.position, quat_from_axis_angle([0, 0, 1], yaw)))
+    world.client.changeDynamics(world.body("box1"), -1, mass=0)
+    *_, sensors, _ = grasp_box(world, panda, 0.025, 20.0)
+    sample = sensors.sample()
+    held = world.link_pose(panda.hand.hand_frame).inverse() @ world.object_pose("box1")
+    truth = quat_to_matrix(held.q)[:, 1]          # the box's y faces are across the pads
+    for f in range(2):
+        side = np.asarray(sensors.finger_side(f))
+        n = face_normal(sample, f, side, np.array([0.0, 0.0, 1.0]), cfg.pad_x, cfg.pad_z, cfg.skin_depth, 2)
+        assert n is not None
+        angle = float(np.arccos(abs(n @ truth)))
+        assert angle < 0.01, (f, yaw, n, truth)
+    if yaw:
+        # unevenly loaded across the pad: more where the face is nearer
+        pad = sample.pressure[0, 7:].reshape(5, 3)[:3]
+        assert abs(pad[:, 0].mean() - pad[:, 2].mean()) > 0.5
 
 
 def test_slip_is_detected_when_a_slippery_heavy_box_slides(tabletop_world: SimWorld, panda: RobotModel) -> None:
