@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
-from bt_manip.bench.pick_place import run_scene, summarise_modes, surface_offset
+from bt_manip.bench.pick_place import perception_motion, run_scene, summarise_modes, surface_offset
 from bt_manip.bench.scenes import random_scene
 from bt_manip.faults import load_faults, table_of
-from bt_manip.geometry import quat_angle
+from bt_manip.geometry import Pose, quat_angle
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 CASES = ROOT / "benchmarks" / "faults"
@@ -40,8 +41,9 @@ def test_bad_case_entries_are_located(tmp_path: Path) -> None:
     assert any(":4:" in t and "positive" in t for t in text), text
 
 
-def perceived_offset(seed: int) -> tuple[float, float, float]:
-    """(distance, direction, yaw) by which the random bias moves a perceived object, for a run seeded ``seed``."""
+def biased_run(seed: int) -> tuple[Any, Any, list[dict[str, Any]]]:
+    """box1's true pose, its pose as perceived under the random bias in a run seeded ``seed``, and the
+    run's ``faults_injected``."""
     from types import SimpleNamespace
 
     from bt_manip.faults import FaultInjector
@@ -55,10 +57,27 @@ def perceived_offset(seed: int) -> tuple[float, float, float]:
     services = SimpleNamespace(perception=SimpleNamespace(perceive=lambda: seen), rng=np.random.default_rng(seed),
                                extras={})
     table = table_of({"faults": [{"service": "perception", "random_bias": {"distance": 0.015, "yaw": 0.1}}]})
-    FaultInjector(table, services).install()  # type: ignore[arg-type]
+    injector = FaultInjector(table, services)  # type: ignore[arg-type]
+    injector.install()
     moved = services.perception.perceive().collision_objects[0].pose
-    d = np.subtract(moved.position, box.pose.position)
-    return float(np.hypot(d[0], d[1])), math.atan2(d[1], d[0]), quat_angle(moved.q, box.pose.q)
+    return box.pose, moved, injector.to_json()
+
+
+def perceived_offset(seed: int) -> tuple[float, float, float]:
+    """(distance, direction, yaw) by which the random bias moves a perceived object, for a run seeded ``seed``."""
+    true, moved, _ = biased_run(seed)
+    d = np.subtract(moved.position, true.position)
+    return float(np.hypot(d[0], d[1])), math.atan2(d[1], d[0]), quat_angle(moved.q, true.q)
+
+
+def test_the_bias_is_recorded_and_the_bench_undoes_it() -> None:
+    true, moved, injected = biased_run(3)
+    motion = perception_motion(injected, "box1")
+    assert motion != Pose()
+    # the recorded motion takes the true pose to the perceived one; the bench's check applies it
+    assert (motion @ true).position == pytest.approx(moved.position, abs=1e-9)
+    assert quat_angle((motion @ true).q, moved.q) == pytest.approx(0.0, abs=1e-9)
+    assert perception_motion(injected, "box2") == Pose() and perception_motion([], "box1") == Pose()
 
 
 def test_random_bias_has_its_size_and_a_direction_drawn_from_the_seed() -> None:
