@@ -378,20 +378,40 @@ def _reactive_row(label: str, f: dict[str, Any]) -> list[str]:
             _f(f["wall_s"]["median"], ".2f")]
 
 
+def _carry_counts(rows: list[dict[str, Any]]) -> dict[str, tuple[int, int]]:
+    """Scenes, by mode, that would pass the placement check against carrying a perception bias along
+    rigidly (the rows' ``carry_*`` figures); empty without them."""
+    from bt_manip.bench.pick_place import ANGLE_TOLERANCE, DISTURBANCE_TOLERANCE, POSITION_TOLERANCE
+
+    if not any("carry_angle_rad" in r for r in rows):
+        return {}
+    out: dict[str, tuple[int, int]] = {}
+    for mode, reactive in (("open loop", False), ("reactive", True)):
+        mine = [r for r in rows if bool(r.get("reactive")) is reactive]
+        if not mine:
+            continue
+        ok = sum(1 for r in mine if "carry_angle_rad" in r and r["carry_error_m"] <= POSITION_TOLERANCE
+                 and r["carry_angle_rad"] <= ANGLE_TOLERANCE and r.get("others_moved_m", 0.0) <= DISTURBANCE_TOLERANCE)
+        out[mode] = (ok, len(mine))
+    return out
+
+
 def _reactive_section(results: dict[str, dict[str, Any]]) -> list[str]:
     keys = [k for k in results if k.startswith("reactive_")]
     lines = ["## Reactive grasp, lift and place against perception error, slip and a misjudged surface", "",
              "Single scenes (`bt_manip/bench/scenes.py`, seed 0), the pick-and-place tree with every "
-             "`use_reactive_*` flag set (the reactive approach, compliant close, grasp adjustment, slip-servoed "
-             "lift and contact-stopped descent of `trees/pickup.yaml` and `place.yaml`; the numbers "
+             "`use_reactive_*` flag set (the reactive approach, compliant close, grasp adjustment, the held pose "
+             "re-estimated from the pads, slip-servoed lift and contact-stopped descent of `trees/pickup.yaml` "
+             "and `place.yaml`; the numbers "
              "in `config/panda.yaml`'s `hand.reactive`), under a fault table of `benchmarks/faults/`; open loop "
              "(the same seeded scenes, flags off) beside it where it was run. *Lifted*: the target truly rose "
              "at least half the lift's minimum when the place began; an *unreported drop* is a pickup "
              "SUCCESS without that. *Release*: the target's bottom above the true surface when the hand "
              "began to open (within 5 mm); *falls*: how far it dropped after. `PLACEMENT_OFF` is the bench's "
-             "usual check (2 cm, 0.1 rad) against where the object should be if it kept its pose relative to "
-             "the belief; under a yaw bias, a box the closing fingers square to the hand lands at the believed "
-             "orientation instead, about 0.1 rad from that.", ""]
+             "usual check (2 cm, 0.1 rad) against where the goal asked the object to go, in perception's frame "
+             "of it; an injected perception bias is undone first (the object must end where the goal asked, "
+             "not where carrying the bias along would put it). The count against carrying the bias along "
+             "rigidly, the check before, is given beside it.", ""]
     for key in keys:
         r = results[key]
         title, fault, need = REACTIVE_CASES.get(key, (key, "", ""))
@@ -412,6 +432,10 @@ def _reactive_section(results: dict[str, dict[str, Any]]) -> list[str]:
             ofails = r["open_loop"].get("failures") or {}
             lines.append("Open-loop failures: " + (", ".join(f"`{k}` {v}" for k, v in ofails.items()) or "none")
                          + ".")
+        carried = _carry_counts(r.get("rows") or [])
+        if carried:
+            lines.append("Against carrying the bias along rigidly instead (the check before): "
+                         + ", ".join(f"{mode} {ok} / {n}" for mode, (ok, n) in carried.items()) + ".")
         ex = r.get("extra_time") or {}
         if ex.get("scenes"):
             lines.append(f"Extra time of reactive execution (median over the {ex['scenes']} scenes both "

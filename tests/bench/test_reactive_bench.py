@@ -131,3 +131,14 @@ def test_the_three_cases_in_short_form(case: str) -> None:
         assert all(r["lifted"] for r in rows)
     if open_loop["succeeded"]:
         assert figures["extra_time"]["scenes"] >= 1 and figures["extra_time"]["motion_s_median"] > 0
+
+
+def test_the_report_counts_the_rigid_carry_check_beside() -> None:
+    from bt_manip.bench.report import _carry_counts
+
+    rows = [{"reactive": False, "carry_error_m": 0.001, "carry_angle_rad": 0.0, "others_moved_m": 0.0},
+            {"reactive": False, "failure": "PICKUP_FAILED/MOVE_ARM_FAILED"},
+            {"reactive": True, "carry_error_m": 0.015, "carry_angle_rad": 0.12, "others_moved_m": 0.0},
+            {"reactive": True, "carry_error_m": 0.004, "carry_angle_rad": 0.02, "others_moved_m": 0.0}]
+    assert _carry_counts(rows) == {"open loop": (1, 2), "reactive": (1, 2)}
+    assert _carry_counts([{"reactive": True, "place_angle_rad": 0.0}]) == {}, "no bias: no such count"
