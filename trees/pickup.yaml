@@ -111,8 +111,11 @@ subtrees:
           - ReactiveApproach: {name: reactive_approach, goal: $goal, plan: $plan, failure_code: MOVE_ARM_FAILED}
           - CompliantClose: {name: compliant_close, goal: $goal}
           - AdjustGrasp: {name: adjust_grasp, goal: $goal}
+          # with memory: the check takes ticks (a sample after the close); without, the selector would
+          # re-start it every tick and cut the empty-hand release short, over and over
           - Selector:
               name: reactive_check_grasp
+              memory: true
               children:
                 - ReactiveCheckGrasp: {name: hand_occupied_reactive}
                 - Sequence:

@@ -500,7 +500,7 @@ def estimate_held(held: Pose, shape: str, closing: np.ndarray, centre: float, fa
     """
     c = closing / np.linalg.norm(closing)
     rot = held.rotation
-    turn = np.eye(3)
+    turn, angle = np.eye(3), 0.0
     if shape not in ("box", "cylinder"):
         why = f"a {shape}: orientation kept"
     elif face is None:
@@ -519,14 +519,13 @@ def estimate_held(held: Pose, shape: str, closing: np.ndarray, centre: float, fa
         turn = rotation_between(axis, target)
         angle = float(np.arccos(np.clip((np.trace(turn) - 1.0) / 2.0, -1.0, 1.0)))
         if angle > max_turn:
-            turn = np.eye(3)
+            turn, angle = np.eye(3), 0.0
             why = f"the pads' faces are {angle:.2f} rad from the belief, more than {max_turn:.2f}: orientation kept"
         else:
             why = f"{'faces' if shape == 'box' else 'axis'} turned onto the faces the pads feel"
     p = held.p
     p = p + (centre - p @ c) * c
     new = Pose.from_matrix(np.block([[turn @ rot, p[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]))
-    angle = float(np.arccos(np.clip((np.trace(turn) - 1.0) / 2.0, -1.0, 1.0)))
     return HeldEstimate(new, angle, float(np.linalg.norm(p - held.p)), why)
 
 
@@ -728,16 +727,20 @@ class ReactiveDescend(ReactiveNode):
         def signal(smp: HandSample, started: bool) -> str:
             """The contact this sample shows ('' for none); before ``started`` (the start transient) only impacts."""
             rise = smp.pressure[:, edge].sum(axis=1) - edge0
+            wrist = float(np.linalg.norm(np.asarray(smp.wrist_force, dtype=float) - w0))
+            # a finger's edge or the held object meeting something pushes back on the arm; the held
+            # object's contact moving from a pad onto a finger's edge (a curved or off-centre object: the
+            # pad and edge forces change, slip flags) does not: those two count with a wrist force change
+            pushed = wrist > 0.5 * cfg.wrist_force_change
             sides = [f for f in range(len(smp.pressure)) if rise[f] > impact]
-            if sides:
+            if sides and pushed:
                 return f"impact on the side or tip of finger {sides[0]}"
             if smp.palm_force > palm0 + smp.threshold:
                 return "palm contact"
             if not started:
                 return ""
             change = abs(float(np.mean(smp.finger_efforts)) - e0)
-            wrist = float(np.linalg.norm(np.asarray(smp.wrist_force, dtype=float) - w0))
-            if smp.slip:
+            if smp.slip and pushed:
                 return "slip"
             if change > cfg.effort_change * max(abs(e0), 1.0):
                 return f"finger effort changed by {change:.1f} N"
