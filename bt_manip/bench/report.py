@@ -362,6 +362,8 @@ REACTIVE_CASES = {
         "3. Misjudged surface", "the table 1 cm higher than the planning scene believes once the object is "
         "held (`world.raise_support` at `move_to_preplace`)", "release within 5 mm of the true surface, no "
         "object falls more than 1 cm"),
+    "reactive_nominal": (
+        "No fault (nominal)", "none", "the reactive trees as good as open loop where nothing is wrong"),
 }
 REACTIVE_ORDER = {k: i for i, k in enumerate(REACTIVE_CASES)}
 
