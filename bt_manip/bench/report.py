@@ -363,7 +363,8 @@ REACTIVE_CASES = {
         "held (`world.raise_support` at `move_to_preplace`)", "release within 5 mm of the true surface, no "
         "object falls more than 1 cm"),
     "reactive_nominal": (
-        "No fault (nominal)", "none", "the reactive trees as good as open loop where nothing is wrong"),
+        "No fault (nominal)", "none", "not a figure of the issue; the reactive trees should lose nothing against open "
+        "loop where nothing is wrong"),
 }
 REACTIVE_ORDER = {k: i for i, k in enumerate(REACTIVE_CASES)}
 
