@@ -43,6 +43,21 @@ def test_pick_place_bench_on_ray_equals_serial(local_ray: Any) -> None:
     assert all(r["status"] in ("SUCCESS", "FAILURE") for r in scaled)
 
 
+@pytest.mark.slow
+def test_fault_campaign_on_ray_equals_serial(local_ray: Any, tmp_path: Path) -> None:
+    import json
+
+    rows = []
+    for extra in ([], ["--ray"]):
+        out = tmp_path / f"faults{len(extra)}.json"
+        assert run(["bench", "faults", "--episodes", "4", "--seed", "2", "--json", str(out), *extra]) == 0
+        rows.append(json.loads(out.read_text())["rows"])
+    serial, scaled = rows
+    assert [r["index"] for r in scaled] == [0, 1, 2, 3]  # gathered in episode order
+    assert untimed(scaled) == untimed(serial)
+    assert all(r["fired"] for r in scaled)
+
+
 def grasp_rows(path: Path) -> list[tuple[Any, ...]]:
     with sqlite3.connect(path) as c:
         cols = [r[1] for r in c.execute("PRAGMA table_info(grasps)") if r[1] not in ("id", "build_id")]
@@ -83,6 +98,7 @@ def test_ray_flag_without_ray_says_what_to_install(monkeypatch: pytest.MonkeyPat
     db = tmp_path / "db.sqlite"
     for argv in (["bench", "pick-place", "--scenes", "1", "--ray"],
                  ["bench", "planner", "--problems", str(MBM), "--ray", "127.0.0.1:6379"],
+                 ["bench", "faults", "--episodes", "1", "--ray"],
                  ["grasp-db", "build", "--model", "sphere:0.03", "--db", str(db), "--ray"]):
         assert run(argv) == 2
         err = capsys.readouterr().err

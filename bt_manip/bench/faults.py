@@ -347,12 +347,19 @@ def _job(args: tuple[int, int, list[str] | None]) -> dict[str, Any]:
     return row
 
 
-def run_campaign(episodes: int, seed: int = 0, workers: int = 1, kinds: list[str] | None = None,
+def _actor_job(state: None, args: tuple[int, int, list[str] | None]) -> dict[str, Any]:
+    return _job(args)
+
+
+def run_campaign(episodes: int, seed: int = 0, workers: int | None = 1, kinds: list[str] | None = None,
                  progress: Callable[[int, int, dict[str, Any]], None] | None = None,
-                 timeout: float = EPISODE_TIMEOUT, first: int = 0) -> list[dict[str, Any]]:
+                 timeout: float = EPISODE_TIMEOUT, first: int = 0, ray: str | None = None) -> list[dict[str, Any]]:
     """Run ``episodes`` episodes from episode ``first`` (episode i from ``[seed, i]``); rows in episode
     order. With ``workers`` > 1 a pool of spawned processes runs them, and an episode without an
-    answer within ``timeout`` s is a hang (its row has ``hang``)."""
+    answer within ``timeout`` s is a hang (its row has ``hang``). With ``ray`` (``"local"`` or a
+    cluster address) the episodes run on Ray actors instead (:mod:`bt_manip.bench.scale_out`), at
+    most ``workers`` of them (None: one per CPU); each episode depends on its index and seed alone,
+    so the rows are the serial run's."""
     jobs = [(i, seed, kinds) for i in range(first, first + episodes)]
     rows: list[dict[str, Any]] = []
 
@@ -361,7 +368,12 @@ def run_campaign(episodes: int, seed: int = 0, workers: int = 1, kinds: list[str
         if progress is not None:
             progress(len(rows), episodes, row)
 
-    if workers <= 1:
+    if ray is not None:
+        from bt_manip.bench.scale_out import run_jobs
+
+        for _, row in run_jobs(ray, _actor_job, jobs, workers=workers):
+            add(row)
+    elif workers is None or workers <= 1:
         for job in jobs:
             add(_job(job))
     else:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from bt_manip.bench.scale_out import add_ray_argument
 from bt_manip.commands.bench import add_bench
 from bt_manip.errors import BtManipError, choices_text
 
@@ -18,22 +19,29 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--first", type=int, default=0, metavar="I",
                    help="start at episode I (to rerun an example: --first I --episodes 1)")
     p.add_argument("--kinds", default=None, metavar="K1,K2", help="only these fault kinds (default: every kind)")
-    p.add_argument("--workers", type=int, default=1, help="episodes run in this many processes")
+    p.add_argument("--workers", type=int, default=None,
+                   help="episodes run in this many processes (default 1); with --ray: at most this many actors "
+                        "(default one per CPU)")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="with --workers > 1: seconds an episode may take before it counts as a hang")
     p.add_argument("--json", metavar="OUT", help="write the figures, the examples and the per-episode rows here")
+    add_ray_argument(p)
 
 
 def _run(args: argparse.Namespace) -> int:
     from bt_manip.bench.faults import CAMPAIGN, EPISODE_TIMEOUT, run_campaign, summarise
     from bt_manip.bench.report import machine_info
 
-    if args.episodes < 1 or args.workers < 1 or args.first < 0:
+    if args.episodes < 1 or (args.workers is not None and args.workers < 1) or args.first < 0:
         raise BtManipError("--episodes and --workers must be at least 1, --first at least 0")
     kinds = args.kinds.split(",") if args.kinds else None
     unknown = [k for k in kinds or [] if k not in CAMPAIGN]
     if unknown:
         raise BtManipError(f"unknown fault kind {', '.join(unknown)}; kinds: {choices_text(CAMPAIGN)}")
+    if args.ray is not None:
+        from bt_manip.bench.scale_out import check_ray
+
+        check_ray()  # before any episode runs
 
     def progress(done: int, total: int, row: dict[str, Any]) -> None:
         verdict = ("VIOLATION " + "; ".join(row["violations"])) if row.get("violations") else \
@@ -42,8 +50,8 @@ def _run(args: argparse.Namespace) -> int:
               f"{'/' + str(row.get('place')) if row.get('tree') == 'pick_and_place' else ''}  {verdict}",
               file=sys.stderr, flush=True)
 
-    rows = run_campaign(args.episodes, args.seed, args.workers, kinds, progress,
-                        args.timeout or EPISODE_TIMEOUT, first=args.first)
+    rows = run_campaign(args.episodes, args.seed, args.workers if args.ray else (args.workers or 1), kinds, progress,
+                        args.timeout or EPISODE_TIMEOUT, first=args.first, ray=args.ray)
     figures = summarise(rows)
     print(f"fault campaign: {figures['episodes']} episodes (seed {args.seed}), {figures['fault_kinds']} fault kinds, "
           f"{figures['injected']} faults injected")
