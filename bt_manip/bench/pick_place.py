@@ -210,8 +210,9 @@ def _actor_job(state: None, args: tuple[int, int, str, bool, bool, Any, str]) ->
 def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = False, workers: int | None = 1,
               progress: Callable[[int, int, dict[str, Any]], None] | None = None,
               ray: str | None = None, reactive: str = "off", faults: Any = None,
-              tree: str = "pick_and_place") -> list[dict[str, Any]]:
-    """Run ``scenes`` randomised scenes (scene i from seed ``[seed, i]``), each with the fault table
+              tree: str = "pick_and_place", first: int = 0) -> list[dict[str, Any]]:
+    """Run ``scenes`` randomised scenes from scene ``first`` (scene i from seed ``[seed, i]``, so that
+    ``first=i, scenes=1`` reruns scene i of a campaign alone), each with the fault table
     ``faults`` when given (a file or plain data); rows in scene order (with ``reactive="both"``, each
     scene open loop then reactive).
 
@@ -224,7 +225,7 @@ def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = Fa
         raise ValueError(f"unknown reactive mode '{reactive}'; valid: {', '.join(REACTIVE_MODES)}")
     modes = {"off": (False,), "on": (True,), "both": (False, True)}[reactive]
     table = faults if faults is None or isinstance(faults, dict) else str(faults)  # picklable for the workers
-    jobs = [(i, seed, kind, known, r, table, tree) for i in range(scenes) for r in modes]
+    jobs = [(i, seed, kind, known, r, table, tree) for i in range(first, first + scenes) for r in modes]
     rows: list[dict[str, Any]] = []
     results: Iterable[dict[str, Any]]
     if ray is not None:
@@ -249,6 +250,32 @@ def run_bench(scenes: int, seed: int = 0, kind: str = "single", known: bool = Fa
         if pool is not None:
             pool.shutdown()
     return sorted(rows, key=lambda r: (r["index"], r["reactive"]))
+
+
+def rerun_command(index: int, *, kind: str, seed: int, known: bool = False, tree: str = "pick_and_place",
+                  faults: str | None = None, reactive: bool = False) -> str:
+    """The command that reruns scene ``index`` of a campaign alone (``--first index --scenes 1``)."""
+    words = ["bt-manip", "bench", "pick-place", "--kind", kind, "--seed", str(seed), "--first", str(index),
+             "--scenes", "1"]
+    if known:
+        words.append("--known")
+    if tree != "pick_and_place":
+        words += ["--tree", tree]
+    if faults:
+        words += ["--faults", str(faults)]
+    if reactive:
+        words += ["--reactive", "on"]
+    return " ".join(words)
+
+
+def failed_scenes(rows: list[dict[str, Any]], *, kind: str, seed: int, known: bool = False,
+                  tree: str = "pick_and_place", faults: str | None = None) -> list[dict[str, Any]]:
+    """Every failed run: its scene index, the run's seed, the failure code and the command that reruns it."""
+    return [{"index": r["index"], "seed": r["seed"], "shape": r["shape"], "reactive": bool(r.get("reactive")),
+             "failure": r["failure"],
+             "rerun": rerun_command(r["index"], kind=kind, seed=seed, known=known, tree=tree, faults=faults,
+                                    reactive=bool(r.get("reactive")))}
+            for r in rows if not r["success"]]
 
 
 def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -339,7 +366,8 @@ def summarise_modes(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def figures_json(rows: list[dict[str, Any]], *, kind: str, seed: int, known: bool, faults: str | None,
-                 reactive: str, planned: int | None = None) -> dict[str, Any]:
+                 reactive: str, planned: int | None = None, tree: str = "pick_and_place",
+                 first: int = 0) -> dict[str, Any]:
     """The JSON ``bench pick-place --json`` writes: the figures of the mode run (with ``reactive="both"``,
     the reactive figures at the top, ``open_loop`` and ``extra_time`` beside them), the options and
     the rows. ``planned``: the scenes asked for, when the rows are those of an interrupted run."""
@@ -349,5 +377,10 @@ def figures_json(rows: list[dict[str, Any]], *, kind: str, seed: int, known: boo
     else:
         figures = summarise(rows)
     extra = {"scenes_planned": planned} if planned is not None else {}
+    if first:
+        extra["first"] = first
+    if tree != "pick_and_place":
+        extra["tree"] = tree
     return {**figures, "kind": kind, "seed": seed, "known": known, "faults": faults, "reactive": reactive, **extra,
+            "failed": failed_scenes(rows, kind=kind, seed=seed, known=known, tree=tree, faults=faults),
             "rows": rows}

@@ -325,6 +325,9 @@ def _pick_place_section(pp: dict[str, Any], last: bool = True) -> list[str]:
         lines.append(f"- pickups succeeded {picks} / {len(rows)}")
     fails = pp.get("failures") or {}
     lines.append("- failures (pickup/place code): " + (", ".join(f"`{k}` {v}" for k, v in fails.items()) or "none"))
+    for f in pp.get("failed") or []:
+        lines.append(f"  - scene {f['index']} (run seed {f['seed']}, {f['shape']}): `{f['failure']}`, rerun: "
+                     f"`{f['rerun']}`")
     lines += [f"- planning per task: median {_f(pp['planning_ms']['median'], '.0f')} ms, p95 "
               f"{_f(pp['planning_ms']['p95'], '.0f')} ms; executed motion (simulated) median "
               f"{_f(pp['motion_s']['median'], '.2f')} s; wall per task median {_f(pp['wall_s']['median'], '.2f')} s"

@@ -19,6 +19,8 @@ from bt_manip.commands.bench import add_bench
 def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenes", type=int, default=10, help="number of scenes (default 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the scene generator and the runs")
+    p.add_argument("--first", type=int, default=0, metavar="I",
+                   help="start at scene I (to rerun a failed scene of a campaign: --first I --scenes 1)")
     p.add_argument("--kind", choices=KINDS, default="single", help="scene distribution (default single)")
     p.add_argument("--known", action="store_true", help="the target is a known (recognised) object")
     p.add_argument("--workers", type=int, default=None,
@@ -35,10 +37,10 @@ def _configure(p: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from bt_manip.bench.pick_place import figures_json, run_bench, summarise, summarise_modes
+    from bt_manip.bench.pick_place import failed_scenes, figures_json, run_bench, summarise, summarise_modes
 
-    if args.scenes < 1 or (args.workers is not None and args.workers < 1):
-        print("error: --scenes and --workers must be at least 1", file=sys.stderr)
+    if args.scenes < 1 or (args.workers is not None and args.workers < 1) or args.first < 0:
+        print("error: --scenes and --workers must be at least 1, --first at least 0", file=sys.stderr)
         return 2
     if args.faults:
         from bt_manip.faults import load_faults
@@ -67,7 +69,7 @@ def _run(args: argparse.Namespace) -> int:
 
         t0 = time.perf_counter()
         rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress, ray=args.ray,
-                         reactive=args.reactive, faults=args.faults, tree=args.tree)
+                         reactive=args.reactive, faults=args.faults, tree=args.tree, first=args.first)
         total = time.perf_counter() - t0
     modes = summarise_modes(rows)
     if args.reactive != "both":
@@ -80,6 +82,12 @@ def _run(args: argparse.Namespace) -> int:
             print(f"reactive costs per scene (median over the {ex['scenes']} scenes both succeeded in): "
                   f"+{ex['motion_s_median']:.2f} s simulated (x{ex['motion_s_ratio']:.2f}), "
                   f"+{ex['wall_s_median']:.2f} s wall")
+    failed = failed_scenes(rows, kind=args.kind, seed=args.seed, known=args.known, tree=args.tree, faults=args.faults)
+    if failed:
+        print(f"  failed scenes ({len(failed)}), each with the command that reruns it:")
+        for f in failed:
+            print(f"    scene {f['index']} (run seed {f['seed']}, {f['shape']}{', reactive' if f['reactive'] else ''}): "
+                  f"{f['failure']}   {f['rerun']}")
     n = args.workers or 1
     where = f"Ray {args.ray}" if args.ray else f"{n} process{'es' if n > 1 else ''}"
     print(f"  throughput: {len(rows)} runs in {total:.1f} s = {len(rows) / total:.3f} runs per "
@@ -88,7 +96,8 @@ def _run(args: argparse.Namespace) -> int:
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(figures_json(rows, kind=args.kind, seed=args.seed, known=args.known,
-                                               faults=args.faults, reactive=args.reactive), indent=2) + "\n")
+                                               faults=args.faults, reactive=args.reactive, tree=args.tree,
+                                               first=args.first), indent=2) + "\n")
         print(f"wrote {out}")
         if partial is not None:
             partial.unlink(missing_ok=True)

@@ -109,6 +109,8 @@ def test_report(results, tmp_path):
         "stages": {"feasibility": {"median_ms": 70.0, "p95_ms": 90.0, "count": 2}},
         "planning_ms": {"median": 250.0, "p95": 300.0}, "motion_s": {"median": 2.0}, "wall_s": {"median": 2.5},
         "place_error_m": {"median": math.nan}, "kind": "single", "seed": 0, "known": False,
+        "failed": [{"index": 1, "seed": 1, "shape": "box", "failure": "PLACE_UNFEASIBLE",
+                    "rerun": "bt-manip bench pick-place --kind single --seed 0 --first 1 --scenes 1"}],
         "rows": [{"planning_ms": 200.0, "pickup": "SUCCESS"}, {"planning_ms": 300.0, "pickup": "SUCCESS"}]}))
     md = tmp_path / "docs" / "benchmarks.md"
     assert cli.run(["bench", "report", "--inputs", str(results), "--out", str(md)]) == 0
@@ -118,7 +120,9 @@ def test_report(results, tmp_path):
     assert "![time distributions](benchmarks_times.png)" in text
     for needle in ("## Machine", f"{machine_info()['cores']} cores", "## Commands", "bt-manip bench planner",
                    "## Motion planning", "VAMP", "0.099", "cuRobo", "## Pick and place", "1 / 2", "50.0%",
-                   "MoveIt Task Constructor", "not measured here", "## Executive tick overhead"):
+                   "MoveIt Task Constructor", "not measured here", "## Executive tick overhead",
+                   "scene 1 (run seed 1, box): `PLACE_UNFEASIBLE`, rerun: `bt-manip bench pick-place --kind single "
+                   "--seed 0 --first 1 --scenes 1`"):
         assert needle in text, needle
     if importlib.util.find_spec("pybullet_planning"):
         assert "ratio of medians (pybullet-planning / ours)" in text
@@ -195,3 +199,23 @@ def test_report_lean_planning_section(tmp_path):
     assert "| feasibility CPU ms | 150 | 30 | 0.20x | <= 0.33 | yes | 3.1 |" in text
     assert "| MBM median ms | 20 | 15 | 0.75x | <= 0.5 | **no** | 4.0 |" in text
     assert "- measured under load" in text
+
+
+def test_pick_place_lists_each_failed_scene_with_the_command_that_reruns_it(tmp_path, capsys):
+    faults = tmp_path / "no_ik.yaml"
+    faults.write_text("faults:\n  - {service: kinematics, call: all, fail: true}\n")
+    out = tmp_path / "pp.json"
+    assert cli.run(["bench", "pick-place", "--scenes", "1", "--first", "3", "--seed", "4", "--faults", str(faults),
+                    "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert [r["index"] for r in d["rows"]] == [3] and d["rows"][0]["seed"] == 7  # scene 3 of seed 4, run seed 4 + 3
+    [failed] = d["failed"]
+    assert failed["index"] == 3 and failed["seed"] == 7 and failed["failure"].startswith("PICKUP_UNFEASIBLE")
+    rerun = failed["rerun"]
+    assert rerun == f"bt-manip bench pick-place --kind single --seed 4 --first 3 --scenes 1 --faults {faults}"
+    assert rerun in capsys.readouterr().out
+    again = tmp_path / "again.json"  # the command reruns that scene: the same row
+    assert cli.run([*rerun.split()[1:], "--json", str(again)]) == 0
+    timed = {"wall_s", "planning_ms", "stages"}
+    assert [{k: v for k, v in r.items() if k not in timed} for r in json.loads(again.read_text())["rows"]] == \
+        [{k: v for k, v in r.items() if k not in timed} for r in d["rows"]]
