@@ -331,7 +331,10 @@ def build_recogniser(models: ModelRegistry, database_planner: Any) -> ModelFitRe
     db = getattr(database_planner, "db", None)
     if db is not None:
         shapes += [ModelShape.of(m) for m in db.models()]
-    return ModelFitRecogniser([*shapes, *models.shapes()])
+    recogniser = ModelFitRecogniser([*shapes, *models.shapes()])
+    if db is not None:  # the planner offers symmetric twins by the periods the recogniser reduces yaws by
+        database_planner.symmetry = recogniser.symmetry
+    return recogniser
 
 
 def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | None = None, seed: int = 0,

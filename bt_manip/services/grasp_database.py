@@ -29,6 +29,14 @@ contents intact.
 
 Frames: a grasp's pose is ``T_model_hand`` (hand_frame in the model frame); a recognised object's
 ``ObjectModelPose.pose`` is ``T_robot_model``; the planner returns ``T_robot_model @ T_model_hand``.
+
+Symmetry: a model with a rotational symmetry about its resting vertical (period ``p``, as the
+recogniser has it: :func:`bt_manip.services.recognition.symmetry_of`) looks the same at yaws ``y``
+and ``y + k p``, and the recogniser may report any of them. The planner offers each grasp with its
+symmetric twins (``T_robot_model @ S_k @ T_model_hand``, ``S_k`` the turn by ``k p`` about the resting
+vertical; :func:`symmetry_turns`), and a model of any yaw (period 0) is turned to yaw 0, so that
+the grasps in the robot frame do not depend on which of the equivalent yaws was recognised, their
+order neither (:func:`twin_order`).
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import math
 import sqlite3
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -47,7 +56,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from bt_manip.errors import BtManipError, choices_text
-from bt_manip.geometry import Pose
+from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, rot_x, rot_y, rot_z
 from bt_manip.msgs import Grasp, GraspableObject, JointState
 from bt_manip.robot import RobotModel
 
@@ -675,6 +684,46 @@ def clutter_order(records: Sequence[GraspRecord]) -> list[int]:
     return out
 
 
+def symmetry_turns(period: float, resting: Sequence[float] = (0.0, 0.0)) -> list[FloatArray]:
+    """The rotations ``S_k`` (model frame) that map a model of symmetry ``period`` (rad about its
+    resting vertical; 0 any angle, 2 pi or more none) onto itself: ``R_rest^T Rz(k p) R_rest`` for
+    k = 0 .. 2 pi / p - 1 (the identity alone for periods 0 and 2 pi)."""
+    n = round(2 * math.pi / period) if period > 1e-6 else 1
+    if n <= 1:
+        return [np.eye(3)]
+    rest = rot_y(float(resting[1])) @ rot_x(float(resting[0]))
+    return [rest.T @ rot_z(2 * math.pi * k / n) @ rest for k in range(n)]
+
+
+def yaw_zeroed(pose: Pose, resting: Sequence[float] = (0.0, 0.0)) -> Pose:
+    """A model pose ``T_robot_model`` turned about the vertical through its origin to yaw 0 (the
+    recogniser's representative of a model that looks the same at every yaw)."""
+    rest = rot_y(float(resting[1])) @ rot_x(float(resting[0]))
+    upright = pose.rotation @ rest.T  # the turn about (nearly) the vertical
+    yaw = math.atan2(upright[1, 0] - upright[0, 1], upright[0, 0] + upright[1, 1])
+    return Pose.of(pose.position, matrix_to_quat(rot_z(-yaw) @ pose.rotation))
+
+
+def twin_order(poses: Sequence[Pose], base: Sequence[float] = (0.0, 0.0, 0.0)) -> list[int]:
+    """An order of a grasp's symmetric twins (``hand_frame`` poses in the robot frame) that depends
+    on the poses alone: the wrist the cluster planner prefers first (the hand's x axis and its
+    approach pointing away from the robot ``base``: nearer the arm's home posture), ties broken by
+    the azimuth of the hand's x axis about the vertical from that direction.
+
+    Returns:
+        Indices into ``poses``.
+    """
+    keys = []
+    for i, p in enumerate(poses):
+        radial = p.p[:2] - np.asarray(base, dtype=float)[:2]
+        radial = radial / max(float(np.linalg.norm(radial)), 1e-9)
+        rot = p.rotation
+        score = float(rot[:2, 0] @ radial + rot[:2, 2] @ radial)
+        azimuth = (math.atan2(rot[1, 0], rot[0, 0]) - math.atan2(radial[1], radial[0])) % (2 * math.pi)
+        keys.append((-round(score, 6), round(azimuth, 6), i))
+    return [k[2] for k in sorted(keys)]
+
+
 class DatabaseGraspPlanner:
     """Grasps of a recognised model from the database (a :class:`~bt_manip.services.base.GraspPlanner`).
 
@@ -688,7 +737,11 @@ class DatabaseGraspPlanner:
             ``"clutter"`` (the grasp most likely clear where the ones before were blocked, see
             :func:`clutter_order`) or ``"shuffle"`` (seeded by ``seed``).
         seed: Seed of the shuffle.
-        max_grasps: At most this many grasps (None: all).
+        max_grasps: At most this many database grasps (None: all), each then offered with its
+            symmetric twins.
+        symmetry: ``symmetry(model_id)``: a model's symmetry period (rad about its resting vertical;
+            0 any angle; 2 pi none), e.g. the session recogniser's; default
+            :func:`bt_manip.services.recognition.symmetry_of` of the database's model (cached).
 
     Raises:
         GraspDatabaseError: the database is missing or corrupt (the file is named), or a bad option.
@@ -698,7 +751,8 @@ class DatabaseGraspPlanner:
 
     def __init__(self, robot: RobotModel, db: GraspDatabase | str | Path, *, desired_approach_distance: float = 0.10,
                  min_approach_distance: float = 0.05, cluster_reps_only: bool = True, min_quality: float = 0.0,
-                 max_quality: float = 1.0, order: str = "quality", seed: int = 0, max_grasps: int | None = None) -> None:
+                 max_quality: float = 1.0, order: str = "quality", seed: int = 0, max_grasps: int | None = None,
+                 symmetry: Callable[[int], float] | None = None) -> None:
         if order not in self.ORDERS:
             raise GraspDatabaseError(f"unknown grasp order '{order}'; valid: {choices_text(self.ORDERS)}")
         if not 0 < min_approach_distance <= desired_approach_distance:
@@ -717,6 +771,8 @@ class DatabaseGraspPlanner:
         self.order = order
         self.rng = np.random.default_rng(seed)
         self.max_grasps = max_grasps
+        self.symmetry = symmetry
+        self._symmetry: dict[int, float] = {}
         hand = self.db.hand(self.hand_name)
         if hand is None:
             log.warning("grasp database %s has no grasps for hand '%s' (hands: %s)", self.db.path, self.hand_name,
@@ -730,13 +786,29 @@ class DatabaseGraspPlanner:
         if self._owns_db:
             self.db.close()
 
+    def symmetry_period(self, model_id: int) -> float:
+        """A model's symmetry period (rad; see the ``symmetry`` argument)."""
+        if model_id not in self._symmetry:
+            if self.symmetry is not None:
+                self._symmetry[model_id] = float(self.symmetry(model_id))
+            else:
+                from bt_manip.services.recognition import ModelShape, symmetry_of
+
+                self._symmetry[model_id] = symmetry_of(ModelShape.of(self.db.model(model_id)))
+        return self._symmetry[model_id]
+
     def plan(self, target: GraspableObject, support_z: float | None = None) -> list[Grasp]:
         """The grasps of the target's first potential model that has any, in ``robot_frame``
         (``support_z`` is not needed: the model's pose says where it stands).
 
+        Each database grasp comes with its symmetric twins under the model's symmetry, in
+        :func:`twin_order` (a model of any yaw is turned to yaw 0 instead): the grasps are the same
+        whichever of the model's equivalent yaws was recognised.
+
         Returns:
-            Grasps (hand_frame poses ``T_robot_model @ T_model_hand``), ordered as configured; empty
-            when no potential model has grasps for this hand (the caller may fall back).
+            Grasps (hand_frame poses ``T_robot_model @ S_k @ T_model_hand``), the database grasps
+            ordered as configured, each followed by its twins; empty when no potential model has
+            grasps for this hand (the caller may fall back).
         """
         frame = target.reference_frame_id
         if frame and frame != self.robot.hand.robot_frame:
@@ -759,11 +831,20 @@ class DatabaseGraspPlanner:
                 records = [records[i] for i in clutter_order(records)]
             if self.max_grasps is not None:
                 records = records[: self.max_grasps]
-            out = [Grasp(pre_grasp_posture=JointState(joints, r.pre_grasp), grasp_posture=JointState(joints, r.grasp, effort),
-                         grasp_pose=mp.pose @ r.pose, success_probability=r.quality, cluster_rep=r.cluster_rep,
-                         desired_approach_distance=self.desired_approach_distance,
-                         min_approach_distance=self.min_approach_distance)
-                   for r in records]
-            log.info("database planner: %d grasps of model %d for '%s'", len(out), mp.model_id, target.collision_name)
+            period = self.symmetry_period(mp.model_id)
+            resting = self.db.model(mp.model_id).resting
+            model_pose = yaw_zeroed(mp.pose, resting) if period <= 1e-6 else mp.pose
+            turns = [Pose.of((0.0, 0.0, 0.0), matrix_to_quat(t)) for t in symmetry_turns(period, resting)]
+            out = []
+            for r in records:
+                twins = [model_pose @ t @ r.pose for t in turns]
+                out += [Grasp(pre_grasp_posture=JointState(joints, r.pre_grasp),
+                              grasp_posture=JointState(joints, r.grasp, effort), grasp_pose=twins[k],
+                              success_probability=r.quality, cluster_rep=r.cluster_rep,
+                              desired_approach_distance=self.desired_approach_distance,
+                              min_approach_distance=self.min_approach_distance)
+                        for k in twin_order(twins)]
+            log.info("database planner: %d grasps of model %d for '%s' (%d from the database, %d turns of its "
+                     "symmetry)", len(out), mp.model_id, target.collision_name, len(records), len(turns))
             return out
         return []

@@ -198,7 +198,7 @@ def target(pose: Pose, model_id: int = CAN.model_id, points: bool = False) -> Gr
 
 
 def test_the_planner_transforms_by_the_model_pose_and_orders_by_quality(db: GraspDatabase) -> None:
-    planner = DatabaseGraspPlanner(ROBOT, db)
+    planner = DatabaseGraspPlanner(ROBOT, db, symmetry=lambda model_id: 2 * math.pi)  # as if without symmetry
     pose = Pose.of([0.5, -0.1, 0.06], quat_from_axis_angle([0, 0, 1], 0.7))
     grasps = planner.plan(target(pose))
     assert [g.success_probability for g in grasps] == [0.9, 0.5, 0.2]  # cluster representatives only
@@ -227,6 +227,62 @@ def test_the_planner_filters_and_shuffles_reproducibly(db: GraspDatabase) -> Non
     assert DatabaseGraspPlanner(ROBOT, db).plan(target(Pose(), model_id=12345)) == []
     with pytest.raises(GraspDatabaseError, match="unknown grasp order 'random'"):
         DatabaseGraspPlanner(ROBOT, db, order="random")
+
+
+SQUARE = ModelRecord(4242, "box 0.0400 0.0400 0.0500", "square", "box", (0.04, 0.04, 0.05))
+
+
+def world_grasps(planner: DatabaseGraspPlanner, model: ModelRecord, pose: Pose) -> list[np.ndarray]:
+    return [g.grasp_pose.matrix() for g in planner.plan(target(pose, model.model_id))]
+
+
+@pytest.mark.parametrize(("model", "turns"), [(SQUARE, 4), (BLOCK, 2)])
+def test_a_symmetric_model_gets_the_same_grasps_at_each_equivalent_yaw(db: GraspDatabase, model: ModelRecord,
+                                                                        turns: int) -> None:
+    from bt_manip.services.recognition import ModelShape, symmetry_of
+
+    records = [grasp(0.01, 0.9, yaw=0.3), grasp(-0.005, 0.7, yaw=1.2)]
+    db.replace_grasps(model, hand_record(ROBOT), records)
+    period = symmetry_of(ModelShape.of(model))  # the recogniser's period: pi/2 for the square box, pi for the block
+    assert period == pytest.approx(2 * math.pi / turns)
+    planner = DatabaseGraspPlanner(ROBOT, db)  # the period from the database's model, as the recogniser has it
+    theta = 0.4
+    at = [world_grasps(planner, model, Pose.of([0.5, 0.1, 0.025], quat_from_axis_angle([0, 0, 1], theta + k * period)))
+          for k in range(turns)]
+    # each database grasp with its twins: the turns of the model's symmetry
+    assert len(at[0]) == len(records) * turns
+    for other in at[1:]:  # the same grasps in the robot frame, in the same order
+        np.testing.assert_allclose(np.array(other), np.array(at[0]), atol=1e-9)
+    # the twins are the database grasp turned about the model's vertical axis by multiples of the period
+    model_pose = Pose.of([0.5, 0.1, 0.025], quat_from_axis_angle([0, 0, 1], theta))
+    for r, block in zip(records, (at[0][:turns], at[0][turns:]), strict=True):
+        expected = [(model_pose @ Pose.of([0, 0, 0], quat_from_axis_angle([0, 0, 1], k * period)) @ r.pose).matrix()
+                    for k in range(turns)]
+        assert all(any(np.allclose(g, e, atol=1e-9) for e in expected) for g in block)
+        assert not np.allclose(block[0], block[1])
+    # without symmetry (a pose the recogniser reports once) the database grasps alone
+    plain = DatabaseGraspPlanner(ROBOT, db, symmetry=lambda model_id: 2 * math.pi)
+    assert len(world_grasps(plain, model, model_pose)) == len(records)
+
+
+def test_a_model_of_any_yaw_gets_the_same_grasps_whatever_yaw_it_was_given(db: GraspDatabase) -> None:
+    planner = DatabaseGraspPlanner(ROBOT, db)  # the can: a cylinder standing upright, period 0
+    a, b = (world_grasps(planner, CAN, Pose.of([0.5, 0.0, 0.06], quat_from_axis_angle([0, 0, 1], y)))
+            for y in (0.3, 1.9))
+    assert len(a) == 3
+    np.testing.assert_allclose(np.array(a), np.array(b), atol=1e-9)
+    np.testing.assert_allclose(np.array(a), np.array(world_grasps(planner, CAN, Pose.of([0.5, 0.0, 0.06]))), atol=1e-9)
+
+
+def test_symmetric_twins_are_ordered_by_the_wrist_the_arm_prefers(db: GraspDatabase) -> None:
+    """Of a top grasp's two twins on the block, the one whose hand x axis points away from the robot comes first."""
+    db.replace_grasps(BLOCK, hand_record(ROBOT), [grasp(0.0, 0.9)])
+    planner = DatabaseGraspPlanner(ROBOT, db)
+    for yaw in (0.2, 0.2 + math.pi, 2.0):
+        pose = Pose.of([0.5, 0.2, 0.025], quat_from_axis_angle([0, 0, 1], yaw))
+        first, second = (g.grasp_pose for g in planner.plan(target(pose, BLOCK.model_id)))
+        radial = np.array([0.5, 0.2]) / np.hypot(0.5, 0.2)
+        assert first.rotation[:2, 0] @ radial > 0 > second.rotation[:2, 0] @ radial
 
 
 def test_spread_order_puts_a_hand_pose_after_the_others_before_its_twin(db: GraspDatabase) -> None:
