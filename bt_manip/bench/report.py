@@ -47,6 +47,11 @@ COMMANDS = {
     "report": "bt-manip bench report --inputs benchmarks/results --out docs/benchmarks.md",
 }
 
+#: The success campaigns' targets: the 95% lower bound of the success rate, by scene kind, over at
+#: least :data:`CAMPAIGN_SCENES` scenes.
+CAMPAIGN_TARGETS = {"mixed": 0.99, "clutter": 0.97}
+CAMPAIGN_SCENES = 1000
+
 #: Published figures on the same MotionBenchMaker problems (the problem set's README).
 MBM_REFERENCES: list[dict[str, Any]] = [
     {"system": "VAMP (RRT-Connect, SIMD collision checking, C++)",
@@ -319,6 +324,15 @@ def _pick_place_section(pp: dict[str, Any], last: bool = True) -> list[str]:
              "`bt_manip/bench/scenes.py`), the whole pick-and-place tree in the simulated world.", "",
              f"- succeeded **{pp['succeeded']} / {pp['scenes']}** = {100 * pp['success_rate']:.1f}% "
              f"(95% interval {100 * lo:.1f}-{100 * hi:.1f}%)"]
+    target = CAMPAIGN_TARGETS.get(pp.get("kind", "")) if not pp.get("known") and not pp.get("faults") else None
+    if target is not None and pp["scenes"] >= CAMPAIGN_SCENES:
+        lines.append(f"- campaign target: a 95% lower bound of at least {100 * target:.0f}%: "
+                     f"**{'met' if lo >= target else 'not met'}** (lower bound {100 * lo:.2f}%)")
+    load = pp.get("load_average") or {}
+    if load.get("start") and load.get("end"):
+        lines.append(f"- load average (1, 5, 15 min) {', '.join(map(str, load['start']))} at the start, "
+                     f"{', '.join(map(str, load['end']))} at the end; the whole run took "
+                     f"{_f(pp.get('total_wall_s', math.nan) / 60, '.1f')} min")
     rows = pp.get("rows", [])
     if rows:
         picks = sum(1 for r in rows if r.get("pickup") == "SUCCESS")

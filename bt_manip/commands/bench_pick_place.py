@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -67,6 +68,7 @@ def _run(args: argparse.Namespace) -> int:
                 bar.set_postfix_str(f"scene {row['index']}{mode}: {verdict}", refresh=False)
                 bar.update()
 
+        load_start = _load()
         t0 = time.perf_counter()
         rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress, ray=args.ray,
                          reactive=args.reactive, faults=args.faults, tree=args.tree, first=args.first)
@@ -95,13 +97,33 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(figures_json(rows, kind=args.kind, seed=args.seed, known=args.known,
-                                               faults=args.faults, reactive=args.reactive, tree=args.tree,
-                                               first=args.first), indent=2) + "\n")
+        from bt_manip.bench.report import command_from_args, machine_info
+
+        record = figures_json(rows, kind=args.kind, seed=args.seed, known=args.known, faults=args.faults,
+                              reactive=args.reactive, tree=args.tree, first=args.first)
+        # where and how it was measured: the command, the machine, its load average (1, 5, 15 min) at the
+        # start and the end, and the wall time of the whole run
+        record = {**{k: v for k, v in record.items() if k != "rows"},
+                  "command": command_from_args(["bench", "pick-place"], args, {
+                      "scenes": "--scenes", **({"first": "--first"} if args.first else {}), "kind": "--kind",
+                      "seed": "--seed", "known": "--known", "workers": "--workers", "ray": "--ray",
+                      "faults": "--faults", "json": "--json"},
+                      path_options=tuple(o for o in ("--faults", "--json")
+                                         if os.path.isabs(str(getattr(args, o[2:]) or "")))),
+                  "machine": machine_info(), "load_average": {"start": load_start, "end": _load()},
+                  "total_wall_s": total, "rows": record["rows"]}
+        out.write_text(json.dumps(record, indent=2) + "\n")
         print(f"wrote {out}")
         if partial is not None:
             partial.unlink(missing_ok=True)
     return 0
+
+
+def _load() -> list[float] | None:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None
 
 
 def _print(figures: dict[str, Any], rows: list[dict[str, Any]], args: argparse.Namespace, mode: str) -> None:

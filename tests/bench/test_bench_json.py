@@ -109,6 +109,7 @@ def test_report(results, tmp_path):
         "stages": {"feasibility": {"median_ms": 70.0, "p95_ms": 90.0, "count": 2}},
         "planning_ms": {"median": 250.0, "p95": 300.0}, "motion_s": {"median": 2.0}, "wall_s": {"median": 2.5},
         "place_error_m": {"median": math.nan}, "kind": "single", "seed": 0, "known": False,
+        "load_average": {"start": [1.0, 2.0, 3.0], "end": [1.5, 2.0, 3.0]}, "total_wall_s": 90.0,
         "failed": [{"index": 1, "seed": 1, "shape": "box", "failure": "PLACE_UNFEASIBLE",
                     "rerun": "bt-manip bench pick-place --kind single --seed 0 --first 1 --scenes 1"}],
         "rows": [{"planning_ms": 200.0, "pickup": "SUCCESS"}, {"planning_ms": 300.0, "pickup": "SUCCESS"}]}))
@@ -121,7 +122,8 @@ def test_report(results, tmp_path):
     for needle in ("## Machine", f"{machine_info()['cores']} cores", "## Commands", "bt-manip bench planner",
                    "## Motion planning", "VAMP", "0.099", "cuRobo", "## Pick and place", "1 / 2", "50.0%",
                    "MoveIt Task Constructor", "not measured here", "## Executive tick overhead",
-                   "scene 1 (run seed 1, box): `PLACE_UNFEASIBLE`, rerun: `bt-manip bench pick-place --kind single "
+                   "load average (1, 5, 15 min) 1.0, 2.0, 3.0 at the start, 1.5, 2.0, 3.0 at the end; the whole "
+                   "run took 1.5 min", "scene 1 (run seed 1, box): `PLACE_UNFEASIBLE`, rerun: `bt-manip bench pick-place --kind single "
                    "--seed 0 --first 1 --scenes 1`"):
         assert needle in text, needle
     if importlib.util.find_spec("pybullet_planning"):
@@ -219,3 +221,19 @@ def test_pick_place_lists_each_failed_scene_with_the_command_that_reruns_it(tmp_
     timed = {"wall_s", "planning_ms", "stages"}
     assert [{k: v for k, v in r.items() if k not in timed} for r in json.loads(again.read_text())["rows"]] == \
         [{k: v for k, v in r.items() if k not in timed} for r in d["rows"]]
+
+
+def test_a_campaign_section_says_whether_its_target_is_met():
+    from bt_manip.bench.pick_place import wilson
+    from bt_manip.bench.report import _pick_place_section
+
+    def section(kind: str, ok: int) -> str:
+        return "\n".join(_pick_place_section({
+            "scenes": 1000, "succeeded": ok, "success_rate": ok / 1000, "ci95": list(wilson(ok, 1000)), "kind": kind,
+            "seed": 0, "failures": {}, "stages": {}, "planning_ms": {"median": 1.0, "p95": 2.0},
+            "motion_s": {"median": 1.0}, "wall_s": {"median": 1.0}}))
+
+    assert "at least 99%: **met** (lower bound 99.27%)" in section("mixed", 998)
+    assert "at least 99%: **not met** (lower bound 98.98%)" in section("mixed", 996)
+    assert "at least 97%: **met**" in section("clutter", 985)
+    assert "campaign target" not in section("single", 1000)
