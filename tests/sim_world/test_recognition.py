@@ -205,3 +205,31 @@ def test_a_square_box_half_hidden_by_a_wall_is_not_the_can(panda: RobotModel) ->
         rec = ModelFitRecogniser(models_of(CAN, BLOCK))
         (name, r), = SimPerception(world, recogniser=rec).perceive().recognitions
         assert r.accepted is None and r.fits[0].inlier_fraction < rec.min_inliers, r.fits[0]
+
+
+def test_the_block_recognised_either_side_of_its_yaw_boundary_gets_the_same_grasps(panda: RobotModel) -> None:
+    """The block (symmetry pi) turned to just under and just over pi/2: the recogniser reports yaws a
+    half-turn apart (its representatives in [-pi/2, pi/2)), the database planner the same grasps."""
+    from bt_manip.services.grasp_database import DEFAULT_DB, DatabaseGraspPlanner, GraspDatabase
+
+    with GraspDatabase.open(DEFAULT_DB) as db:
+        block = db.model("block")
+        rec = ModelFitRecogniser([ModelShape.of(block)])
+        planner = DatabaseGraspPlanner(panda, db, order="clutter", max_grasps=10, symmetry=rec.symmetry)
+        seen = []
+        for yaw in (math.pi / 2 - 0.01, math.pi / 2 + 0.01):
+            data = {"table": TABLE, "objects": [{"name": "block", **BLOCK, "xy": [0.5, 0.1], "yaw": yaw}]}
+            with SimWorld(_scene(data), panda) as world:
+                result = SimPerception(world, recogniser=rec).perceive()
+            (obj,) = result.objects
+            (model,) = obj.potential_models
+            assert model.model_id == block.model_id
+            seen.append((model.pose, planner.plan(obj)))
+    (pose_a, grasps_a), (pose_b, grasps_b) = seen
+    yaw_a, yaw_b = (math.atan2(p.rotation[1, 0], p.rotation[0, 0]) for p in (pose_a, pose_b))
+    assert abs(abs(yaw_a - yaw_b) - math.pi) < 0.1  # the reported yaws: a half-turn apart (less 0.02 rad)
+    assert len(grasps_a) == len(grasps_b) == 20  # ten database grasps, each with its twin
+    for a, b in zip(grasps_a, grasps_b, strict=True):  # the same grasps, in the same order, 0.02 rad apart
+        rel = a.grasp_pose.inverse() @ b.grasp_pose
+        assert np.linalg.norm(rel.p) < 0.005
+        assert np.arccos(np.clip((np.trace(rel.rotation) - 1) / 2, -1, 1)) < 0.05
