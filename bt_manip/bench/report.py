@@ -349,6 +349,9 @@ def _pick_place_section(pp: dict[str, Any], last: bool = True) -> list[str]:
     lines += _table(["stage", "median ms", "p95 ms", "count"],
                     [[k, _f(v["median_ms"]), _f(v["p95_ms"]), str(v.get("count", "-"))]
                      for k, v in pp["stages"].items()])
+    notes = Path(pp["_path"]).with_suffix(".md") if pp.get("_path") else None
+    if notes is not None and notes.exists():  # what the failures were: written beside the result
+        lines += ["", notes.read_text(encoding="utf-8").strip()]
     pe = pp.get("place_error_m") or {}
     if pe.get("median") is not None and not math.isnan(pe["median"]):
         lines += ["", f"Placement error (object vs the place location): median {1e3 * pe['median']:.1f} mm, max "

@@ -68,6 +68,9 @@ def _run(args: argparse.Namespace) -> int:
                 bar.set_postfix_str(f"scene {row['index']}{mode}: {verdict}", refresh=False)
                 bar.update()
 
+        from bt_manip.bench.report import machine_info
+
+        machine = machine_info()  # the code measured: the commit at the start
         load_start = _load()
         t0 = time.perf_counter()
         rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress, ray=args.ray,
@@ -97,7 +100,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)
-        from bt_manip.bench.report import command_from_args, machine_info
+        from bt_manip.bench.report import command_from_args
 
         record = figures_json(rows, kind=args.kind, seed=args.seed, known=args.known, faults=args.faults,
                               reactive=args.reactive, tree=args.tree, first=args.first)
@@ -110,7 +113,7 @@ def _run(args: argparse.Namespace) -> int:
                       "faults": "--faults", "json": "--json"},
                       path_options=tuple(o for o in ("--faults", "--json")
                                          if os.path.isabs(str(getattr(args, o[2:]) or "")))),
-                  "machine": machine_info(), "load_average": {"start": load_start, "end": _load()},
+                  "machine": machine, "load_average": {"start": load_start, "end": _load()},
                   "total_wall_s": total, "rows": record["rows"]}
         out.write_text(json.dumps(record, indent=2) + "\n")
         print(f"wrote {out}")

@@ -113,6 +113,7 @@ def test_report(results, tmp_path):
         "failed": [{"index": 1, "seed": 1, "shape": "box", "failure": "PLACE_UNFEASIBLE",
                     "rerun": "bt-manip bench pick-place --kind single --seed 0 --first 1 --scenes 1"}],
         "rows": [{"planning_ms": 200.0, "pickup": "SUCCESS"}, {"planning_ms": 300.0, "pickup": "SUCCESS"}]}))
+    (results / "pick_place.md").write_text("The failed scene was a test.\n")  # notes beside a result
     md = tmp_path / "docs" / "benchmarks.md"
     assert cli.run(["bench", "report", "--inputs", str(results), "--out", str(md)]) == 0
     text = md.read_text()
@@ -123,7 +124,7 @@ def test_report(results, tmp_path):
                    "## Motion planning", "VAMP", "0.099", "cuRobo", "## Pick and place", "1 / 2", "50.0%",
                    "MoveIt Task Constructor", "not measured here", "## Executive tick overhead",
                    "load average (1, 5, 15 min) 1.0, 2.0, 3.0 at the start, 1.5, 2.0, 3.0 at the end; the whole "
-                   "run took 1.5 min", "scene 1 (run seed 1, box): `PLACE_UNFEASIBLE`, rerun: `bt-manip bench pick-place --kind single "
+                   "run took 1.5 min", "The failed scene was a test.", "scene 1 (run seed 1, box): `PLACE_UNFEASIBLE`, rerun: `bt-manip bench pick-place --kind single "
                    "--seed 0 --first 1 --scenes 1`"):
         assert needle in text, needle
     if importlib.util.find_spec("pybullet_planning"):
