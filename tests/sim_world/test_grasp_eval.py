@@ -11,9 +11,17 @@ import pytest
 from py_trees.common import Status
 
 from bt_manip.api import open_task
-from bt_manip.geometry import Pose, quat_from_rpy, quat_to_matrix
+from bt_manip.geometry import Pose, matrix_to_quat, quat_from_rpy, quat_to_matrix
 from bt_manip.robot import load_robot
-from bt_manip.services.grasp_database import GraspDatabase, build, clutter_order, hand_record, load_evaluator
+from bt_manip.services.grasp_database import (
+    GraspDatabase,
+    build,
+    clutter_order,
+    hand_record,
+    load_evaluator,
+    symmetry_turns,
+    twin_order,
+)
 from sim_world.backend import DATABASE_ORDER
 from sim_world.grasp_eval import (
     CLUTTER_LAYOUTS,
@@ -110,9 +118,16 @@ def test_the_built_grasps_pick_up_the_block_in_the_simulation(small_db: Path, tm
     model_pose = target.potential_models[0].pose
     assert DATABASE_ORDER == "clutter"
     records = [records[i] for i in clutter_order(records)]
-    assert len(grasps) == len(records)
-    for g, r in zip(grasps, records, strict=True):  # the database's grasps, moved to the block, in the sim's order
-        np.testing.assert_allclose(g.grasp_pose.matrix(), (model_pose @ r.pose).matrix(), atol=1e-9)
+    # the database's grasps, moved to the block, in the sim's order, each followed by its twin turned
+    # half a turn about the block's vertical (its symmetry)
+    turns = [Pose.of((0, 0, 0), matrix_to_quat(t)) for t in symmetry_turns(math.pi)]
+    expected = []
+    for r in records:
+        twins = [model_pose @ t @ r.pose for t in turns]
+        expected += [twins[k] for k in twin_order(twins)]
+    assert len(grasps) == 2 * len(records)
+    for g, e in zip(grasps, expected, strict=True):
+        np.testing.assert_allclose(g.grasp_pose.matrix(), e.matrix(), atol=1e-9)
     result = out.results["pickup"]
     assert result.grasp in grasps
     rise = out.objects["block"].position[2] - start.position[2]
