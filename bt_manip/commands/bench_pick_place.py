@@ -15,6 +15,7 @@ from bt_manip.bench.scale_out import add_ray_argument
 from bt_manip.bench.scenes import KINDS
 from bt_manip.commands._progress import progress_bar
 from bt_manip.commands.bench import add_bench
+from bt_manip.errors import BtManipError
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
@@ -31,6 +32,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", metavar="OUT", help="write the figures (and the per-scene rows) here; each row is "
                    "also appended to OUT.rows.jsonl as it completes")
     add_ray_argument(p)
+    p.add_argument("--rows", metavar="ROWS", help="run nothing: summarise ROWS, the OUT.rows.jsonl that an interrupted "
+                   "run left, with --json (give the options it was run with; --scenes: the scenes it planned)")
     p.add_argument("--faults", metavar="FILE", help="a fault table applied to every scene (see docs/benchmarks.md)")
     p.add_argument("--reactive", choices=REACTIVE_MODES, default="off",
                    help="off: the open-loop trees; on: every use_reactive_* flag set; both: each scene both ways "
@@ -38,7 +41,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from bt_manip.bench.pick_place import failed_scenes, figures_json, run_bench, summarise, summarise_modes
+    from bt_manip.bench.pick_place import run_bench
 
     if args.scenes < 1 or (args.workers is not None and args.workers < 1) or args.first < 0:
         print("error: --scenes and --workers must be at least 1, --first at least 0", file=sys.stderr)
@@ -47,6 +50,8 @@ def _run(args: argparse.Namespace) -> int:
         from bt_manip.faults import load_faults
 
         load_faults(args.faults)  # a bad table: every problem located, exit 2 (BtManipError)
+    if args.rows:
+        return _summarise_rows(args)
 
     partial = Path(f"{args.json}.rows.jsonl") if args.json else None
     if partial is not None:
@@ -76,6 +81,56 @@ def _run(args: argparse.Namespace) -> int:
         rows = run_bench(args.scenes, args.seed, args.kind, args.known, args.workers, progress, ray=args.ray,
                          reactive=args.reactive, faults=args.faults, tree=args.tree, first=args.first)
         total = time.perf_counter() - t0
+    _report(rows, args)
+    n = args.workers or 1
+    where = f"Ray {args.ray}" if args.ray else f"{n} process{'es' if n > 1 else ''}"
+    print(f"  throughput: {len(rows)} runs in {total:.1f} s = {len(rows) / total:.3f} runs per "
+          f"second ({where}, start-up included)")
+    if args.json:
+        # where and how it was measured: the machine, its load average (1, 5, 15 min) at the start
+        # and the end, and the wall time of the whole run
+        _write(rows, args, {"machine": machine, "load_average": {"start": load_start, "end": _load()},
+                            "total_wall_s": total})
+        if partial is not None:
+            partial.unlink(missing_ok=True)
+    return 0
+
+
+def _summarise_rows(args: argparse.Namespace) -> int:
+    """``--rows``: the figures of an interrupted run, from the rows it wrote as they completed."""
+    path = Path(args.rows)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise BtManipError(f"cannot read {path}: {exc}") from None
+    rows = []
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise BtManipError(f"{path}:{n}: not a JSON row of bench pick-place ({exc.msg})") from None
+        if not isinstance(row, dict) or not {"index", "seed", "shape", "success", "failure", "stages"} <= set(row):
+            raise BtManipError(f"{path}:{n}: not a row of bench pick-place (expected index, seed, shape, success, "
+                               "failure, stages)")
+        rows.append(row)
+    if not rows:
+        raise BtManipError(f"{path}: no rows")
+    rows.sort(key=lambda r: (r["index"], bool(r.get("reactive"))))
+    print(f"summarising {len(rows)} rows of an interrupted run ({path.name}) of {args.scenes} planned scenes")
+    _report(rows, args)
+    if args.json:
+        from bt_manip.bench.report import machine_info
+
+        _write(rows, args, {"machine": machine_info(), "summarised_from": path.name}, planned=args.scenes)
+    return 0
+
+
+def _report(rows: list[dict[str, Any]], args: argparse.Namespace) -> None:
+    """The console summary: the figures of each mode run, then every failed scene with its rerun command."""
+    from bt_manip.bench.pick_place import failed_scenes, summarise, summarise_modes
+
     modes = summarise_modes(rows)
     if args.reactive != "both":
         _print(summarise(rows), rows, args, "reactive" if args.reactive == "on" else "open loop")
@@ -93,33 +148,29 @@ def _run(args: argparse.Namespace) -> int:
         for f in failed:
             print(f"    scene {f['index']} (run seed {f['seed']}, {f['shape']}{', reactive' if f['reactive'] else ''}): "
                   f"{f['failure']}   {f['rerun']}")
-    n = args.workers or 1
-    where = f"Ray {args.ray}" if args.ray else f"{n} process{'es' if n > 1 else ''}"
-    print(f"  throughput: {len(rows)} runs in {total:.1f} s = {len(rows) / total:.3f} runs per "
-          f"second ({where}, start-up included)")
-    if args.json:
-        out = Path(args.json)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        from bt_manip.bench.report import command_from_args
 
-        record = figures_json(rows, kind=args.kind, seed=args.seed, known=args.known, faults=args.faults,
-                              reactive=args.reactive, tree=args.tree, first=args.first)
-        # where and how it was measured: the command, the machine, its load average (1, 5, 15 min) at the
-        # start and the end, and the wall time of the whole run
-        record = {**{k: v for k, v in record.items() if k != "rows"},
-                  "command": command_from_args(["bench", "pick-place"], args, {
-                      "scenes": "--scenes", **({"first": "--first"} if args.first else {}), "kind": "--kind",
-                      "seed": "--seed", "known": "--known", "workers": "--workers", "ray": "--ray",
-                      "faults": "--faults", "json": "--json"},
-                      path_options=tuple(o for o in ("--faults", "--json")
-                                         if os.path.isabs(str(getattr(args, o[2:]) or "")))),
-                  "machine": machine, "load_average": {"start": load_start, "end": _load()},
-                  "total_wall_s": total, "rows": record["rows"]}
+
+def _write(rows: list[dict[str, Any]], args: argparse.Namespace, where: dict[str, Any],
+           planned: int | None = None) -> None:
+    """``--json``: the figures (of ``planned`` scenes, for an interrupted run), the command, where it
+    was measured (``where``) and the rows."""
+    from bt_manip.bench.pick_place import figures_json
+    from bt_manip.bench.report import command_from_args
+
+    record = figures_json(rows, kind=args.kind, seed=args.seed, known=args.known, faults=args.faults,
+                          reactive=args.reactive, tree=args.tree, first=args.first, planned=planned)
+    command = command_from_args(["bench", "pick-place"], args, {
+        "scenes": "--scenes", **({"first": "--first"} if args.first else {}), "kind": "--kind", "seed": "--seed",
+        "known": "--known", "workers": "--workers", "ray": "--ray", "faults": "--faults", "json": "--json"},
+        path_options=tuple(o for o in ("--faults", "--json") if os.path.isabs(str(getattr(args, o[2:]) or ""))))
+    record = {**{k: v for k, v in record.items() if k != "rows"}, "command": command, **where, "rows": record["rows"]}
+    out = Path(args.json)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(record, indent=2) + "\n")
-        print(f"wrote {out}")
-        if partial is not None:
-            partial.unlink(missing_ok=True)
-    return 0
+    except OSError as exc:
+        raise BtManipError(f"cannot write {out}: {exc}") from None
+    print(f"wrote {out}")
 
 
 def _load() -> list[float] | None:

@@ -222,6 +222,19 @@ def test_pick_place_lists_each_failed_scene_with_the_command_that_reruns_it(tmp_
     timed = {"wall_s", "planning_ms", "stages"}
     assert [{k: v for k, v in r.items() if k not in timed} for r in json.loads(again.read_text())["rows"]] == \
         [{k: v for k, v in r.items() if k not in timed} for r in d["rows"]]
+    # an interrupted run's rows (OUT.rows.jsonl, written as they completed) summarised: the same figures
+    rows = tmp_path / "interrupted.json.rows.jsonl"
+    rows.write_text("".join(json.dumps(r) + "\n" for r in d["rows"]))
+    summary = tmp_path / "summary.json"
+    assert cli.run(["bench", "pick-place", "--scenes", "1000", "--seed", "4", "--faults", str(faults), "--rows",
+                    str(rows), "--json", str(summary)]) == 0
+    s = json.loads(summary.read_text())
+    assert s["scenes"] == 1 and s["scenes_planned"] == 1000 and s["summarised_from"] == rows.name
+    assert s["failed"] == d["failed"] and s["rows"] == d["rows"] and s["failures"] == d["failures"]
+    rows.write_text(json.dumps(d["rows"][0]) + "\n{not json\n")
+    capsys.readouterr()
+    assert cli.run(["bench", "pick-place", "--rows", str(rows), "--json", str(summary)]) == 2
+    assert f"{rows}:2: not a JSON row of bench pick-place" in capsys.readouterr().err
 
 
 def test_a_campaign_section_says_whether_its_target_is_met():
