@@ -324,8 +324,12 @@ def _pick_place_section(pp: dict[str, Any], last: bool = True) -> list[str]:
              "`bt_manip/bench/scenes.py`), the whole pick-and-place tree in the simulated world.", "",
              f"- succeeded **{pp['succeeded']} / {pp['scenes']}** = {100 * pp['success_rate']:.1f}% "
              f"(95% interval {100 * lo:.1f}-{100 * hi:.1f}%)"]
+    planned = pp.get("scenes_planned")
+    if planned:
+        lines.append(f"- **interrupted**: {pp['scenes']} of the {planned} scenes planned were run; the figures are "
+                     f"those of the {pp['scenes']}")
     target = CAMPAIGN_TARGETS.get(pp.get("kind", "")) if not pp.get("known") and not pp.get("faults") else None
-    if target is not None and pp["scenes"] >= CAMPAIGN_SCENES:
+    if target is not None and max(pp["scenes"], planned or 0) >= CAMPAIGN_SCENES:
         lines.append(f"- campaign target: a 95% lower bound of at least {100 * target:.0f}%: "
                      f"**{'met' if lo >= target else 'not met'}** (lower bound {100 * lo:.2f}%)")
     load = pp.get("load_average") or {}

@@ -251,3 +251,9 @@ def test_a_campaign_section_says_whether_its_target_is_met():
     assert "at least 99%: **not met** (lower bound 98.98%)" in section("mixed", 996)
     assert "at least 97%: **met**" in section("clutter", 985)
     assert "campaign target" not in section("single", 1000)
+    partial = "\n".join(_pick_place_section({
+        "scenes": 400, "scenes_planned": 1000, "succeeded": 400, "success_rate": 1.0, "ci95": list(wilson(400, 400)),
+        "kind": "clutter", "seed": 0, "failures": {}, "stages": {}, "planning_ms": {"median": 1.0, "p95": 2.0},
+        "motion_s": {"median": 1.0}, "wall_s": {"median": 1.0}}))
+    assert "**interrupted**: 400 of the 1000 scenes planned were run" in partial
+    assert "at least 97%: **met** (lower bound 99.05%)" in partial
