@@ -123,7 +123,11 @@ def _summarise_rows(args: argparse.Namespace) -> int:
     if args.json:
         from bt_manip.bench.report import machine_info
 
-        _write(rows, args, {"machine": machine_info(), "summarised_from": path.name}, planned=args.scenes)
+        machine = machine_info()
+        # the rows do not say which commit measured them: this one only summarised them
+        summarised_at, machine["commit"] = machine["commit"], None
+        _write(rows, args, {"machine": machine, "summarised_from": path.name, "summarised_at": summarised_at},
+               planned=args.scenes)
     return 0
 
 
