@@ -376,7 +376,7 @@ def figures_json(rows: list[dict[str, Any]], *, kind: str, seed: int, known: boo
         figures = {**modes.get("reactive", {}), "open_loop": modes.get("open_loop"), "extra_time": modes.get("extra_time")}
     else:
         figures = summarise(rows)
-    extra = {"scenes_planned": planned} if planned is not None else {}
+    extra: dict[str, Any] = {"scenes_planned": planned} if planned is not None else {}
     if first:
         extra["first"] = first
     if tree != "pick_and_place":
