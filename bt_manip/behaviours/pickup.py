@@ -16,7 +16,7 @@ from bt_manip.msgs import Grasp, GraspResult, GraspResultCode, ManipulationResul
 from bt_manip.reasons import summarise_results
 from bt_manip.services.base import Services
 from bt_manip.services.feasibility import FeasibilityTester
-from bt_manip.services.grasp_planning import support_height
+from bt_manip.services.grasp_planning import support_height, surroundings_points
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +37,20 @@ def _support_z(s: Services, goal: PickupGoal) -> float | None:
     if not name or scene is None or name not in scene.object_names():
         return None
     return support_height(scene.object(name), s.robot.base_pose)
+
+
+def _surroundings(s: Services, goal: PickupGoal) -> np.ndarray | None:
+    """The surfaces (robot_frame points) of the planning scene's objects around the target: every
+    object but the target, the support and what the hand holds (the cluster planner's
+    ``surroundings``); None without a scene or a cluster."""
+    scene = getattr(s, "scene", None)
+    pts = np.asarray(goal.target.cluster.points, dtype=float).reshape(-1, 3)
+    if scene is None or not len(pts):
+        return None
+    skip = {goal.target.collision_name, goal.collision_object_name, goal.collision_support_surface_name,
+            *scene.attached_objects()}
+    objects = [scene.object(n) for n in scene.object_names() if n not in skip]
+    return surroundings_points(objects, s.robot.base_pose, pts.mean(axis=0))
 
 
 @register_node
@@ -71,7 +85,7 @@ class PlanGrasps(BtNode):
                                      else "no cluster grasp planner is configured")
             return Status.FAILURE
         t0 = time.perf_counter()
-        grasps = s.cluster_planner.plan(target, support_z=_support_z(s, goal))
+        grasps = s.cluster_planner.plan(target, support_z=_support_z(s, goal), surroundings=_surroundings(s, goal))
         s.record("grasp_planning", time.perf_counter() - t0)
         log.info("cluster planner for '%s': %d grasps", target.collision_name, len(grasps))
         self.write("grasps", grasps)
@@ -110,7 +124,8 @@ class PlanGrasps(BtNode):
             if not grasps and target.cluster.points:
                 if s.cluster_planner is None:
                     return self._error("no cluster grasp planner is configured")
-                grasps, source = s.cluster_planner.plan(target, support_z=_support_z(s, goal)), "cluster"
+                grasps = s.cluster_planner.plan(target, support_z=_support_z(s, goal), surroundings=_surroundings(s, goal))
+                source = "cluster"
             s.record("grasp_planning", time.perf_counter() - t0)
         self.write("grasps", grasps)
         self.write("source", source or "none")

@@ -525,9 +525,12 @@ class GraspPlanner(Protocol):
 
     ``support_z`` is the height (robot_frame, m) of the surface the object stands on, when known:
     a cluster seen only from above (its sides hidden by a wall) reaches down to it.
+    ``surroundings`` (M, 3): points (robot_frame) on what stands around the object, when known
+    (a planner may use them to rank its candidates; the cluster planner does).
     """
 
-    def plan(self, target: GraspableObject, support_z: float | None = None) -> list[Grasp]: ...
+    def plan(self, target: GraspableObject, support_z: float | None = None,
+             surroundings: FloatArray | None = None) -> list[Grasp]: ...
 
 
 @dataclass

@@ -797,9 +797,11 @@ class DatabaseGraspPlanner:
                 self._symmetry[model_id] = symmetry_of(ModelShape.of(self.db.model(model_id)))
         return self._symmetry[model_id]
 
-    def plan(self, target: GraspableObject, support_z: float | None = None) -> list[Grasp]:
+    def plan(self, target: GraspableObject, support_z: float | None = None,
+             surroundings: FloatArray | None = None) -> list[Grasp]:
         """The grasps of the target's first potential model that has any, in ``robot_frame``
-        (``support_z`` is not needed: the model's pose says where it stands).
+        (``support_z`` and ``surroundings`` are not needed: the model's pose says where it stands, and the
+        database ranks its grasps itself).
 
         Each database grasp comes with its symmetric twins under the model's symmetry, in
         :func:`twin_order` (a model of any yaw is turned to yaw 0 instead): the grasps are the same

@@ -66,6 +66,23 @@ RESTING_GAP = 0.25
 
 #: Overhead closing directions tried on a round footprint (over half a turn: this many / 2).
 ROUND_YAWS = 12
+#: The same with surroundings near the target (every 10 degrees: one closes parallel to a slot).
+ROUND_YAWS_TIGHT = 36
+#: Offsets (m) between overhead grasps along the axis across the closing one, with surroundings
+#: near (else the pad width): the hand centred in a gap that is not centred on the target.
+TIGHT_OFFSET_STEP = 0.006
+#: Leans (rad) about the hand's other axis, the approach tilted towards the closing axis, with
+#: surroundings near: the wrist moves along a slot, past the end of a taller neighbour.
+TIGHT_LEANS = (math.radians(15.0), math.radians(30.0))
+#: Prior penalty of those leans: their pads meet an upright object's sides at the lean's angle
+#: (closing turns a box in the hand), so they rank after every other candidate that clears.
+LEAN_PENALTY = 0.15
+#: A candidate whose body (:attr:`HandGeometry.body`) clears the surroundings by less than this
+#: (m) ranks after the ones that clear them.
+BODY_CLEARANCE = 0.002
+#: A candidate whose closing would turn the object in the hand by this angle (rad) or more loses
+#: a quarter of its score (:meth:`ClusterGraspPlanner._settle`).
+TWIST_SCALE = math.radians(15.0)
 
 
 # --------------------------------------------------------------------------- bounding box
@@ -241,6 +258,11 @@ class HandGeometry:
         finger_thickness: Extent of one finger along the closing axis.
         source: ``"urdf"`` when read from the URDF's collision geometry, else ``"config"`` (estimates
             from the gripper figures).
+        body: The collision vertices (K, 3), in (other, closing, approach) coordinates of the hand's
+            :attr:`basis`, of each link that moves with the hand: the links below ``attach_link``
+            (the fingers open) and the links rigidly fixed above it (the Panda's ``panda_link7``,
+            the wrist, 10 to 16 cm behind the grasp and wider than the palm). Their convex hulls
+            rank candidates by their clearance from the surroundings (see :func:`body_clearance`).
     """
 
     approach: FloatArray
@@ -252,6 +274,7 @@ class HandGeometry:
     palm_half: tuple[float, float]
     finger_thickness: float
     source: str
+    body: tuple[FloatArray, ...] = ()
 
     @property
     def basis(self) -> FloatArray:
@@ -286,12 +309,19 @@ class HandGeometry:
         c = c / np.linalg.norm(c)
         have_meshes = "tip" in urdf
         vals = urdf if have_meshes else estimates
+        body: tuple[FloatArray, ...]
+        if have_meshes:
+            body = tuple(np.asarray(v, dtype=float) for v in urdf["body"])  # type: ignore[attr-defined]
+        else:  # the palm as a box from the estimates
+            px, py = (float(v) for v in estimates["palm_half"])  # type: ignore[attr-defined]
+            corners = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (0, 1)], dtype=float)
+            body = (corners * np.array([px, py, -0.05]) - np.array([0.0, 0.0, g.finger_depth]),)
         return HandGeometry(
             approach=approach, closing=c, opening=g.max_opening, pad_width=g.finger_width,
             tip=float(vals["tip"]), palm_dist=float(vals["palm_dist"]),  # type: ignore[arg-type]
             palm_half=tuple(vals["palm_half"]),  # type: ignore[arg-type]
             finger_thickness=float(vals["finger_thickness"]),  # type: ignore[arg-type]
-            source="urdf" if have_meshes else "config")
+            source="urdf" if have_meshes else "config", body=body)
 
 
 def _origin(e: ET.Element | None) -> FloatArray:
@@ -373,6 +403,51 @@ def _hand_from_urdf(robot: RobotModel, approach: FloatArray) -> dict[str, object
     c = closing - (closing @ approach) * approach
     c = c / np.linalg.norm(c)
     b = np.cross(c, approach)
+    # the boxes of the links moving with the hand, in (b, c, approach) coordinates: the attach_link
+    # subtree with the fingers open, and the links rigidly fixed above attach_link
+    opened = dict(zip(robot.hand.hand_joints, robot.hand_posture("open"), strict=True))
+
+    def pose_open(link: str) -> FloatArray:
+        m = np.eye(4)
+        seen = 0
+        while link in by_child and seen < 1000:
+            j = by_child[link]
+            t = _origin(j.find("origin"))
+            name = j.get("name", "")
+            if name in opened and j.get("type") == "prismatic":
+                ax_e = j.find("axis")
+                ax = np.array([float(v) for v in (ax_e.get("xyz", "1 0 0") if ax_e is not None else "1 0 0").split()])
+                shift = np.eye(4)
+                shift[:3, 3] = ax * opened[name]
+                t = t @ shift
+            m = t @ m
+            link = j.find("parent").get("link", "")  # type: ignore[union-attr]
+            seen += 1
+        return m
+
+    children: dict[str, list[str]] = {}
+    for j in root.findall("joint"):
+        children.setdefault(j.find("parent").get("link", ""), []).append(j.find("child").get("link", ""))  # type: ignore[union-attr]
+    moving = [robot.hand.attach_link]
+    stack = list(children.get(robot.hand.attach_link, []))
+    while stack:
+        link = stack.pop()
+        moving.append(link)
+        stack += children.get(link, [])
+    cur = robot.hand.attach_link
+    while cur in by_child and by_child[cur].get("type") == "fixed":
+        cur = by_child[cur].find("parent").get("link", "")  # type: ignore[union-attr]
+        moving.append(cur)
+    basis = np.stack([np.cross(closing - (closing @ approach) * approach, approach), closing, approach], axis=1)
+    basis[:, 0] /= np.linalg.norm(basis[:, 0])
+    boxes = []
+    for link in moving:
+        v = _geometry_vertices(links[link], urdf_dir) if link in links else None
+        if v is None:
+            continue
+        t = hand_inv @ pose_open(link)
+        boxes.append((v @ t[:3, :3].T + t[:3, 3]) @ basis)
+    out["body"] = boxes
     out["tip"] = float((finger_h @ approach).max())
     out["palm_dist"] = float(-(palm_h @ approach).max())
     out["palm_half"] = (float(np.abs(palm_h @ b).max()), float(np.abs(palm_h @ c).max()))
@@ -399,6 +474,149 @@ def support_height(support: CollisionObject, base: Pose) -> float | None:
         return None
     half = support.dimensions[2] / 2 if support.shape == "box" else support.dimensions[1] / 2
     return float(T.position[2] + half)
+
+
+def _grid(lo: float, hi: float, spacing: float) -> FloatArray:
+    """Samples from ``lo`` to ``hi`` (both ends included), at most ``spacing`` apart."""
+    return np.linspace(lo, hi, max(2, int(math.ceil((hi - lo) / spacing)) + 1))
+
+
+def surface_points(obj: CollisionObject, to_robot: Pose, spacing: float = 0.006) -> FloatArray:
+    """Points (K, 3) on the surface of a collision object, in robot_frame, at most ``spacing`` apart:
+    a box's faces, a cylinder's side and caps, a sphere; none (0, 3) for other shapes (a mesh).
+
+    Args:
+        obj: The object (its pose in the world).
+        to_robot: The world -> robot_frame transform (the inverse of the robot's base pose).
+    """
+    d = obj.dimensions
+    if obj.shape == "box":
+        h = np.asarray(d[:3], dtype=float) / 2
+        faces = []
+        for axis in range(3):
+            u, v = [k for k in range(3) if k != axis]
+            gu, gv = np.meshgrid(_grid(-h[u], h[u], spacing), _grid(-h[v], h[v], spacing), indexing="ij")
+            for sign in (-1.0, 1.0):
+                f = np.zeros((gu.size, 3))
+                f[:, axis], f[:, u], f[:, v] = sign * h[axis], gu.ravel(), gv.ravel()
+                faces.append(f)
+        local = np.concatenate(faces)
+    elif obj.shape == "cylinder":
+        r, half = float(d[0]), float(d[1]) / 2
+        t = np.linspace(0.0, 2 * math.pi, max(8, int(math.ceil(2 * math.pi * r / spacing))), endpoint=False)
+        z = _grid(-half, half, spacing)
+        side = np.stack([np.repeat(r * np.cos(t)[None], len(z), 0).ravel(), np.repeat(r * np.sin(t)[None], len(z), 0).ravel(),
+                         np.repeat(z[:, None], len(t), 1).ravel()], axis=1)
+        rings = [np.stack([rr * np.cos(t), rr * np.sin(t), np.full(len(t), zz)], axis=1)
+                 for rr in _grid(0.0, r, spacing) for zz in (-half, half)]
+        local = np.concatenate([side, *rings])
+    elif obj.shape == "sphere":
+        r = float(d[0])
+        n = max(12, int(4 * math.pi * r * r / (spacing * spacing)))
+        k = np.arange(n) + 0.5
+        phi, theta = np.arccos(1 - 2 * k / n), math.pi * (1 + 5 ** 0.5) * k
+        local = r * np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], axis=1)
+    else:
+        return np.zeros((0, 3))
+    m = (to_robot @ obj.pose).matrix()
+    return np.asarray(local @ m[:3, :3].T + m[:3, 3])
+
+
+def surroundings_points(objects: list[CollisionObject], base: Pose, centre: FloatArray, radius: float = 0.15,
+                        spacing: float = 0.01) -> FloatArray:
+    """The surfaces (robot_frame points, (M, 3)) of ``objects`` within ``radius`` (horizontally) of
+    ``centre``: what the hand and the wrist must clear around a target (its neighbours, walls), for
+    :meth:`ClusterGraspPlanner.plan`'s ``surroundings``.
+
+    Args:
+        objects: Collision objects (world frame): the target, the support and held objects left out
+            by the caller.
+        base: The robot base in the world.
+        centre: (2,) or (3,) the target's centre in robot_frame.
+    """
+    to_robot = base.inverse()
+    c = np.asarray(centre, dtype=float)[:2]
+    out = [np.zeros((0, 3))]
+    for obj in objects:
+        pts = surface_points(obj, to_robot, spacing)
+        if len(pts):
+            r = np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1])
+            # the faces towards the target: a part that reaches a far face crosses a near one
+            out.append(pts[(r <= radius) & (r <= float(r.min()) + 0.03)])
+    return np.concatenate(out)
+
+
+@dataclass(frozen=True)
+class BodyPart:
+    """A link of the hand's :attr:`~HandGeometry.body` swept along the approach: its convex hull's
+    facet planes (F, 4) (``n . x + d <= 0`` inside) and bounding box, in (other, closing, approach)
+    coordinates."""
+
+    planes: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+
+    @property
+    def boxlike(self) -> bool:
+        """Whether the part is its bounding box (no facet planes beyond the box's)."""
+        return len(self.planes) == 0
+
+
+def swept_body(hand: HandGeometry, approach_distance: float) -> list[BodyPart]:
+    """The hand's body parts swept from ``approach_distance`` back along the approach to the grasp
+    (the hull of each link's vertices at both ends of the approach)."""
+    from scipy.spatial import ConvexHull
+
+    parts = []
+    for v in hand.body:
+        both = np.vstack([v, v - [0.0, 0.0, approach_distance]])
+        lo, hi = both.min(axis=0), both.max(axis=0)
+        try:
+            hull = ConvexHull(both)
+        except Exception:  # noqa: BLE001 - degenerate (flat) geometry: its bounding box
+            parts.append(BodyPart(np.zeros((0, 4), dtype=np.float32), lo, hi))
+            continue
+        if hull.volume >= 0.75 * float(np.prod(hi - lo)):  # about a box (the palm, a finger): the box is enough
+            parts.append(BodyPart(np.zeros((0, 4), dtype=np.float32), lo, hi))
+            continue
+        # a triangulated hull repeats the plane of each flat face: one row per plane
+        planes = np.unique(np.round(np.asarray(hull.equations, dtype=float), 4), axis=0)
+        parts.append(BodyPart(planes.astype(np.float32), lo, hi))
+    return parts
+
+
+def body_clearance(parts: list[BodyPart], frames: FloatArray, origins: FloatArray, points: FloatArray,
+                   near: float = 0.004) -> FloatArray:
+    """Clearance (m, per candidate) of the hand's body (:func:`swept_body`) from ``points``
+    (robot_frame): the smallest, over the points and the parts, of a point's largest distance
+    outside the part's facet planes (a lower bound of its distance to the hull; negative inside).
+    Points more than ``near`` outside a part's bounding box count with that distance.
+    ``frames`` (M, 3, 3): columns (other, closing, approach); ``origins`` (M, 3). ``inf`` without
+    points or parts."""
+    m = len(frames)
+    out = np.full(m, np.inf)
+    if m == 0 or len(points) == 0 or not parts:
+        return out
+    pts = np.asarray(points, dtype=np.float32)
+    for start in range(0, m, 64):  # (chunk, P, 3) at a time
+        f = np.asarray(frames[start:start + 64], dtype=np.float32)
+        o = np.asarray(origins[start:start + 64], dtype=np.float32)
+        local = np.einsum("pk,mkj->mpj", pts, f) - np.einsum("mk,mkj->mj", o, f)[:, None, :]
+        best = np.full(len(f), np.inf)
+        for part in parts:
+            excess = np.maximum(part.lo - local, local - part.hi).max(axis=2)   # (chunk, P)
+            if part.boxlike:
+                best = np.minimum(best, excess.min(axis=1))
+                continue
+            close = excess < near
+            best = np.minimum(best, np.where(close, np.inf, excess).min(axis=1))
+            ci, pi = np.nonzero(close)
+            if len(ci):
+                hull = np.full(close.shape, np.inf, dtype=np.float32)
+                hull[ci, pi] = (local[ci, pi] @ part.planes[:, :3].T + part.planes[:, 3]).max(axis=1)
+                best = np.minimum(best, hull.min(axis=1))
+        out[start:start + 64] = best
+    return out
 
 
 def pregrasp_pose(robot: RobotModel, grasp: Grasp, distance: float | None = None) -> Pose:
@@ -466,6 +684,19 @@ class ClusterGraspPlanner:
             scoring.
         min_points: Clusters with fewer points (after trimming) get no grasps.
         tilt: Tilt (rad) of the leaning overhead candidates (0: none).
+
+    With ``surroundings`` (the points of the neighbours and walls around the target, see
+    :func:`surroundings_points`) the planner adds the candidates of tight spaces: overhead grasps
+    offset across the closing axis in :data:`TIGHT_OFFSET_STEP` steps, round footprints closed every
+    10 degrees (:data:`ROUND_YAWS_TIGHT`), leans about the closing axis of half ``tilt`` too, and
+    leans towards the closing axis (:data:`TIGHT_LEANS`); candidates whose hand and wrist boxes
+    (:attr:`HandGeometry.body`, swept along the approach) come within :data:`BODY_CLEARANCE` of the
+    surroundings rank after the ones that clear them (:func:`body_clearance`).
+
+    The best candidates (not side grasps) are checked for how far closing would turn the object in
+    the hand (:meth:`_settle`: pads at an angle to the faces they squeeze meet them at a corner and
+    turn the object until it is narrowest between them, which misplaces it by that angle): the
+    turn costs score, and each such candidate gets a copy turned about the approach by as much.
     """
 
     #: Score weights: contact, centring, margin, balance, orthogonality, depth (sum 1).
@@ -497,15 +728,19 @@ class ClusterGraspPlanner:
         self.min_points = int(min_points)
         self.tilt = float(tilt)
         self._basis_t = self.hand.basis.T
+        self._body = swept_body(self.hand, self.desired_approach_distance)
         self._pre = JointState(robot.hand.hand_joints, robot.hand_posture("open"))
         self._closed = JointState(robot.hand.hand_joints, robot.hand_posture("closed"),
                                   tuple(robot.gripper.max_effort for _ in robot.hand.hand_joints))
         log.debug("cluster planner hand geometry (%s): %s", self.hand.source, self.hand)
 
     # ------------------------------------------------------------------ public
-    def plan(self, target: GraspableObject, support_z: float | None = None) -> list[Grasp]:
+    def plan(self, target: GraspableObject, support_z: float | None = None,
+             surroundings: FloatArray | None = None) -> list[Grasp]:
         """Grasps for ``target`` from ``target.cluster``, best first (at most ``max_grasps``);
-        ``support_z``: the height of the surface it stands on, when known (robot_frame, m).
+        ``support_z``: the height of the surface it stands on, when known (robot_frame, m);
+        ``surroundings``: (M, 3) points (robot_frame) of what stands around it (see
+        :func:`surroundings_points`), when known.
 
         Returns:
             Grasps whose ``grasp_pose`` is the hand_frame in robot_frame; empty when the cluster
@@ -520,18 +755,19 @@ class ClusterGraspPlanner:
             raise ServiceError(f"cluster of '{target.collision_name}' is in frame '{frame}'; the cluster planner "
                                f"needs points in the robot frame '{self.robot.hand.robot_frame}'")
         points = np.asarray(cluster.points, dtype=float).reshape(-1, 3)
-        return self.plan_points(points, name=target.collision_name, support_z=support_z)
+        return self.plan_points(points, name=target.collision_name, support_z=support_z, surroundings=surroundings)
 
-    def plan_points(self, points: FloatArray, name: str = "", support_z: float | None = None) -> list[Grasp]:
+    def plan_points(self, points: FloatArray, name: str = "", support_z: float | None = None,
+                    surroundings: FloatArray | None = None) -> list[Grasp]:
         """As :meth:`plan`, from an (N, 3) array of points in robot_frame."""
-        poses, scores, _ = self.candidates(points, name, support_z)
+        poses, scores, _ = self.candidates(points, name, support_z, surroundings)
         return [Grasp(pre_grasp_posture=self._pre, grasp_posture=self._closed, grasp_pose=pose,
                       success_probability=float(s), desired_approach_distance=self.desired_approach_distance,
                       min_approach_distance=self.min_approach_distance)
                 for pose, s in zip(poses, scores, strict=True)]
 
     def candidates(self, points: FloatArray, name: str = "", support_z: float | None = None,
-                   ) -> tuple[list[Pose], FloatArray, np.ndarray]:
+                   surroundings: FloatArray | None = None) -> tuple[list[Pose], FloatArray, np.ndarray]:
         """The ranked grasp poses, their scores in (0, 1] and their kinds (see :data:`KIND_NAMES`)."""
         p = np.asarray(points, dtype=float).reshape(-1, 3)
         p = p[np.isfinite(p).all(axis=1)]
@@ -549,10 +785,18 @@ class ClusterGraspPlanner:
             box = replace(box, z_min=z0, center=np.array([box.center[0], box.center[1], (z0 + box.z_max) / 2]))
         if len(q) > self.max_scored_points:
             q = q[np.linspace(0, len(q) - 1, self.max_scored_points).astype(int)]
-        cand = self._generate(q, box)
+        around = np.zeros((0, 3)) if surroundings is None else np.asarray(surroundings, dtype=float).reshape(-1, 3)
+        around = around[around[:, 2] > box.z_min + 1e-3]  # not the support's top
+        cand = self._generate(q, box, tight=len(around) > 0)
         if len(cand.kinds) == 0:
             return [], np.zeros(0), np.zeros(0, dtype=int)
         origins, scores, ok = self._score(q, cand)
+        cand, turn = self._aligned(q, cand, origins, ok, scores)
+        if len(cand.kinds) > len(ok):
+            origins, scores, ok = self._score(q, cand)
+        scores = scores * (1.0 - 0.25 * np.clip(np.abs(turn) / TWIST_SCALE, 0.0, 1.0))
+        if len(around):
+            scores = self._rank_by_clearance(cand, origins, ok, scores, around)
         idx = np.flatnonzero(ok)
         idx = idx[np.argsort(-scores[idx], kind="stable")]
         idx = self._dedupe(idx, origins, cand.frames)[: self.max_grasps]
@@ -566,6 +810,26 @@ class ClusterGraspPlanner:
         return poses, scores[idx], cand.kinds[idx]
 
     # ------------------------------------------------------------------ internals
+    def _rank_by_clearance(self, cand: _Candidates, origins: FloatArray, ok: np.ndarray, scores: FloatArray,
+                           around: FloatArray, batch: int = 64) -> FloatArray:
+        """The scores with the candidates whose body comes within :data:`BODY_CLEARANCE` of the
+        surroundings after the ones that clear them (the least blocked first). Clearance is computed
+        in score order, ``batch`` candidates at a time, until ``max_grasps`` clear ones are found
+        (the rest rank after them and keep their order)."""
+        order = np.flatnonzero(ok)
+        order = order[np.argsort(-scores[order], kind="stable")]
+        clear = np.full(len(scores), -np.inf)
+        found = 0
+        for start in range(0, len(order), batch):
+            idx = order[start:start + batch]
+            clear[idx] = body_clearance(self._body, cand.frames[idx], origins[idx], around)
+            found += int((clear[idx] >= BODY_CLEARANCE).sum())
+            if found >= self.max_grasps:
+                break
+        # unchecked candidates (after enough clear ones were found) rank after every checked one
+        factor = np.where(clear >= BODY_CLEARANCE, 1.0, 0.5 - 0.4 * np.clip((BODY_CLEARANCE - clear) / 0.05, 0.0, 1.0))
+        return scores * factor
+
     @staticmethod
     def _inliers(p: FloatArray, box: ClusterBox) -> np.ndarray:
         uv = (p[:, :2] - box.center[:2]) @ box.axes[:, :2].T
@@ -573,7 +837,7 @@ class ClusterGraspPlanner:
         return ((np.abs(uv[:, 0]) <= box.extents[0] / 2 + tol) & (np.abs(uv[:, 1]) <= box.extents[1] / 2 + tol)
                 & (p[:, 2] >= box.z_min - tol) & (p[:, 2] <= box.z_max + tol))
 
-    def _generate(self, q: FloatArray, box: ClusterBox) -> _Candidates:
+    def _generate(self, q: FloatArray, box: ClusterBox, tight: bool = False) -> _Candidates:
         h = self.hand
         frames: list[FloatArray] = []
         origins: list[FloatArray] = []
@@ -630,7 +894,7 @@ class ClusterGraspPlanner:
                 s_max.append(0.0)
 
         # overhead: closing across each box axis, offsets along the other
-        step = max(h.pad_width, 0.01)
+        step = TIGHT_OFFSET_STEP if tight else max(h.pad_width, 0.01)
         for k in (0, 1):
             c_axis, o_axis = box.axes[k], box.axes[1 - k]
             half_o = float(box.extents[1 - k]) / 2
@@ -648,25 +912,48 @@ class ClusterGraspPlanner:
         # the robot) into it; leaning away from it moves the wrist clear. Ranked after the vertical ones.
         if self.tilt > 0:
             centre = np.array([box.center[0], box.center[1], z_low + h.pad_width / 2 * math.sin(self.tilt)])
+            tilts = (self.tilt, -self.tilt, self.tilt / 2, -self.tilt / 2) if tight else (self.tilt, -self.tilt)
             for k in (0, 1):
                 c_axis = box.axes[k]
-                for tilt in (self.tilt, -self.tilt):
+                for tilt in tilts:
                     b_axis = _cross(c_axis, down)
                     a_vec = math.cos(tilt) * down + math.sin(tilt) * b_axis
                     for sign in (1.0, -1.0):
                         add(sign * c_axis, a_vec, centre, OVERHEAD, 1.0, penalty=0.04)
 
+        closings = [box.axes[0], box.axes[1]]  # the horizontal closing directions (half a turn)
         if box.is_round:
             # a round footprint can be closed across any direction: more yaws, so that one of them
-            # leaves the fingers clear of close neighbours
+            # leaves the fingers clear of close neighbours (and, in tight spaces, closes along a slot)
+            n_yaws = ROUND_YAWS_TIGHT if tight else ROUND_YAWS
             centre = np.array([box.center[0], box.center[1], z_low])
-            for k in range(1, ROUND_YAWS // 2):
-                if 2 * k == ROUND_YAWS // 2:
+            radius = float(min(box.extents)) / 2
+            reach = max(0.0, radius - h.pad_width / 2)
+            n_side = min(2, int(reach // step)) if tight else 0
+            for k in range(1, n_yaws // 2):
+                if 2 * k == n_yaws // 2:
                     continue  # that one is box.axes[1]
-                ang = k * math.pi / (ROUND_YAWS // 2)
+                ang = k * math.pi / (n_yaws // 2)
                 c_axis = math.cos(ang) * box.axes[0] + math.sin(ang) * box.axes[1]
-                for sign in (1.0, -1.0):
-                    add(sign * c_axis, down, centre, OVERHEAD, 1.0)
+                closings.append(c_axis)
+                other = _cross(c_axis, down)
+                for j in range(-n_side, n_side + 1):
+                    bal = 1.0 - min(1.0, abs(j * step) / max(radius, 1e-6))
+                    for sign in (1.0, -1.0):
+                        add(sign * c_axis, down, centre + j * step * other, OVERHEAD, bal)
+        if tight:
+            # leaning towards the closing axis: the wrist moves along the gap the hand closes in;
+            # the fingers reach lower on one side, so the grasp point rises by as much
+            reach_c = h.opening / 2 + h.finger_thickness
+            for c_axis in closings:
+                for lean in TIGHT_LEANS:
+                    centre = np.array([box.center[0], box.center[1], z_low + reach_c * math.sin(lean)])
+                    for sign in (1.0, -1.0):
+                        for side in (1.0, -1.0):
+                            cv = sign * c_axis
+                            a_vec = math.cos(lean) * down + side * math.sin(lean) * cv
+                            c_vec = math.cos(lean) * cv - side * math.sin(lean) * down
+                            add(c_vec, a_vec, centre, OVERHEAD, 1.0, penalty=LEAN_PENALTY)
 
         # side grasps, for tall objects
         if box.height >= self.side_min_height:
@@ -776,6 +1063,57 @@ class ClusterGraspPlanner:
                  + w[5] * depth)
         score = np.clip(cand.prior * score, 1e-3, 1.0)
         return origins, np.where(ok, score, 0.0), ok
+
+    def _settle(self, q: FloatArray, frames: FloatArray, origins: FloatArray) -> FloatArray:
+        """How far (rad, about each candidate's approach) closing would turn the object in the hand,
+        (M,): the pads squeeze it until it is as narrow between them as it gets, so it turns to the
+        nearest turn of the hand (within 15 degrees, 2.5 degree steps) at which the cloud between
+        the pads is narrowest (within 0.5 mm of the narrowest; the smallest such turn)."""
+        h = self.hand
+        deltas = np.radians(np.arange(-15.0, 15.01, 2.5))
+        k, d = len(frames), len(deltas)
+        if k == 0:
+            return np.zeros(0)
+        rz = np.zeros((d, 3, 3))
+        rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = (np.cos(deltas), -np.sin(deltas),
+                                                                           np.sin(deltas), np.cos(deltas), 1.0)
+        ff = np.einsum("kij,djl->kdil", frames, rz).reshape(k * d, 3, 3)
+        oo = np.repeat(origins, d, axis=0)
+        flat = ff.transpose(1, 0, 2).reshape(3, 3 * k * d)
+        local = (q @ flat).reshape(len(q), k * d, 3) - np.einsum("mk,mkj->mj", oo, ff)
+        b, c, a = local[..., 0], local[..., 1], local[..., 2]
+        between = (np.abs(b) < h.pad_width / 2) & (a >= -h.palm_dist) & (a <= h.tip) & (np.abs(c) < h.opening / 2)
+        width = (np.where(between, c, -np.inf).max(axis=0) - np.where(between, c, np.inf).min(axis=0)).reshape(k, d)
+        width = np.where(np.isfinite(width), width, np.inf)
+        near = width <= width.min(axis=1, keepdims=True) + 5e-4
+        cost = np.where(near, np.abs(deltas)[None, :], np.inf)
+        out = deltas[np.argmin(cost, axis=1)]
+        return np.where(np.isfinite(width.min(axis=1)), out, 0.0)
+
+    def _aligned(self, q: FloatArray, cand: _Candidates, origins: FloatArray, ok: np.ndarray, scores: FloatArray,
+                 best: int = 16, min_turn: float = math.radians(3.0)) -> tuple[_Candidates, FloatArray]:
+        """The ``best`` valid candidates that are not side grasps, checked for how far closing would
+        turn the object (:meth:`_settle`); each that turns it ``min_turn`` or more gets a copy
+        turned about the approach by as much (the pads flat on the faces). Returns the candidates
+        with the copies appended and each candidate's turn (rad; 0 for the copies and the others)."""
+        idx = np.flatnonzero(ok & (cand.kinds != SIDE))
+        idx = idx[np.argsort(-scores[idx], kind="stable")][:best]
+        turn = np.zeros(len(cand.kinds))
+        if len(idx) == 0:
+            return cand, turn
+        turn[idx] = self._settle(q, cand.frames[idx], origins[idx])
+        idx = idx[np.abs(turn[idx]) >= min_turn]
+        if len(idx) == 0:
+            return cand, turn
+        t = turn[idx]
+        rz = np.zeros((len(idx), 3, 3))
+        rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = np.cos(t), -np.sin(t), np.sin(t), np.cos(t), 1.0
+        frames = cand.frames[idx] @ rz
+        out = _Candidates(np.concatenate([cand.frames, frames]), np.concatenate([cand.origins, cand.origins[idx]]),
+                          np.concatenate([cand.kinds, cand.kinds[idx]]), np.concatenate([cand.prior, cand.prior[idx]]),
+                          np.concatenate([cand.balance, cand.balance[idx]]), np.concatenate([cand.orth, np.ones(len(idx))]),
+                          np.concatenate([cand.s_max, cand.s_max[idx]]), np.concatenate([cand.half_a, cand.half_a[idx]]))
+        return out, np.concatenate([turn, np.zeros(len(idx))])
 
     @staticmethod
     def _dedupe(idx: np.ndarray, origins: FloatArray, frames: FloatArray) -> np.ndarray:

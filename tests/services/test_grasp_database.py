@@ -336,7 +336,7 @@ class StubPlanner:
         self.grasps = grasps
         self.calls = 0
 
-    def plan(self, target: GraspableObject, support_z: float | None = None) -> list[Grasp]:
+    def plan(self, target: GraspableObject, support_z: float | None = None, surroundings: Any = None) -> list[Grasp]:
         self.calls += 1
         return list(self.grasps)
 

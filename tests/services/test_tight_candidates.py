@@ -1,0 +1,149 @@
+"""The cluster planner in tight spaces (synthetic clusters and surroundings, seeded, no simulator):
+the hand's body model, the surroundings' points, closing along a slot, the hand off-centre in a
+gap that is not centred on the target, and grasps that would turn the object in the hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from bt_manip.geometry import Pose, quat_from_axis_angle
+from bt_manip.msgs import CollisionObject
+from bt_manip.robot import load_robot
+from bt_manip.services.grasp_planning import (
+    BODY_CLEARANCE,
+    ClusterGraspPlanner,
+    body_clearance,
+    fit_bounding_box,
+    surface_points,
+    surroundings_points,
+)
+from tests.services.test_grasp_planning import TABLE, box_cluster, cylinder_cluster, target
+
+
+@pytest.fixture(scope="module")
+def planner() -> ClusterGraspPlanner:
+    return ClusterGraspPlanner(load_robot("panda"))
+
+
+def _box(name: str, size: tuple[float, float, float], xy: tuple[float, float], yaw: float) -> CollisionObject:
+    return CollisionObject(name, "box", size, Pose.of([xy[0], xy[1], TABLE + size[2] / 2],
+                                                       quat_from_axis_angle([0, 0, 1], yaw)))
+
+
+def _at(centre: tuple[float, float], angle: float, distance: float) -> tuple[float, float]:
+    return centre[0] + distance * math.cos(angle), centre[1] + distance * math.sin(angle)
+
+
+def _slot(centre: tuple[float, float], normal: float, half_width: float, gap_wall: float,
+          gap_box: float) -> list[CollisionObject]:
+    """A 25 cm wall ``gap_wall`` beyond a target of ``half_width`` along ``normal`` and a 16 cm box
+    ``gap_box`` on the other side."""
+    wall = _box("wall", (0.02, 0.35, 0.25), _at(centre, normal, half_width + gap_wall + 0.01), normal)
+    box = _box("box", (0.04, 0.06, 0.16), _at(centre, normal + math.pi, half_width + gap_box + 0.02), normal)
+    return [wall, box]
+
+
+def _frames(planner: ClusterGraspPlanner, grasps) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """(M, 3, 3) frames (other, closing, approach) and (M, 3) origins of the grasps."""
+    basis = planner.hand.basis
+    frames = np.array([g.grasp_pose.rotation @ basis for g in grasps])
+    return frames, np.array([g.grasp_pose.p for g in grasps])
+
+
+def _clearance(planner: ClusterGraspPlanner, grasps, around: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
+    frames, origins = _frames(planner, grasps)
+    return body_clearance(planner._body, frames, origins, around)
+
+
+def test_the_hand_body_has_the_wrist_wider_than_the_palm_behind_it(planner: ClusterGraspPlanner) -> None:
+    body = planner.hand.body
+    assert len(body) >= 4   # the palm, two fingers, the wrist (panda_link7)
+    across = [float(np.ptp(v[:, 0])) for v in body]   # along the other axis (across the closing one)
+    wrist = body[int(np.argmax(across))]
+    assert max(across) > 0.08   # the wrist is 8.8 cm across, the palm 6.4 cm
+    assert -0.17 < wrist[:, 2].min() < wrist[:, 2].max() < -0.09   # 10 to 16 cm behind the grasp point
+
+
+def test_surface_points_lie_on_boxes_cylinders_and_spheres() -> None:
+    to_robot = Pose()
+    box = surface_points(CollisionObject("b", "box", (0.1, 0.06, 0.2), Pose.of([0.5, 0.1, 0.1])), to_robot)
+    inside = np.abs(box - [0.5, 0.1, 0.1]) <= np.array([0.05, 0.03, 0.1]) + 1e-9
+    assert inside.all() and np.isclose(np.abs(box - [0.5, 0.1, 0.1]) / [0.05, 0.03, 0.1], 1.0).any(axis=1).all()
+    assert len(box) > 300
+    cyl = surface_points(CollisionObject("c", "cylinder", (0.03, 0.1), Pose.of([0.4, 0.0, 0.05])), to_robot)
+    r = np.hypot(cyl[:, 0] - 0.4, cyl[:, 1])
+    assert (r <= 0.03 + 1e-9).all() and (np.isclose(r, 0.03) | np.isclose(np.abs(cyl[:, 2] - 0.05), 0.05)).all()
+    sph = surface_points(CollisionObject("s", "sphere", (0.04,), Pose.of([0.3, 0.0, 0.04])), to_robot)
+    np.testing.assert_allclose(np.linalg.norm(sph - [0.3, 0.0, 0.04], axis=1), 0.04, atol=1e-9)
+    assert len(surface_points(CollisionObject("m", "mesh", (), mesh="x.obj"), to_robot)) == 0
+
+
+def test_open_scenes_get_the_same_candidates_as_before(planner: ClusterGraspPlanner) -> None:
+    rng = np.random.default_rng(4)
+    pts = box_cluster(rng, (0.5, 0.05), (0.05, 0.04, 0.08), 0.3)
+    plain = planner.plan(target(pts), support_z=TABLE)
+    far = surroundings_points([_box("far", (0.05, 0.05, 0.2), (0.8, 0.4), 0.0)], Pose(), (0.5, 0.05))
+    assert len(far) == 0   # nothing within reach of the hand
+    same = planner.plan(target(pts), support_z=TABLE, surroundings=far)
+    assert [g.grasp_pose.p.tolist() for g in same] == [g.grasp_pose.p.tolist() for g in plain]
+
+
+def test_a_can_in_a_slot_off_the_round_grid_is_closed_along_the_slot(planner: ClusterGraspPlanner) -> None:
+    rng = np.random.default_rng(11)
+    centre, radius, normal = (0.5, 0.0), 0.022, math.radians(107.0)   # the slot runs at 17 degrees
+    pts = cylinder_cluster(rng, centre, radius, 0.06)
+    around = surroundings_points(_slot(centre, normal, radius, 0.025, 0.028), Pose(), centre)
+    plain = planner.plan(target(pts), support_z=TABLE)
+    # without the surroundings the best candidate's hand or wrist reaches into the wall or the box
+    assert _clearance(planner, plain[:1], around)[0] < BODY_CLEARANCE
+    grasps = planner.plan(target(pts), support_z=TABLE, surroundings=around)
+    first = grasps[0]
+    assert _clearance(planner, [first], around)[0] >= BODY_CLEARANCE
+    c = first.grasp_pose.rotation @ planner.hand.closing
+    slot = normal - math.pi / 2
+    off = abs((math.atan2(c[1], c[0]) - slot + math.pi / 2) % math.pi - math.pi / 2)
+    assert off < math.radians(20.0), math.degrees(off)   # along the slot, not across it
+
+
+def test_a_block_in_a_slot_not_centred_on_it_is_grasped_towards_the_wider_gap(planner: ClusterGraspPlanner) -> None:
+    rng = np.random.default_rng(5)
+    centre, yaw = (0.45, -0.15), 0.4
+    pts = box_cluster(rng, centre, (0.05, 0.046, 0.075), yaw)
+    normal = yaw - math.pi / 2           # the block's 4.6 cm side faces the wall
+    around = surroundings_points(_slot(centre, normal, 0.023, 0.038, 0.022), Pose(), centre)
+    grasps = planner.plan(target(pts), support_z=TABLE, surroundings=around)
+    clear = _clearance(planner, grasps, around)
+    assert clear[0] >= BODY_CLEARANCE
+    shift = (grasps[0].grasp_pose.p[:2] - centre) @ np.array([math.cos(normal), math.sin(normal)])
+    assert shift > 0.004, shift   # towards the wall, 3.8 cm away, from the box 2.2 cm away
+
+
+def test_a_grasp_that_would_turn_the_object_in_the_hand_gets_a_turned_copy(planner: ClusterGraspPlanner) -> None:
+    """Pads 10 degrees off a bar's faces meet them at a corner: closing turns the bar by 10 degrees
+    (it ends narrowest between the pads). Such a candidate gets a copy turned by as much, which
+    outranks it."""
+    rng = np.random.default_rng(8)
+    bar = box_cluster(rng, (0.5, 0.0), (0.06, 0.02, 0.015), 0.0)
+    box = fit_bounding_box(bar)
+    cand = planner._generate(bar, box)
+    t = math.radians(10.0)
+    rz = np.array([[math.cos(t), -math.sin(t), 0], [math.sin(t), math.cos(t), 0], [0, 0, 1]])
+    cand = cand.__class__(cand.frames @ rz, *[getattr(cand, f) for f in ("origins", "kinds", "prior", "balance",
+                                                                             "orth", "s_max", "half_a")])
+    origins, scores, ok = planner._score(bar, cand)
+    turned, turn = planner._aligned(bar, cand, origins, ok, scores)
+    assert len(turned.kinds) > len(cand.kinds)
+    best = int(np.argmax(np.where(ok, scores, -1)))
+    assert abs(abs(turn[best]) - t) <= math.radians(2.5)
+    closing = turned.frames[len(cand.kinds):, :, 1]
+    # the copies of the candidates closing across the bar (y) close along y, the pads flat on its
+    # long faces; the best of all is one of them
+    across = np.abs(closing[:, 1]) > math.cos(math.radians(20.0))
+    assert across.any() and (np.abs(closing[across, 0]) < math.sin(math.radians(4.0))).all()  # 2.5 degree steps
+    o2, s2, ok2 = planner._score(bar, turned)
+    s2 = s2 * (1.0 - 0.25 * np.clip(np.abs(turn) / math.radians(15.0), 0.0, 1.0))
+    top = int(np.argmax(np.where(ok2, s2, -1)))
+    assert top >= len(cand.kinds) and abs(turned.frames[top, 0, 1]) < math.sin(math.radians(3.0))
