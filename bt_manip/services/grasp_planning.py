@@ -80,9 +80,6 @@ LEAN_PENALTY = 0.15
 #: A candidate whose body (:attr:`HandGeometry.body`) clears the surroundings by less than this
 #: (m) ranks after the ones that clear them.
 BODY_CLEARANCE = 0.002
-#: A candidate whose closing would turn the object in the hand by this angle (rad) or more loses
-#: a quarter of its score (:meth:`ClusterGraspPlanner._settle`).
-TWIST_SCALE = math.radians(15.0)
 
 
 # --------------------------------------------------------------------------- bounding box
@@ -692,11 +689,6 @@ class ClusterGraspPlanner:
     leans towards the closing axis (:data:`TIGHT_LEANS`); candidates whose hand and wrist boxes
     (:attr:`HandGeometry.body`, swept along the approach) come within :data:`BODY_CLEARANCE` of the
     surroundings rank after the ones that clear them (:func:`body_clearance`).
-
-    The best candidates (not side grasps) are checked for how far closing would turn the object in
-    the hand (:meth:`_settle`: pads at an angle to the faces they squeeze meet them at a corner and
-    turn the object until it is narrowest between them, which misplaces it by that angle): the
-    turn costs score, and each such candidate gets a copy turned about the approach by as much.
     """
 
     #: Score weights: contact, centring, margin, balance, orthogonality, depth (sum 1).
@@ -791,10 +783,6 @@ class ClusterGraspPlanner:
         if len(cand.kinds) == 0:
             return [], np.zeros(0), np.zeros(0, dtype=int)
         origins, scores, ok = self._score(q, cand)
-        cand, turn = self._aligned(q, cand, origins, ok, scores)
-        if len(cand.kinds) > len(ok):
-            origins, scores, ok = self._score(q, cand)
-        scores = scores * (1.0 - 0.25 * np.clip(np.abs(turn) / TWIST_SCALE, 0.0, 1.0))
         if len(around):
             scores = self._rank_by_clearance(cand, origins, ok, scores, around)
         idx = np.flatnonzero(ok)
@@ -1063,57 +1051,6 @@ class ClusterGraspPlanner:
                  + w[5] * depth)
         score = np.clip(cand.prior * score, 1e-3, 1.0)
         return origins, np.where(ok, score, 0.0), ok
-
-    def _settle(self, q: FloatArray, frames: FloatArray, origins: FloatArray) -> FloatArray:
-        """How far (rad, about each candidate's approach) closing would turn the object in the hand,
-        (M,): the pads squeeze it until it is as narrow between them as it gets, so it turns to the
-        nearest turn of the hand (within 15 degrees, 2.5 degree steps) at which the cloud between
-        the pads is narrowest (within 0.5 mm of the narrowest; the smallest such turn)."""
-        h = self.hand
-        deltas = np.radians(np.arange(-15.0, 15.01, 2.5))
-        k, d = len(frames), len(deltas)
-        if k == 0:
-            return np.zeros(0)
-        rz = np.zeros((d, 3, 3))
-        rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = (np.cos(deltas), -np.sin(deltas),
-                                                                           np.sin(deltas), np.cos(deltas), 1.0)
-        ff = np.einsum("kij,djl->kdil", frames, rz).reshape(k * d, 3, 3)
-        oo = np.repeat(origins, d, axis=0)
-        flat = ff.transpose(1, 0, 2).reshape(3, 3 * k * d)
-        local = (q @ flat).reshape(len(q), k * d, 3) - np.einsum("mk,mkj->mj", oo, ff)
-        b, c, a = local[..., 0], local[..., 1], local[..., 2]
-        between = (np.abs(b) < h.pad_width / 2) & (a >= -h.palm_dist) & (a <= h.tip) & (np.abs(c) < h.opening / 2)
-        width = (np.where(between, c, -np.inf).max(axis=0) - np.where(between, c, np.inf).min(axis=0)).reshape(k, d)
-        width = np.where(np.isfinite(width), width, np.inf)
-        near = width <= width.min(axis=1, keepdims=True) + 5e-4
-        cost = np.where(near, np.abs(deltas)[None, :], np.inf)
-        out = deltas[np.argmin(cost, axis=1)]
-        return np.where(np.isfinite(width.min(axis=1)), out, 0.0)
-
-    def _aligned(self, q: FloatArray, cand: _Candidates, origins: FloatArray, ok: np.ndarray, scores: FloatArray,
-                 best: int = 16, min_turn: float = math.radians(3.0)) -> tuple[_Candidates, FloatArray]:
-        """The ``best`` valid candidates that are not side grasps, checked for how far closing would
-        turn the object (:meth:`_settle`); each that turns it ``min_turn`` or more gets a copy
-        turned about the approach by as much (the pads flat on the faces). Returns the candidates
-        with the copies appended and each candidate's turn (rad; 0 for the copies and the others)."""
-        idx = np.flatnonzero(ok & (cand.kinds != SIDE))
-        idx = idx[np.argsort(-scores[idx], kind="stable")][:best]
-        turn = np.zeros(len(cand.kinds))
-        if len(idx) == 0:
-            return cand, turn
-        turn[idx] = self._settle(q, cand.frames[idx], origins[idx])
-        idx = idx[np.abs(turn[idx]) >= min_turn]
-        if len(idx) == 0:
-            return cand, turn
-        t = turn[idx]
-        rz = np.zeros((len(idx), 3, 3))
-        rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = np.cos(t), -np.sin(t), np.sin(t), np.cos(t), 1.0
-        frames = cand.frames[idx] @ rz
-        out = _Candidates(np.concatenate([cand.frames, frames]), np.concatenate([cand.origins, cand.origins[idx]]),
-                          np.concatenate([cand.kinds, cand.kinds[idx]]), np.concatenate([cand.prior, cand.prior[idx]]),
-                          np.concatenate([cand.balance, cand.balance[idx]]), np.concatenate([cand.orth, np.ones(len(idx))]),
-                          np.concatenate([cand.s_max, cand.s_max[idx]]), np.concatenate([cand.half_a, cand.half_a[idx]]))
-        return out, np.concatenate([turn, np.zeros(len(idx))])
 
     @staticmethod
     def _dedupe(idx: np.ndarray, origins: FloatArray, frames: FloatArray) -> np.ndarray:

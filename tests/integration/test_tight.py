@@ -43,3 +43,34 @@ def test_flat_mesh_4cm_behind_a_20cm_tower_is_picked_leaving_the_tower() -> None
     # the grasp leans away from the tower (the wrist would stand on it otherwise)
     approach = quat_to_matrix(run.outcome.results["pickup"].grasp.grasp_pose.orientation)[:, 2]
     assert approach[2] < -0.8 and approach[0] < -0.2
+
+
+PLACE = {"approach": {"direction": [0, 0, -1], "desired_distance": 0.10, "min_distance": 0.05},
+         "desired_retreat_distance": 0.10, "min_retreat_distance": 0.05}
+
+
+def test_can_in_a_slot_off_the_round_grid_is_picked_and_placed_closing_along_the_slot() -> None:
+    """The slot runs at 17 degrees, between a 25 cm wall 2.5 cm away and a 16 cm box 2.8 cm away:
+    the cluster planner's round closing directions 30 degrees apart put the hand or the wrist into
+    one of them; with the surroundings it closes along the slot."""
+    goal = {"pickup": {"target": "can", **PICKUP}, "place": {"locations": [{"xy": [0.45, -0.25], "yaw": 0.0}], **PLACE}}
+    run = run_task("pick_and_place", SCENES / "tight_slot_round.yaml", goal)
+    assert run.outcome.status is Status.SUCCESS, run.outcome.results["pickup"].attempted_grasp_results
+    closing = quat_to_matrix(run.outcome.results["pickup"].grasp.grasp_pose.orientation)[:, 1]
+    slot = np.array([np.cos(np.radians(17.0)), np.sin(np.radians(17.0)), 0.0])
+    across = closing - closing[2] * np.array([0.0, 0.0, 1.0])   # its horizontal part (the grasp may lean)
+    assert abs(float(across @ slot)) > np.cos(np.radians(20.0)) * np.linalg.norm(across), closing
+    final = run.outcome.objects["can"].position
+    assert np.hypot(final[0] - 0.45, final[1] + 0.25) < 0.02
+    assert run.moved("neighbour") < 0.01
+
+
+def test_block_in_a_slot_not_centred_on_it_is_picked_with_the_hand_towards_the_wider_gap() -> None:
+    """A 15.5 cm box 2.2 cm on one side, a 27 cm wall 3.8 cm on the other: centred, the wrist
+    (8.8 cm across) touches the box; the hand sits towards the wall."""
+    run = run_task("pickup", SCENES / "tight_slot_offset.yaml", {"pickup": {"target": "block", **PICKUP}})
+    lifted(run, "block")
+    assert run.moved("neighbour") < 0.01
+    grasp = run.outcome.results["pickup"].grasp.grasp_pose.p
+    towards_wall = np.array([np.cos(0.4 - np.pi / 2), np.sin(0.4 - np.pi / 2)])
+    assert float((np.asarray(grasp[:2]) - [0.45, -0.15]) @ towards_wall) > 0.004

@@ -1,6 +1,6 @@
 """The cluster planner in tight spaces (synthetic clusters and surroundings, seeded, no simulator):
 the hand's body model, the surroundings' points, closing along a slot, the hand off-centre in a
-gap that is not centred on the target, and grasps that would turn the object in the hand."""
+gap that is not centred on the target."""
 
 from __future__ import annotations
 
@@ -16,7 +16,6 @@ from bt_manip.services.grasp_planning import (
     BODY_CLEARANCE,
     ClusterGraspPlanner,
     body_clearance,
-    fit_bounding_box,
     surface_points,
     surroundings_points,
 )
@@ -119,31 +118,3 @@ def test_a_block_in_a_slot_not_centred_on_it_is_grasped_towards_the_wider_gap(pl
     assert clear[0] >= BODY_CLEARANCE
     shift = (grasps[0].grasp_pose.p[:2] - centre) @ np.array([math.cos(normal), math.sin(normal)])
     assert shift > 0.004, shift   # towards the wall, 3.8 cm away, from the box 2.2 cm away
-
-
-def test_a_grasp_that_would_turn_the_object_in_the_hand_gets_a_turned_copy(planner: ClusterGraspPlanner) -> None:
-    """Pads 10 degrees off a bar's faces meet them at a corner: closing turns the bar by 10 degrees
-    (it ends narrowest between the pads). Such a candidate gets a copy turned by as much, which
-    outranks it."""
-    rng = np.random.default_rng(8)
-    bar = box_cluster(rng, (0.5, 0.0), (0.06, 0.02, 0.015), 0.0)
-    box = fit_bounding_box(bar)
-    cand = planner._generate(bar, box)
-    t = math.radians(10.0)
-    rz = np.array([[math.cos(t), -math.sin(t), 0], [math.sin(t), math.cos(t), 0], [0, 0, 1]])
-    cand = cand.__class__(cand.frames @ rz, *[getattr(cand, f) for f in ("origins", "kinds", "prior", "balance",
-                                                                             "orth", "s_max", "half_a")])
-    origins, scores, ok = planner._score(bar, cand)
-    turned, turn = planner._aligned(bar, cand, origins, ok, scores)
-    assert len(turned.kinds) > len(cand.kinds)
-    best = int(np.argmax(np.where(ok, scores, -1)))
-    assert abs(abs(turn[best]) - t) <= math.radians(2.5)
-    closing = turned.frames[len(cand.kinds):, :, 1]
-    # the copies of the candidates closing across the bar (y) close along y, the pads flat on its
-    # long faces; the best of all is one of them
-    across = np.abs(closing[:, 1]) > math.cos(math.radians(20.0))
-    assert across.any() and (np.abs(closing[across, 0]) < math.sin(math.radians(4.0))).all()  # 2.5 degree steps
-    o2, s2, ok2 = planner._score(bar, turned)
-    s2 = s2 * (1.0 - 0.25 * np.clip(np.abs(turn) / math.radians(15.0), 0.0, 1.0))
-    top = int(np.argmax(np.where(ok2, s2, -1)))
-    assert top >= len(cand.kinds) and abs(turned.frames[top, 0, 1]) < math.sin(math.radians(3.0))
