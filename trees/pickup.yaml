@@ -80,7 +80,7 @@ subtrees:
                     children:
                       - CheckBlackboard: {name: open_loop_lift_asked, key: $goal.use_reactive_lift, value: false}
                       - InterpolatedMove: {name: lift, translation: $goal.lift, goal: $goal, stage: lift,
-                                           failure_code: LIFT_FAILED}
+                                           held_start_contacts: true, failure_code: LIFT_FAILED}
                 - Sequence:
                     name: reactive_lift_branch
                     children:

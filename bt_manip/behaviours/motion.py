@@ -6,7 +6,9 @@ RUNNING while the arm moves and report a result code on failure (see :mod:`.outc
 
 from __future__ import annotations
 
+import logging
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -20,6 +22,8 @@ from bt_manip.services.base import CollisionContext, ExecStatus, Services
 from bt_manip.services.cartesian import ANCHOR_LIMIT_TOLERANCE
 from bt_manip.services.contexts import STAGES, stage_context
 from bt_manip.services.feasibility import translation_frame
+
+log = logging.getLogger(__name__)
 
 _CODE_CHOICES = ("", *CODE_NAMES)
 
@@ -122,6 +126,22 @@ class MoveArmTo(ArmMotion):
         return result.path, ""
 
 
+def held_start_contacts(s: Services, ctx: CollisionContext, q: np.ndarray) -> CollisionContext:
+    """``ctx`` with the pairs of a held object and another object (not a robot link) that are in
+    contact at ``q`` allowed: what perception's padded boxes of objects standing side by side
+    overlap by where the objects themselves do not touch."""
+    held = set(s.scene.attached_objects())
+    if not held:
+        return ctx
+    links = set(s.robot.links)
+    pairs = {(c.a, c.b) for c in s.scene.contacts(q, ctx, s.hand.finger_positions())
+             if (c.a in held or c.b in held) and c.a not in links and c.b not in links}
+    if pairs:
+        log.info("%s: the held object touches %s at the start; allowed along the line", ", ".join(sorted(held)),
+                 ", ".join(sorted(b if a in held else a for a, b in pairs)))
+    return replace(ctx, allowed=ctx.allowed | frozenset(pairs)) if pairs else ctx
+
+
 @register_node
 class InterpolatedMove(ArmMotion):
     """Moves the hand along a straight line (interpolated IK), honouring min and desired distances."""
@@ -136,6 +156,10 @@ class InterpolatedMove(ArmMotion):
         Port.input("anchor_contact", "float", default=0.0,
                    description="depth (m) the measured start may touch something when the line moves away "
                                "(the retreat after a release, tracking error); 0: the start must be free"),
+        Port.input("held_start_contacts", "bool", default=False,
+                   description="the held object may keep touching the objects it touches at the start (the "
+                               "lift: the padded boxes perception fits to a target and a neighbour 2 cm "
+                               "away overlap where the objects do not)"),
         Port.output("achieved", "float", description="distance achieved (m)"),
         *ArmMotion.COMMON_PORTS,
     )
@@ -172,7 +196,10 @@ class InterpolatedMove(ArmMotion):
         direction, frame, desired, minimum = self._line()
         start = np.asarray(s.arm.joint_positions(), dtype=float)
         t0 = time.perf_counter()
-        res = s.cartesian.line(start, direction, desired, frame=frame, ctx=self.context(),
+        ctx = self.context()
+        if self.read("held_start_contacts"):
+            ctx = held_start_contacts(s, ctx, start)
+        res = s.cartesian.line(start, direction, desired, frame=frame, ctx=ctx,
                                fingers=s.hand.finger_positions(), anchor_contact=float(self.read("anchor_contact")))
         s.record("cartesian_path", time.perf_counter() - t0)
         self.write("achieved", float(res.distance))

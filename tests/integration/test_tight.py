@@ -74,3 +74,12 @@ def test_block_in_a_slot_not_centred_on_it_is_picked_with_the_hand_towards_the_w
     grasp = run.outcome.results["pickup"].grasp.grasp_pose.p
     towards_wall = np.array([np.cos(0.4 - np.pi / 2), np.sin(0.4 - np.pi / 2)])
     assert float((np.asarray(grasp[:2]) - [0.45, -0.15]) @ towards_wall) > 0.004
+
+
+def test_can_whose_perceived_box_overlaps_a_neighbours_is_lifted() -> None:
+    """The lift starts with the can's padded box in the neighbour's padded box (the objects stand
+    2.1 cm apart): the held object may keep the contacts it has at the start (the lift's
+    ``held_start_contacts``); the lift used to fail at its anchor, LIFT_FAILED."""
+    run = run_task("pickup", SCENES / "tight_can_beside_box.yaml", {"pickup": {"target": "can", **PICKUP}})
+    lifted(run, "can")
+    assert run.moved("tower") < 0.01
