@@ -360,6 +360,10 @@ def _pick_place_section(pp: dict[str, Any], last: bool = True) -> list[str]:
     if pe.get("median") is not None and not math.isnan(pe["median"]):
         lines += ["", f"Placement error (object vs the place location): median {1e3 * pe['median']:.1f} mm, max "
                       f"{1e3 * pe.get('max', math.nan):.1f} mm."]
+    om = pp.get("others_moved_m") or {}
+    if om.get("max") is not None:
+        lines += ["", f"Other objects moved: at most {1e3 * om['max']:.1f} mm; "
+                      f"{om.get('over_tolerance', 0)} scenes over 10 mm."]
     if not last:
         lines.append("")
         return lines

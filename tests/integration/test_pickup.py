@@ -39,14 +39,17 @@ def test_unknown_objects_of_the_mixed_scene_are_picked(name: str) -> None:
     assert_lifted(run, name)
 
 
-def test_wall_beside_the_object_fails_first_grasps_then_one_succeeds() -> None:
+def test_wall_beside_the_object_grasps_into_it_rank_last_and_are_rejected() -> None:
+    """The cluster planner sees the wall (its surroundings): the grasps whose hand reaches into it
+    rank after the ones that clear it; the feasibility test still rejects them."""
     run = run_task("pickup", SCENES / "wall_beside.yaml", {"pickup": {"target": "box1", "lift": LIFT}})
     assert_lifted(run, "box1")
-    c = codes(run)
-    assert c[0] == "GRASP_IN_COLLISION" and c[-1] == "SUCCESS"
-    tested = run.blackboard["tested"]
-    assert tested[0][1].result_code is G.GRASP_IN_COLLISION
-    assert any(r.result_code is G.SUCCESS for _, r in tested[1:])
+    assert codes(run)[-1] == "SUCCESS"
+    tested = [r.result_code for _, r in run.blackboard["tested"]]
+    assert tested[0] is G.SUCCESS
+    assert G.GRASP_IN_COLLISION in tested
+    assert sum(c is G.GRASP_IN_COLLISION for c in tested[len(tested) // 2:]) >= sum(
+        c is G.GRASP_IN_COLLISION for c in tested[:len(tested) // 2])
 
 
 def test_unreachable_object_is_unfeasible_with_every_attempt_listed_and_unmoved() -> None:
