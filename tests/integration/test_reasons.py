@@ -32,8 +32,13 @@ def test_an_executed_failure_carries_the_failing_node_and_its_message() -> None:
 
 def test_wall_beside_rejections_name_the_fingers_and_the_wall_in_result_log_and_console(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # grasps closing across y first (the cluster planner ranks those last: it sees the wall), then
+    # one closing across x
+    across_x = {**overhead(0.5, 0.0, 0.07), "grasp_pose": {"position": [0.5, 0.0, 0.07],
+                                                           "orientation": [0.7071068, 0.7071068, 0, 0]}}
     goal = tmp_path / "goal.yaml"
-    goal.write_text(yaml.safe_dump({"pickup": {"target": "box1", "lift": LIFT}}))
+    goal.write_text(yaml.safe_dump({"pickup": {"target": "box1", "lift": LIFT, "desired_grasps": [
+        overhead(0.5, 0.0, 0.07), overhead(0.5, 0.005, 0.07), across_x]}}))
     out, log = tmp_path / "r.json", tmp_path / "run.jsonl"
     assert run(["-v", "run", "pickup", "--scene", str(SCENES / "wall_beside.yaml"), "--goal", str(goal),
                 "--json", str(out), "--log", str(log)]) == 0
