@@ -39,7 +39,7 @@ class StubPlanner:
         self.grasps = grasps
         self.support_z: list[float | None] = []
 
-    def plan(self, target: GraspableObject, support_z: float | None = None) -> list[Grasp]:
+    def plan(self, target: GraspableObject, support_z: float | None = None, surroundings: Any = None) -> list[Grasp]:
         self.support_z.append(support_z)
         return list(self.grasps)
 
