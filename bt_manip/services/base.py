@@ -275,6 +275,15 @@ class CartesianResult:
             return []
         return self.pose_fn(self.path)
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Copies and pickles carry the poses, not the planner's FK (``pose_fn`` holds the planner,
+        which holds modules and a physics client): the poses are computed first, so a copy answers
+        ``poses`` alike without its planner (the tick bench's recorded answers, Ray's results)."""
+        state = dict(self.__dict__)
+        state["poses"] = self.poses
+        state["pose_fn"] = None
+        return state
+
 
 @runtime_checkable
 class CartesianPlanner(Protocol):

@@ -276,3 +276,15 @@ def test_anchor_a_hair_beyond_a_limit_is_taken_as_on_it(robot, kin):
     assert robot.within_limits(res.path) and res.path[0][6] == pytest.approx(robot.upper[6])
     q[6] = robot.upper[6] + 0.06
     assert cart.line(q, [0.0, 0.0, 1.0], 0.05).reason is StopReason.OUT_OF_REACH
+
+
+def test_a_result_copies_and_pickles_with_its_poses_and_without_its_planner(robot, kin):
+    import copy
+    import pickle
+
+    cart, _ = planner(robot, kin)
+    res = cart.line(robot.home, [0.0, 0.0, 1.0], 0.05)
+    for twin in (copy.deepcopy(res), pickle.loads(pickle.dumps(res))):
+        assert twin.pose_fn is None and np.array_equal(twin.path, res.path)
+        assert len(twin.poses) == len(res.poses) == len(res.path)
+        assert all(np.allclose(a.matrix(), b.matrix()) for a, b in zip(twin.poses, res.poses))
