@@ -64,7 +64,7 @@ from bt_manip.errors import BtManipError
 from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, quat_angle, quat_from_axis_angle, quat_from_rpy
 from bt_manip.robot import RobotModel, resolve_asset
 from bt_manip.services.grasp_database import GraspRecord, ModelRecord
-from bt_manip.services.grasp_planning import HandGeometry
+from bt_manip.services.hand_geometry import HandGeometry
 from sim_world._native import new_client, quiet
 from sim_world.perception import model_id_of, model_key
 from sim_world.scene import ObjectSpec, load_scene, scene_names

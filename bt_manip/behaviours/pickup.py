@@ -16,7 +16,7 @@ from bt_manip.msgs import Grasp, GraspResult, GraspResultCode, ManipulationResul
 from bt_manip.reasons import summarise_results
 from bt_manip.services.base import Services
 from bt_manip.services.feasibility import FeasibilityTester
-from bt_manip.services.grasp_planning import support_height, surroundings_points
+from bt_manip.services.grasp_surroundings import support_height, surroundings_points
 
 log = logging.getLogger(__name__)
 

@@ -12,15 +12,9 @@ from bt_manip.geometry import Pose
 from bt_manip.msgs import Grasp, GraspableObject, GripperTranslation, PointCluster, Vector3Stamped
 from bt_manip.robot import load_robot
 from bt_manip.services.base import GraspPlanner
-from bt_manip.services.grasp_planning import (
-    OVERHEAD,
-    SIDE,
-    ClusterGraspPlanner,
-    HandGeometry,
-    fit_bounding_box,
-    lift_pose,
-    pregrasp_pose,
-)
+from bt_manip.services.cluster_box import fit_bounding_box
+from bt_manip.services.grasp_planning import OVERHEAD, SIDE, ClusterGraspPlanner, lift_pose, pregrasp_pose
+from bt_manip.services.hand_geometry import HandGeometry
 
 TABLE = 0.40          # table top height in robot_frame (m)
 CAMERA = np.array([-0.2, 0.0, 1.2])   # a head camera behind and above the robot base
