@@ -21,7 +21,8 @@ from bt_manip.geometry import Pose
 from bt_manip.goals import SceneInfo
 from bt_manip.robot import RobotModel, load_robot
 from bt_manip.services.base import PerceptionResult, Services
-from bt_manip.services.recognition import ModelFitRecogniser, ModelShape
+from bt_manip.services.object_model import ModelRecord
+from bt_manip.services.recognition import ModelFitRecogniser
 from sim_world.camera import SimCamera
 from sim_world.controllers import SimArmController, SimClock, SimHandController
 from sim_world.perception import ModelRegistry, SimPerception
@@ -327,10 +328,10 @@ def build_database_planner(robot: RobotModel, grasp_db: Any, seed: int = 0) -> A
 def build_recogniser(models: ModelRegistry, database_planner: Any) -> ModelFitRecogniser:
     """The recogniser of a session: the grasp database's models (when one is open), then the scene's
     declared known shapes not in it (the stand-in object database; shapes only, never poses)."""
-    shapes: list[ModelShape] = []
+    shapes: list[ModelRecord] = []
     db = getattr(database_planner, "db", None)
     if db is not None:
-        shapes += [ModelShape.of(m) for m in db.models()]
+        shapes += db.models()
     recogniser = ModelFitRecogniser([*shapes, *models.shapes()])
     if db is not None:  # the planner offers symmetric twins by the periods the recogniser reduces yaws by
         database_planner.symmetry = recogniser.symmetry

@@ -28,14 +28,14 @@ import logging
 import math
 import time
 import zlib
-from dataclasses import dataclass
 
 import numpy as np
 
 from bt_manip.geometry import FloatArray, Pose, quat_from_axis_angle
 from bt_manip.msgs import CollisionObject, GraspableObject, ObjectModelPose, PointCluster
 from bt_manip.services.base import PerceptionResult
-from bt_manip.services.recognition import CameraView, ModelFitRecogniser, ModelShape, Recognition, mesh_file
+from bt_manip.services.object_model import ModelRecord
+from bt_manip.services.recognition import CameraView, ModelFitRecogniser, Recognition, mesh_file
 from sim_world.camera import Frame, SimCamera
 from sim_world.scene import ObjectSpec, Scene
 from sim_world.world import SimWorld
@@ -49,29 +49,6 @@ RESTING_GAP = 0.25
 
 
 # --------------------------------------------------------------------------- known models
-@dataclass(frozen=True)
-class KnownModel:
-    """A model of the (stand-in) object database.
-
-    Attributes:
-        model_id: Stable integer id (a checksum of the shape description).
-        key: The shape description, e.g. ``cylinder r=0.0300 h=0.1200``.
-        shape: ``box``, ``cylinder``, ``sphere`` or ``mesh``.
-        dimensions: As :class:`~bt_manip.msgs.CollisionObject` (m).
-        mesh: URDF path for ``mesh``.
-        scale: Mesh scale.
-        resting: (roll, pitch) of the shape standing on a support (rad).
-    """
-
-    model_id: int
-    key: str
-    shape: str
-    dimensions: tuple[float, ...]
-    mesh: str = ""
-    scale: float = 1.0
-    resting: tuple[float, float] = (0.0, 0.0)
-
-
 def model_key(spec: ObjectSpec) -> str:
     """A canonical description of an object's shape (same shape, same key)."""
     if spec.shape == "box":
@@ -92,8 +69,8 @@ def model_id_of(key: str) -> int:
 class ModelRegistry:
     """The known shapes of a scene, by stable model id (until a grasp database exists)."""
 
-    def __init__(self, models: dict[int, KnownModel] | None = None) -> None:
-        self.models: dict[int, KnownModel] = dict(models or {})
+    def __init__(self, models: dict[int, ModelRecord] | None = None) -> None:
+        self.models: dict[int, ModelRecord] = dict(models or {})
 
     @staticmethod
     def from_scene(scene: Scene) -> ModelRegistry:
@@ -104,25 +81,24 @@ class ModelRegistry:
                 reg.add(spec)
         return reg
 
-    def add(self, spec: ObjectSpec) -> KnownModel:
+    def add(self, spec: ObjectSpec) -> ModelRecord:
         """Register ``spec``'s shape; returns its model."""
         key = model_key(spec)
         mid = model_id_of(key)
         if spec.shape == "urdf":
-            m = KnownModel(mid, key, "mesh", (), str(spec.urdf), spec.scale, (spec.roll, spec.pitch))
+            m = ModelRecord(mid, key, spec.name, "mesh", (), str(spec.urdf), spec.scale, resting=(spec.roll, spec.pitch))
         else:
-            m = KnownModel(mid, key, spec.shape, tuple(spec.dimensions))
+            m = ModelRecord(mid, key, spec.name, spec.shape, tuple(spec.dimensions))
         self.models[mid] = m
         return m
 
-    def model(self, model_id: int) -> KnownModel:
+    def model(self, model_id: int) -> ModelRecord:
         """The model of an id (KeyError when unknown)."""
         return self.models[model_id]
 
-    def shapes(self) -> list[ModelShape]:
-        """The models as the recogniser takes them."""
-        return [ModelShape(m.model_id, m.key, m.shape, m.dimensions, m.mesh, m.scale, m.resting)
-                for _, m in sorted(self.models.items())]
+    def shapes(self) -> list[ModelRecord]:
+        """The models, by id (as the recogniser takes them)."""
+        return [m for _, m in sorted(self.models.items())]
 
 
 # --------------------------------------------------------------------------- box fitting
@@ -202,7 +178,7 @@ def spec_collision_object(spec: ObjectSpec, pose: Pose, name: str | None = None)
     return CollisionObject(name or spec.name, spec.shape, tuple(spec.dimensions), pose)
 
 
-def model_collision_object(model: ModelShape, name: str, pose: Pose) -> CollisionObject:
+def model_collision_object(model: ModelRecord, name: str, pose: Pose) -> CollisionObject:
     """The collision object of a recognised model at its fitted pose (world frame)."""
     if model.shape == "mesh":
         return CollisionObject(name, "mesh", (), pose, str(mesh_file(model.mesh)), model.scale)

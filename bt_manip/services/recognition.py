@@ -37,14 +37,14 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from bt_manip.errors import BtManipError
-from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, rot_x, rot_y, rot_z
+from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, rot_z
 from bt_manip.robot import resolve_asset
+from bt_manip.services.object_model import ModelRecord
 
 #: Surface sampling step (m) of the model point sets.
 SAMPLE_SPACING = 0.003
@@ -55,41 +55,6 @@ class RecognitionError(BtManipError):
 
 
 # --------------------------------------------------------------------------- inputs
-@dataclass(frozen=True)
-class ModelShape:
-    """What the recogniser needs of a database model.
-
-    Attributes:
-        model_id: The database's model id.
-        key: Its canonical shape description.
-        shape: ``box``, ``cylinder``, ``sphere`` or ``mesh``.
-        dimensions: As :class:`~bt_manip.msgs.CollisionObject` (m).
-        mesh: URDF file (a path, or a name in pybullet_data) for ``mesh``.
-        scale: Mesh scale.
-        resting: (roll, pitch) (rad) of the model standing on a support.
-    """
-
-    model_id: int
-    key: str
-    shape: str
-    dimensions: tuple[float, ...] = ()
-    mesh: str = ""
-    scale: float = 1.0
-    resting: tuple[float, float] = (0.0, 0.0)
-
-    @staticmethod
-    def of(record: Any) -> ModelShape:
-        """From any record with the same attributes (a grasp database ``ModelRecord``)."""
-        roll, pitch = (float(a) for a in record.resting)
-        return ModelShape(int(record.model_id), str(record.key), str(record.shape),
-                          tuple(float(d) for d in record.dimensions), str(record.mesh), float(record.scale), (roll, pitch))
-
-    @property
-    def resting_rotation(self) -> FloatArray:
-        """The model frame's rotation in the resting frame."""
-        return rot_y(self.resting[1]) @ rot_x(self.resting[0])
-
-
 @dataclass(frozen=True, eq=False)
 class CameraView:
     """The camera a cluster was seen by (OpenGL conventions, as pybullet's renderer).
@@ -307,7 +272,7 @@ def _mesh_surface(mesh: str, scale: float, step: float, directions: int = 96) ->
     return p[first], n
 
 
-def surface_points(model: ModelShape, step: float = SAMPLE_SPACING) -> tuple[FloatArray, FloatArray]:
+def surface_points(model: ModelRecord, step: float = SAMPLE_SPACING) -> tuple[FloatArray, FloatArray]:
     """(points, outward normals), (N, 3) each, of a model's surface in its own frame.
 
     Raises:
@@ -342,7 +307,7 @@ def _measured_symmetry(points: FloatArray, step: float) -> float:
     return 2 * math.pi
 
 
-def symmetry_of(model: ModelShape, points: FloatArray | None = None, step: float = SAMPLE_SPACING) -> float:
+def symmetry_of(model: ModelRecord, points: FloatArray | None = None, step: float = SAMPLE_SPACING) -> float:
     """A model's symmetry period (rad) about its resting vertical (0: any angle; 2 pi: none)."""
     upright = abs(model.resting[0]) < 1e-6 and abs(model.resting[1]) < 1e-6
     if model.shape == "sphere" or (upright and model.shape == "cylinder"):
@@ -363,7 +328,7 @@ def reduce_yaw(yaw: float, period: float) -> float:
 
 @dataclass(eq=False)
 class _Prepared:
-    model: ModelShape
+    model: ModelRecord
     points: FloatArray  # resting frame
     normals: FloatArray
     tree: cKDTree
@@ -379,7 +344,7 @@ class ModelFitRecogniser:
     :class:`~bt_manip.services.base.Recogniser`.
 
     Args:
-        models: The known models (a grasp database's ``ModelRecord``s or :class:`ModelShape`s).
+        models: The known models (:class:`~bt_manip.services.object_model.ModelRecord`).
         inlier_distance: A cluster point within this of the surface (m) is an inlier.
         min_inliers: The least inlier fraction to accept.
         min_coverage: The least coverage of the expected-visible surface to accept.
@@ -388,7 +353,7 @@ class ModelFitRecogniser:
         max_points: Clusters are subsampled to at most this many points for the fit (seeded).
     """
 
-    def __init__(self, models: Iterable[object], *, inlier_distance: float = 0.003, min_inliers: float = 0.95,
+    def __init__(self, models: Iterable[ModelRecord], *, inlier_distance: float = 0.003, min_inliers: float = 0.95,
                  min_coverage: float = 0.9, min_score: float = 0.85, size_margin: float = 0.02,
                  max_points: int = 1500, step: float = SAMPLE_SPACING) -> None:
         self.inlier_distance = float(inlier_distance)
@@ -398,11 +363,10 @@ class ModelFitRecogniser:
         self.size_margin = float(size_margin)
         self.max_points = int(max_points)
         self.step = float(step)
-        self.models: dict[int, ModelShape] = {}
+        self.models: dict[int, ModelRecord] = {}
         self._prepared: dict[int, _Prepared] = {}
         for m in models:
-            shape = m if isinstance(m, ModelShape) else ModelShape.of(m)
-            self.models.setdefault(shape.model_id, shape)
+            self.models.setdefault(m.model_id, m)
 
     def model_ids(self) -> list[int]:
         """The ids of the models it tries."""
@@ -614,5 +578,5 @@ def pose_error(estimate: Pose, truth: Pose, symmetry: float) -> tuple[float, flo
     return dpos, float(math.hypot(abs(yaw), tilt))
 
 
-__all__ = ["CameraView", "ModelFit", "ModelFitRecogniser", "ModelShape", "Recognition", "RecognitionError",
+__all__ = ["CameraView", "ModelFit", "ModelFitRecogniser", "ModelRecord", "Recognition", "RecognitionError",
            "mesh_file", "pose_error", "reduce_yaw", "surface_points", "symmetry_of"]

@@ -239,11 +239,11 @@ def world_grasps(planner: DatabaseGraspPlanner, model: ModelRecord, pose: Pose) 
 @pytest.mark.parametrize(("model", "turns"), [(SQUARE, 4), (BLOCK, 2)])
 def test_a_symmetric_model_gets_the_same_grasps_at_each_equivalent_yaw(db: GraspDatabase, model: ModelRecord,
                                                                         turns: int) -> None:
-    from bt_manip.services.recognition import ModelShape, symmetry_of
+    from bt_manip.services.recognition import symmetry_of
 
     records = [grasp(0.01, 0.9, yaw=0.3), grasp(-0.005, 0.7, yaw=1.2)]
     db.replace_grasps(model, hand_record(ROBOT), records)
-    period = symmetry_of(ModelShape.of(model))  # the recogniser's period: pi/2 for the square box, pi for the block
+    period = symmetry_of(model)  # the recogniser's period: pi/2 for the square box, pi for the block
     assert period == pytest.approx(2 * math.pi / turns)
     planner = DatabaseGraspPlanner(ROBOT, db)  # the period from the database's model, as the recogniser has it
     theta = 0.4

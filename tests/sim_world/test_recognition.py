@@ -14,9 +14,9 @@ import yaml
 from bt_manip.geometry import Pose
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import Recogniser
+from bt_manip.services.object_model import ModelRecord
 from bt_manip.services.recognition import (
     ModelFitRecogniser,
-    ModelShape,
     Recognition,
     RecognitionError,
     pose_error,
@@ -37,7 +37,7 @@ CUBE = {"shape": "box", "size": [0.035, 0.035, 0.035]}
 DUCK = {"shape": "urdf", "urdf": "duck_vhacd.urdf", "scale": 0.7, "roll": 1.5708}
 
 
-def models_of(*shapes: dict[str, Any]) -> list[ModelShape]:
+def models_of(*shapes: dict[str, Any]) -> list[ModelRecord]:
     """The recogniser's models of scene shapes (through the scene registry, as perception builds them)."""
     data = {"table": TABLE, "objects": [{"name": f"m{i}", **s, "xy": [0.4, -0.4 + 0.2 * i], "known": True}
                                         for i, s in enumerate(shapes)]}
@@ -113,11 +113,11 @@ def test_symmetry_periods() -> None:
     assert symmetry_of(can) == 0.0
     assert symmetry_of(cube) == pytest.approx(math.pi / 2)
     # measured on the surface when the model does not stand upright: a can lying on its side, a block on its end
-    lying = ModelShape(1, "lying can", "cylinder", (0.03, 0.12), resting=(math.pi / 2, 0.0))
+    lying = ModelRecord(1, "lying can", "lying can", "cylinder", (0.03, 0.12), resting=(math.pi / 2, 0.0))
     assert symmetry_of(lying) == pytest.approx(math.pi)
-    on_end = ModelShape(2, "block on end", "box", (0.06, 0.03, 0.05), resting=(0.0, math.pi / 2))
+    on_end = ModelRecord(2, "block on end", "block on end", "box", (0.06, 0.03, 0.05), resting=(0.0, math.pi / 2))
     assert symmetry_of(on_end) == pytest.approx(math.pi)
-    duck = ModelShape(3, "duck", "mesh", (), "duck_vhacd.urdf", 0.7, (1.5708, 0.0))
+    duck = ModelRecord(3, "duck", "duck", "mesh", (), "duck_vhacd.urdf", 0.7, resting=(1.5708, 0.0))
     assert symmetry_of(duck) == pytest.approx(2 * math.pi)
     assert reduce_yaw(math.pi / 2 + 0.1, math.pi / 2) == pytest.approx(0.1)
     assert reduce_yaw(1.0, 0.0) == 0.0
@@ -185,9 +185,9 @@ def test_a_mesh_model_is_recognised(panda: RobotModel) -> None:
 
 def test_bad_models_are_reported() -> None:
     with pytest.raises(RecognitionError, match="shape 'torus'"):
-        surface_points(ModelShape(5, "torus", "torus", (0.1,)))
+        surface_points(ModelRecord(5, "torus", "torus", "torus", (0.1,)))
     with pytest.raises(RecognitionError, match="'nope.urdf' not found"):
-        surface_points(ModelShape(6, "mesh nope", "mesh", (), "nope.urdf"))
+        surface_points(ModelRecord(6, "mesh nope", "nope", "mesh", (), "nope.urdf"))
 
 
 def test_too_few_points_stay_unknown(recogniser: ModelFitRecogniser, panda: RobotModel) -> None:
@@ -214,7 +214,7 @@ def test_the_block_recognised_either_side_of_its_yaw_boundary_gets_the_same_gras
 
     with GraspDatabase.open(DEFAULT_DB) as db:
         block = db.model("block")
-        rec = ModelFitRecogniser([ModelShape.of(block)])
+        rec = ModelFitRecogniser([block])
         planner = DatabaseGraspPlanner(panda, db, order="clutter", max_grasps=10, symmetry=rec.symmetry)
         seen = []
         for yaw in (math.pi / 2 - 0.01, math.pi / 2 + 0.01):
