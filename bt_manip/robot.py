@@ -6,15 +6,15 @@ code through :class:`RobotModel`.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from bt_manip.errors import ConfigError, InputError, Problem, choices_text, suggest
+from bt_manip.errors import ConfigError, InputError, Problem, ServiceError, choices_text, suggest
 from bt_manip.geometry import FloatArray, Pose
+from bt_manip.urdf import read_urdf, resolve_asset
 from bt_manip.yamlio import Checker, YamlDoc, load_yaml
 
 #: Directory of the shipped robot configurations.
@@ -39,27 +39,6 @@ INTEGER_KEYS = ("max_tries", "max_adjustments", "distal_rows", "slip_lift_ticks"
 LIMIT_KEYS = ("lower", "upper", "velocity", "acceleration", "effort")
 TOP_KEYS = ("name", "urdf", "base_pose", "control_rate_hz", "home", "joint_limits", "hand", "gripper",
             "collision")
-
-
-def pybullet_data_path() -> Path:
-    """The directory of pybullet_data's assets."""
-    import pybullet_data  # a data-only package; importing it does not start pybullet
-
-    return Path(pybullet_data.getDataPath())
-
-
-def resolve_asset(name: str, relative_to: Path | None = None) -> Path | None:
-    """Find a file: absolute, relative to ``relative_to``, or inside pybullet_data."""
-    p = Path(name)
-    candidates = [p] if p.is_absolute() else []
-    if not p.is_absolute():
-        if relative_to is not None:
-            candidates.append(relative_to / p)
-        candidates += [Path.cwd() / p, pybullet_data_path() / p]
-    for c in candidates:
-        if c.is_file():
-            return c.resolve()
-    return None
 
 
 @dataclass(frozen=True)
@@ -261,17 +240,9 @@ class RobotModel:
 
 
 def _urdf_names(path: Path) -> tuple[list[str], dict[str, dict[str, Any]]]:
-    root = ET.parse(path).getroot()
-    links = [e.get("name", "") for e in root.findall("link")]
-    joints: dict[str, dict[str, Any]] = {}
-    for e in root.findall("joint"):
-        lim = e.find("limit")
-        joints[e.get("name", "")] = {
-            "type": e.get("type"),
-            "lower": float(lim.get("lower", "nan")) if lim is not None else None,
-            "upper": float(lim.get("upper", "nan")) if lim is not None else None,
-        }
-    return links, joints
+    doc = read_urdf(path)
+    joints = {j.name: {"type": j.type, "lower": j.lower, "upper": j.upper} for j in doc.joints.values()}
+    return list(doc.links), joints
 
 
 def _tactile(c: Checker, hand: dict[str, Any],
@@ -373,7 +344,7 @@ def robot_from_doc(doc: YamlDoc, base_dir: Path) -> RobotModel:
     if urdf_path is not None:
         try:
             links, ujoints = _urdf_names(urdf_path)
-        except ET.ParseError as exc:
+        except ServiceError as exc:
             c.error(("urdf",), f"cannot parse URDF '{urdf_path.name}': {exc}")
 
     base = Pose()

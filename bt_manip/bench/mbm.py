@@ -21,9 +21,9 @@ A malformed file raises :class:`~bt_manip.errors.InputError` naming the file (in
 
 from __future__ import annotations
 
+import math
 import re
 import tarfile
-import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +36,7 @@ from bt_manip.errors import InputError, Problem, choices_text, suggest
 from bt_manip.geometry import FloatArray, Pose
 from bt_manip.msgs import CollisionObject
 from bt_manip.robot import RobotModel
+from bt_manip.urdf import read_urdf
 from bt_manip.yamlio import Checker, YamlDoc, parse_yaml, type_name
 
 _FILE_RE = re.compile(r"^(scene|request)(\d+)\.ya?ml$")
@@ -177,12 +178,8 @@ def _require(c: Checker, value: Any, path: tuple[Any, ...], required: tuple[str,
 
 def finger_limits(robot: RobotModel) -> list[tuple[float, float]]:
     """(lower, upper) of each of ``hand.hand_joints`` from the URDF (m)."""
-    root = ET.parse(robot.urdf_path).getroot()
-    limits: dict[str, tuple[float, float]] = {}
-    for joint in root.findall("joint"):
-        lim = joint.find("limit")
-        if lim is not None and "lower" in lim.attrib and "upper" in lim.attrib:
-            limits[joint.get("name", "")] = (float(lim.get("lower", "0")), float(lim.get("upper", "0")))
+    limits = {j.name: (j.lower, j.upper) for j in read_urdf(robot.urdf_path).joints.values()
+              if j.lower is not None and j.upper is not None and not (math.isnan(j.lower) or math.isnan(j.upper))}
     return [limits.get(j, (robot.gripper.closed_position, robot.gripper.open_position)) for j in robot.hand.hand_joints]
 
 

@@ -75,10 +75,8 @@ are loaded as pybullet loads them.
 from __future__ import annotations
 
 import logging
-import math
 import os
 import tempfile
-import xml.etree.ElementTree as ET
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -90,9 +88,20 @@ import numpy as np
 
 from bt_manip.errors import ServiceError, choices_text, suggest
 from bt_manip.geometry import FloatArray, Pose, quat_of_rows
+from bt_manip.meshes import (
+    Box,
+    box_of_points,
+    collision_points,
+    corners,
+    hull_vertices,
+    inner_spheres,
+    obj_vertices,
+    slab_boxes,
+)
 from bt_manip.msgs import CollisionObject
-from bt_manip.robot import RobotModel, resolve_asset
+from bt_manip.robot import RobotModel
 from bt_manip.services.base import ALL, CollisionContext, Contact
+from bt_manip.urdf import read_urdf, resolve_asset
 
 log = logging.getLogger(__name__)
 
@@ -101,9 +110,6 @@ log = logging.getLogger(__name__)
 BROAD_PHASE_MARGIN = 0.005
 #: Random configurations sampled to find the parent-grandparent pairs that always touch.
 ALWAYS_TOUCH_SAMPLES = 256
-#: Target slab length (m) when cutting a link's hull into boxes, and the most slabs per link.
-SLAB_LENGTH = 0.06
-MAX_SLABS = 4
 #: Cells per joint of the distance grids of self pairs that depend on two joints only, and the
 #: distance (m) beyond which a grid cell is simply "far".
 GRID_CELLS = 64
@@ -125,127 +131,8 @@ CHUNK = 1024
 
 
 # --------------------------------------------------------------------------- small math helpers
-def _rpy_matrix(r: float, p: float, y: float) -> FloatArray:
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
-def _origin(elem: ET.Element | None) -> FloatArray:
-    """A URDF ``<origin>`` as a 4x4 matrix (identity when absent)."""
-    m = np.eye(4)
-    if elem is None:
-        return m
-    xyz = [float(v) for v in elem.get("xyz", "0 0 0").split()]
-    rpy = [float(v) for v in elem.get("rpy", "0 0 0").split()]
-    m[:3, :3] = _rpy_matrix(*rpy)
-    m[:3, 3] = xyz
-    return m
-
-
-def _pose_matrix(pose: Pose) -> FloatArray:
-    return pose.matrix()
-
-
-def _hull_vertices(points: FloatArray | None) -> FloatArray:
-    """The vertices (K, 3) of the convex hull of ``points`` (all of them when the hull is degenerate;
-    none without points)."""
-    if points is None or len(points) < 4:
-        return np.zeros((0, 3)) if points is None else np.asarray(points, dtype=float).reshape(-1, 3)
-    from scipy.spatial import ConvexHull, QhullError
-
-    try:
-        return np.asarray(points, dtype=float)[ConvexHull(points).vertices]
-    except (QhullError, ValueError):
-        return np.asarray(points, dtype=float)
-
-
 def _skew(a: FloatArray) -> FloatArray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-def _obj_vertices(path: Path) -> FloatArray:
-    """Vertices (V, 3) of a Wavefront .obj file."""
-    pts = []
-    with open(path, encoding="utf-8", errors="replace") as f:
-        for line in f:
-            if line.startswith("v "):
-                parts = line.split()
-                pts.append((float(parts[1]), float(parts[2]), float(parts[3])))
-    if not pts:
-        raise ServiceError(f"mesh '{path}' has no vertices")
-    return np.array(pts)
-
-
-def _box_of_points(points: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Centre (3,) and half extents (3,) of the axis-aligned box of points (V, 3)."""
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    return (lo + hi) / 2, (hi - lo) / 2
-
-
-def _corners(center: FloatArray, half: FloatArray) -> FloatArray:
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-    return center + signs * half
-
-
-@dataclass
-class _Box:
-    """An oriented bounding box in some frame: ``x = R @ u * half + center`` for u in [-1, 1]^3."""
-
-    center: FloatArray  # (3,)
-    rot: FloatArray  # (3, 3)
-    half: FloatArray  # (3,)
-
-
-def _slab_boxes(points: FloatArray, slab: float = SLAB_LENGTH, max_slabs: int = MAX_SLABS) -> list[_Box]:
-    """Tight boxes (in the points' frame) covering the convex hull of ``points`` (V, 3).
-
-    The hull is cut into slabs across its longest extent; each slab's box is the exact bounding
-    box of hull-and-slab (the hull's vertices inside the slab plus the points where the hull's
-    edges cross the slab's planes). Their union contains the hull, and is much tighter than one
-    box for long links.
-    """
-    c, h = _box_of_points(points)
-    axis = int(np.argmax(h))
-    k = int(min(max_slabs, max(1, math.ceil(2 * h[axis] / slab))))
-    if k == 1:
-        return [_Box(c, np.eye(3), h)]
-    try:
-        from scipy.spatial import ConvexHull
-
-        hull = ConvexHull(points)
-    except Exception:  # degenerate (flat) geometry: one box
-        return [_Box(c, np.eye(3), h)]
-    verts = points[hull.vertices]
-    edges = set()
-    for tri in hull.simplices:
-        for i in range(3):
-            a, b = int(tri[i]), int(tri[(i + 1) % 3])
-            edges.add((min(a, b), max(a, b)))
-    ea = points[[e[0] for e in edges]]
-    eb = points[[e[1] for e in edges]]
-    lo = c[axis] - h[axis]
-    cuts = lo + 2 * h[axis] * np.arange(k + 1) / k
-    cross = []
-    for x in cuts[1:-1]:
-        da, db = ea[:, axis] - x, eb[:, axis] - x
-        m = (da * db) < 0
-        t = (da[m] / (da[m] - db[m]))[:, None]
-        pts = ea[m] + t * (eb[m] - ea[m])
-        pts[:, axis] = x
-        cross.append(pts)
-    boxes = []
-    for i in range(k):
-        a0, a1 = cuts[i], cuts[i + 1]
-        inside = verts[(verts[:, axis] >= a0) & (verts[:, axis] <= a1)]
-        sel = [inside] + [cross[j - 1] for j in (i, i + 1) if 1 <= j <= k - 1]
-        pts = np.concatenate(sel)
-        if len(pts) == 0:
-            continue
-        bc, bh = _box_of_points(pts)
-        boxes.append(_Box(bc, np.eye(3), bh))
-    return boxes
 
 
 def _mv(M: FloatArray, v: FloatArray) -> FloatArray:
@@ -269,8 +156,8 @@ class _Link:
     jtype: str  # revolute, continuous, prismatic, fixed
     axis: FloatArray  # (3,) in the joint frame
     joint: str
-    box: _Box | None = None  # collision geometry bound in the link frame
-    boxes: list[_Box] = field(default_factory=list)  # tighter cover of the geometry (link frame)
+    box: Box | None = None  # collision geometry bound in the link frame
+    boxes: list[Box] = field(default_factory=list)  # tighter cover of the geometry (link frame)
     spheres: list[tuple[FloatArray, float]] = field(default_factory=list)  # inside the geometry (link frame)
     points: FloatArray | None = None  # (V, 3) points whose hull bounds the geometry (link frame)
     hull: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))  # the vertices of their hull
@@ -347,160 +234,41 @@ class _BodyModel:
         return T[..., :3, :3], T[..., :3, 3]
 
 
-def _parse_urdf(path: Path) -> tuple[ET.Element, str, dict[str, ET.Element], dict[str, ET.Element]]:
-    """Root element, base link name, links by name, joints by child link name."""
-    try:
-        root = ET.parse(path).getroot()
-    except (ET.ParseError, OSError) as exc:
-        raise ServiceError(f"cannot read URDF '{path}': {exc}") from None
-    links = {e.get("name", ""): e for e in root.findall("link")}
-    joints = {}
-    for j in root.findall("joint"):
-        child = j.find("child")
-        if child is not None:
-            joints[child.get("link", "")] = j
-    bases = [n for n in links if n not in joints]
-    if len(bases) != 1:
-        raise ServiceError(f"URDF '{path}' must have exactly one root link, found {choices_text(bases)}")
-    return root, bases[0], links, joints
-
-
-def _mesh_file(name: str, urdf_dir: Path) -> Path | None:
-    for prefix in ("package://", "file://"):
-        if name.startswith(prefix):
-            name = name[len(prefix):]
-    p = Path(name)
-    if p.is_absolute():
-        return p if p.is_file() else None
-    for cand in (urdf_dir / p, Path.cwd() / p):
-        if cand.is_file():
-            return cand.resolve()
-    return resolve_asset(name)
-
-
-def _collision_points(link: ET.Element, urdf_dir: Path) -> FloatArray | None:
-    """Points (V, 3) in the link frame whose box bounds the link's collision geometry, or None."""
-    out = []
-    for col in link.findall("collision"):
-        o = _origin(col.find("origin"))
-        g = col.find("geometry")
-        if g is None or len(g) == 0:
-            continue
-        shape = g[0]
-        if shape.tag == "box":
-            size = np.array([float(v) for v in shape.get("size", "0 0 0").split()])
-            pts = _corners(np.zeros(3), size / 2)
-        elif shape.tag == "cylinder":
-            r, h = float(shape.get("radius", "0")), float(shape.get("length", "0"))
-            pts = _corners(np.zeros(3), np.array([r, r, h / 2]))
-        elif shape.tag == "sphere":
-            r = float(shape.get("radius", "0"))
-            pts = _corners(np.zeros(3), np.array([r, r, r]))
-        elif shape.tag == "mesh":
-            f = _mesh_file(shape.get("filename", ""), urdf_dir)
-            scale = np.array([float(v) for v in shape.get("scale", "1 1 1").split()])
-            if f is None or f.suffix.lower() != ".obj":
-                return None  # unknown bounds: the caller falls back to pybullet's AABB
-            pts = _obj_vertices(f) * scale
-        else:
-            continue
-        out.append(pts @ o[:3, :3].T + o[:3, 3])
-    if not out:
-        return np.zeros((0, 3))
-    return np.concatenate(out)
-
-
-def _inner_spheres(link: ET.Element, urdf_dir: Path, boxes: list[_Box]) -> list[tuple[FloatArray, float]]:
-    """Spheres (centre in the link frame, radius) lying inside the link's collision geometry.
-
-    Only for a link with one collision element: a primitive, or a single-group ``.obj`` mesh
-    (which pybullet turns into its convex hull). One sphere per slab box: centred at the box
-    centre, as large as the hull's faces allow; spheres under 5 mm are dropped. Used to prove a
-    collision without asking pybullet.
-    """
-    cols = link.findall("collision")
-    if len(cols) != 1:
-        return []
-    o = _origin(cols[0].find("origin"))
-    g = cols[0].find("geometry")
-    if g is None or len(g) == 0:
-        return []
-    shape = g[0]
-    out: list[tuple[FloatArray, float]] = []
-    if shape.tag == "mesh":
-        f = _mesh_file(shape.get("filename", ""), urdf_dir)
-        if f is None or f.suffix.lower() != ".obj":
-            return []
-        with open(f, encoding="utf-8", errors="replace") as fh:
-            if sum(1 for line in fh if line.startswith(("o ", "g "))) > 1:
-                return []  # several groups: pybullet may build a compound, not one hull
-        scale = np.array([float(v) for v in shape.get("scale", "1 1 1").split()])
-        pts = (_obj_vertices(f) * scale) @ o[:3, :3].T + o[:3, 3]
-        try:
-            from scipy.spatial import ConvexHull
-
-            eq = ConvexHull(pts).equations  # n . x + d <= 0 inside, |n| = 1
-        except Exception:
-            return []
-        for bx in boxes:
-            r = float(np.min(-(eq[:, :3] @ bx.center + eq[:, 3])))
-            if r > 0.005:
-                out.append((bx.center.copy(), r))
-    elif shape.tag in ("box", "cylinder", "sphere"):
-        if shape.tag == "box":
-            r = min(float(v) for v in shape.get("size", "0 0 0").split()) / 2
-        elif shape.tag == "cylinder":
-            r = min(float(shape.get("radius", "0")), float(shape.get("length", "0")) / 2)
-        else:
-            r = float(shape.get("radius", "0"))
-        if r > 0.005:
-            out.append((o[:3, 3].copy(), r))
-    return out
-
-
 def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
     """The kinematic model and link boxes of a body loaded from ``urdf`` (with useFixedBase)."""
-    _, base_name, links_xml, joints_xml = _parse_urdf(urdf)
-    name_to_index = {base_name: -1}
+    doc = read_urdf(urdf)
+    name_to_index = {doc.base: -1}
     for i in range(pb.getNumJoints(body, physicsClientId=cid)):
         info = pb.getJointInfo(body, i, physicsClientId=cid)
         name_to_index[info[12].decode()] = i
-    links: list[_Link] = [_Link(-1, base_name, -2, np.eye(4), "fixed", np.zeros(3), "")]
+    links: list[_Link] = [_Link(-1, doc.base, -2, np.eye(4), "fixed", np.zeros(3), "")]
     movable: list[str] = []
     for i in range(pb.getNumJoints(body, physicsClientId=cid)):
         info = pb.getJointInfo(body, i, physicsClientId=cid)
         lname = info[12].decode()
-        j = joints_xml[lname]
-        jtype = j.get("type", "fixed")
-        axis_e = j.find("axis")
-        axis = np.array([float(v) for v in (axis_e.get("xyz", "1 0 0") if axis_e is not None else "1 0 0").split()])
-        if np.linalg.norm(axis) > 0:
-            axis = axis / np.linalg.norm(axis)
-        parent = j.find("parent")
-        pname = parent.get("link", "") if parent is not None else ""
-        links.append(_Link(i, lname, name_to_index[pname], _origin(j.find("origin")), jtype, axis,
-                           j.get("name", "")))
-        if jtype in ("revolute", "continuous", "prismatic"):
-            movable.append(j.get("name", ""))
+        j = doc.joint_of(lname)
+        assert j is not None  # pybullet loaded the same file
+        links.append(_Link(i, lname, name_to_index[j.parent], j.origin, j.type, j.axis, j.name))
+        if j.movable:
+            movable.append(j.name)
     dyn = pb.getDynamicsInfo(body, -1, physicsClientId=cid)
     inertial = Pose.of(dyn[3], dyn[4]).matrix()
     model = _BodyModel(body, links, {lk.name: k for k, lk in enumerate(links)}, movable, inertial)
-    urdf_dir = urdf.parent
     fallback = []
     for lk in links:
         has_geom = bool(pb.getCollisionShapeData(body, lk.index, physicsClientId=cid))
         if not has_geom:
             continue
-        pts = _collision_points(links_xml[lk.name], urdf_dir)
+        pts = collision_points(doc.links[lk.name])
         if pts is None or len(pts) == 0:
             fallback.append(lk)
             continue
-        c, h = _box_of_points(pts)
-        lk.box = _Box(c, np.eye(3), h)
-        lk.boxes = _slab_boxes(pts)
-        lk.spheres = _inner_spheres(links_xml[lk.name], urdf_dir, lk.boxes)
+        c, h = box_of_points(pts)
+        lk.box = Box(c, np.eye(3), h)
+        lk.boxes = slab_boxes(pts)
+        lk.spheres = inner_spheres(doc.links[lk.name], lk.boxes)
         lk.points = pts
-        lk.hull = _hull_vertices(pts)
+        lk.hull = hull_vertices(pts)
     if fallback:  # bound by pybullet's world AABB at the zero configuration, expressed in the link frame
         qz = np.zeros((1, len(movable)))
         base = _body_base_matrix(pb, cid, body, model)
@@ -508,10 +276,10 @@ def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
         for lk in fallback:
             k = model.by_name[lk.name]
             lo, hi = pb.getAABB(body, lk.index, physicsClientId=cid)
-            corners = _corners((np.array(lo) + np.array(hi)) / 2, (np.array(hi) - np.array(lo)) / 2)
-            local = (corners - pos[0, k]) @ rot[0, k]
-            c, h = _box_of_points(local)
-            lk.box = _Box(c, np.eye(3), h)
+            world = corners((np.array(lo) + np.array(hi)) / 2, (np.array(hi) - np.array(lo)) / 2)
+            local = (world - pos[0, k]) @ rot[0, k]
+            c, h = box_of_points(local)
+            lk.box = Box(c, np.eye(3), h)
             lk.boxes = [lk.box]
     return model
 
@@ -527,7 +295,7 @@ def _body_base_matrix(pb: Any, cid: int, body: int, model: _BodyModel) -> FloatA
 class _Object:
     msg: CollisionObject
     body: int
-    box: _Box  # bound in the object's frame
+    box: Box  # bound in the object's frame
     inertial: FloatArray  # (4, 4) object frame -> pybullet base (inertial) frame
     pose: FloatArray  # (4, 4) world pose of the object frame
     rel: FloatArray | None = None  # (4, 4) attach_link -> object frame when attached
@@ -860,10 +628,10 @@ class PybulletPlanningScene:
             assert bx is not None
             local_pts = model.links[hi_k].points
             if local_pts is None or len(local_pts) == 0:
-                local_pts = _corners(bx.center, bx.half)
-            corners = local_pts @ rot[0, hi_k].T + pos[0, hi_k]
+                local_pts = corners(bx.center, bx.half)
+            world = local_pts @ rot[0, hi_k].T + pos[0, hi_k]
             o1, o2 = pos[0, k1], pos[0, k2]
-            r2 = float(np.max(np.linalg.norm(corners - o2, axis=1)))
+            r2 = float(np.max(np.linalg.norm(world - o2, axis=1)))
             r1 = float(np.linalg.norm(o2 - o1)) + r2
             key = (str(urdf), mtime, model.links[lo_k].name, model.links[hi_k].name, j1, j2, tuple(lo), tuple(hi),
                    GRID_CELLS, GRID_LEVELS, GRID_SURE_MARGIN)
@@ -920,7 +688,7 @@ class PybulletPlanningScene:
             assert bx is not None
             pts = model.links[hi_k].points
             if pts is None or len(pts) == 0:
-                pts = _corners(bx.center, bx.half)
+                pts = corners(bx.center, bx.half)
             world = pts @ rot[0, hi_k].T + pos[0, hi_k]
             r = float(np.max(np.linalg.norm(world - pos[0, kj], axis=1)))
         G = GRID_CELLS_1D
@@ -977,31 +745,11 @@ class PybulletPlanningScene:
     def _load_hand(self, urdf: Path) -> tuple[int, _BodyModel]:
         """Write the attach_link sub-tree as a URDF (absolute mesh paths) and load it."""
         pb, cid = self._pb, self.cid
-        root, _, links_xml, joints_xml = _parse_urdf(urdf)
-        keep = {self.robot.hand.attach_link}
-        changed = True
-        while changed:
-            changed = False
-            for child, j in joints_xml.items():
-                parent = j.find("parent")
-                if parent is not None and parent.get("link") in keep and child not in keep:
-                    keep.add(child)
-                    changed = True
-        out = ET.Element("robot", {"name": "floating_hand"})
-        for name in keep:
-            e = ET.fromstring(ET.tostring(links_xml[name]))
-            for m in e.iter("mesh"):
-                f = _mesh_file(m.get("filename", ""), urdf.parent)
-                if f is not None:
-                    m.set("filename", str(f))
-            out.append(e)
-        for child, j in joints_xml.items():
-            if child in keep and child != self.robot.hand.attach_link:
-                out.append(ET.fromstring(ET.tostring(j)))
+        text = read_urdf(urdf).subtree_xml(self.robot.hand.attach_link, "floating_hand")
         fd, tmp = tempfile.mkstemp(suffix=".urdf", prefix="bt_manip_hand_")
         try:
             with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(ET.tostring(out, encoding="unicode"))
+                fh.write(text)
             body = pb.loadURDF(tmp, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
             model = _body_model(pb, cid, body, Path(tmp))
         except pb.error as exc:
@@ -1151,8 +899,8 @@ class PybulletPlanningScene:
                                                 physicsClientId=cid)
                     body = pb.createMultiBody(0.0, s, basePosition=obj.pose.position,
                                               baseOrientation=obj.pose.orientation, physicsClientId=cid)
-                    c, h = _box_of_points(_obj_vertices(path) * obj.scale)
-                    box = _Box(c, np.eye(3), h)
+                    c, h = box_of_points(obj_vertices(path) * obj.scale)
+                    box = Box(c, np.eye(3), h)
                 else:
                     raise ServiceError(f"object '{name}': mesh '{obj.mesh}' must be a .urdf or .obj file")
             except pb.error as exc:
@@ -1169,22 +917,22 @@ class PybulletPlanningScene:
                 half = np.array([dims[0]] * 3)
             body = pb.createMultiBody(0.0, s, basePosition=obj.pose.position, baseOrientation=obj.pose.orientation,
                                       physicsClientId=cid)
-            box = _Box(np.zeros(3), np.eye(3), half)
+            box = Box(np.zeros(3), np.eye(3), half)
         self._serial += 1
         self._objects[name] = _Object(obj, body, box, inertial, T, serial=self._serial)
         self._changed()
 
-    def _box_from_aabbs(self, body: int, T: FloatArray) -> _Box:
+    def _box_from_aabbs(self, body: int, T: FloatArray) -> Box:
         """A box in the object frame enclosing pybullet's AABBs of every link of ``body``."""
         pb, cid = self._pb, self.cid
         pts = []
         for li in range(-1, pb.getNumJoints(body, physicsClientId=cid)):
             lo, hi = pb.getAABB(body, li, physicsClientId=cid)
             lo, hi = np.array(lo), np.array(hi)
-            pts.append(_corners((lo + hi) / 2, (hi - lo) / 2))
+            pts.append(corners((lo + hi) / 2, (hi - lo) / 2))
         local = (np.concatenate(pts) - T[:3, 3]) @ T[:3, :3]
-        c, h = _box_of_points(local)
-        return _Box(c, np.eye(3), h)
+        c, h = box_of_points(local)
+        return Box(c, np.eye(3), h)
 
     def remove_object(self, name: str) -> None:
         """Remove an object (attached or not); unknown names raise ServiceError listing the known ones."""
