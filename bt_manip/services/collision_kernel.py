@@ -45,9 +45,10 @@ def _mul(T: np.ndarray, a: int, B: np.ndarray, out: int) -> None:  # pragma: no 
 
 
 @njit(cache=True, inline="always")
-def _fk(qj: np.ndarray, base: np.ndarray, parent: np.ndarray, const: np.ndarray, jtype: np.ndarray,
+def fk(qj: np.ndarray, base: np.ndarray, parent: np.ndarray, const: np.ndarray, jtype: np.ndarray,
         slot: np.ndarray, axis: np.ndarray, T: np.ndarray, local: np.ndarray) -> None:  # pragma: no cover
-    """Link frames T (L, 4, 4) in the world for movable-joint values ``qj``.
+    """Link frames T (L, 4, 4) in the world for movable-joint values ``qj``: the compiled form of
+    :meth:`bt_manip.kinematic_tree.KinematicTree.fk` on its tables (``KinematicTree.kernel_tables``).
 
     ``jtype``: 0 fixed, 1 revolute (rotation by ``qj[slot]`` about ``axis``, in the joint frame),
     2 prismatic (translation by ``qj[slot]`` along ``axis``, expressed in the parent frame).
@@ -253,7 +254,7 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
             vector ``[q, fingers]``; ``cols`` (dof + F,) maps it into the movable joints (``n_movable``).
         stop: Return at the first configuration in contact (the later ones are ``UNCHECKED``).
         base, parent, const, jtype, slot, axis: The kinematic tree (L links, parents first); see
-            :func:`_fk`.
+            :func:`fk`.
         box_*: Moving boxes (B): owner link, rotation and centre in the owner's frame, half extents.
         vol_*: Moving volumes (M = ``n_moving``) the same way: each volume's overall box.
         st_*: Static boxes (S): world rotation, centre, half extents, world-AABB half extents.
@@ -305,7 +306,7 @@ def classify(Q: np.ndarray, qf_extra: np.ndarray, stop: bool,
             qf[dof + i] = qf_extra[i]
         for i in range(dof + nf):
             qj[cols[i]] = qf[i]
-        _fk(qj, base, parent, const, jtype, slot, axis, T, local)
+        fk(qj, base, parent, const, jtype, slot, axis, T, local)
         # the moving boxes and the inner spheres are placed when a pair first needs them (_box, _sphere)
         for v in range(M):  # moving volumes in the world
             _place(T, vol_owner[v], vol_R, vol_c, v, vRs, vC)

@@ -88,6 +88,7 @@ import numpy as np
 
 from bt_manip.errors import ServiceError, choices_text, suggest
 from bt_manip.geometry import FloatArray, Pose, quat_of_rows
+from bt_manip.kinematic_tree import KinematicTree
 from bt_manip.meshes import (
     Box,
     box_of_points,
@@ -131,10 +132,6 @@ CHUNK = 1024
 
 
 # --------------------------------------------------------------------------- small math helpers
-def _skew(a: FloatArray) -> FloatArray:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
 def _mv(M: FloatArray, v: FloatArray) -> FloatArray:
     """``M @ v`` for stacks of 3x3 matrices (..., 3, 3) and vectors (..., 3), elementwise (numpy's
     stacked matmul is slow for 3x3 blocks)."""
@@ -177,61 +174,11 @@ class _BodyModel:
     movable: list[str]  # joint names with a degree of freedom, pybullet order
     inertial: FloatArray  # (4, 4) base URDF frame -> base inertial frame (pybullet's base pose)
 
-    def _compile(self) -> None:
-        """Precompute the per-link constants of :meth:`fk`."""
-        slot = {j: i for i, j in enumerate(self.movable)}
-        pos_of = {lk.index: k for k, lk in enumerate(self.links)}
-        L = len(self.links)
-        self._parent = np.array([pos_of.get(lk.parent, -1) for lk in self.links])
-        self._const = np.stack([lk.origin for lk in self.links])  # (L, 4, 4) local transforms at q = 0
-        rev = [k for k in range(1, L) if self.links[k].jtype in ("revolute", "continuous")]
-        pri = [k for k in range(1, L) if self.links[k].jtype == "prismatic"]
-        self._rev = np.array(rev, dtype=int)
-        self._rev_slot = np.array([slot[self.links[k].joint] for k in rev], dtype=int)
-        K = np.stack([_skew(self.links[k].axis) for k in rev]) if rev else np.zeros((0, 3, 3))
-        self._K, self._K2 = K, K @ K
-        self._pri = np.array(pri, dtype=int)
-        self._pri_slot = np.array([slot[self.links[k].joint] for k in pri], dtype=int)
-        self._pri_dir = np.stack([self.links[k].origin[:3, :3] @ self.links[k].axis for k in pri]) if pri \
-            else np.zeros((0, 3))
+    tree: KinematicTree  # the joint tables of ``links`` (same order)
 
     def fk(self, base: FloatArray, qj: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Link frames in the world.
-
-        Args:
-            base: (N, 4, 4) or (4, 4) world pose of the base link's URDF frame.
-            qj: (N, len(movable)) joint values.
-
-        Returns:
-            Rotations (N, L, 3, 3) and positions (N, L, 3) of every link's URDF frame (views of
-            one (N, L, 4, 4) array).
-        """
-        if not hasattr(self, "_const"):
-            self._compile()
-        n = qj.shape[0]
-        L = len(self.links)
-        local = self._const[None].copy() if n == 1 else np.broadcast_to(self._const, (n, L, 4, 4)).copy()
-        if len(self._rev):
-            th = qj[:, self._rev_slot]  # (N, R)
-            rj = (np.eye(3) + np.sin(th)[..., None, None] * self._K
-                  + (1.0 - np.cos(th))[..., None, None] * self._K2)
-            local[:, self._rev, :3, :3] = self._const[self._rev, :3, :3] @ rj
-        if len(self._pri):
-            d = qj[:, self._pri_slot]  # (N, P)
-            sub = local[:, self._pri]  # (N, P, 4, 4) copy
-            sub[..., :3, 3] += self._pri_dir * d[..., None]
-            local[:, self._pri] = sub
-        T = np.empty((n, L, 4, 4))
-        T[:, 0] = base
-        par = self._parent
-        if n == 1:  # one configuration: 2-D products are much cheaper than batched ones
-            T1, l1 = T[0], local[0]
-            for k in range(1, L):
-                T1[k] = T1[par[k]] @ l1[k]
-        else:
-            for k in range(1, L):
-                np.matmul(T[:, par[k]], local[:, k], out=T[:, k])
-        return T[..., :3, :3], T[..., :3, 3]
+        """Link frames in the world: :meth:`bt_manip.kinematic_tree.KinematicTree.fk`."""
+        return self.tree.fk(base, qj)
 
 
 def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
@@ -253,7 +200,9 @@ def _body_model(pb: Any, cid: int, body: int, urdf: Path) -> _BodyModel:
             movable.append(j.name)
     dyn = pb.getDynamicsInfo(body, -1, physicsClientId=cid)
     inertial = Pose.of(dyn[3], dyn[4]).matrix()
-    model = _BodyModel(body, links, {lk.name: k for k, lk in enumerate(links)}, movable, inertial)
+    tree = KinematicTree.from_urdf(doc, [lk.name for lk in links[1:]])
+    assert tree.movable == movable
+    model = _BodyModel(body, links, {lk.name: k for k, lk in enumerate(links)}, movable, inertial, tree)
     fallback = []
     for lk in links:
         has_geom = bool(pb.getCollisionShapeData(body, lk.index, physicsClientId=cid))
@@ -1640,23 +1589,7 @@ class PybulletPlanningScene:
         model = self._robot if kind == "arm" else self._hand
         cols = self._cols if kind == "arm" else self._hand_cols
         base = self._base if kind == "arm" else np.eye(4)
-        if not hasattr(model, "_const"):
-            model._compile()
-        L = len(model.links)
-        jtype = np.zeros(L, dtype=np.int64)
-        slot = np.zeros(L, dtype=np.int64)
-        axis = np.zeros((L, 3))
-        mov = {j: i for i, j in enumerate(model.movable)}
-        for k, lk in enumerate(model.links):
-            if k == 0 or lk.jtype == "fixed":
-                continue
-            slot[k] = mov[lk.joint]
-            if lk.jtype == "prismatic":
-                jtype[k], axis[k] = 2, lk.origin[:3, :3] @ lk.axis
-            else:
-                jtype[k], axis[k] = 1, lk.axis
-        kin = (np.ascontiguousarray(base, dtype=float), model._parent.astype(np.int64),
-               np.ascontiguousarray(model._const), jtype, slot, axis, np.asarray(cols, dtype=np.int64),
+        kin = (np.ascontiguousarray(base, dtype=float), *model.tree.kernel_tables(), np.asarray(cols, dtype=np.int64),
                len(model.movable))
         # moving boxes and volumes: links' boxes (axis-aligned in their link), then attached objects'
         nb, nl = fr.n_link_boxes, len(fr.link_keys)
