@@ -10,15 +10,15 @@ Lengths in metres, in ``hand_frame``.
 from __future__ import annotations
 
 import logging
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from bt_manip.errors import ServiceError
-from bt_manip.geometry import FloatArray, rot_x, rot_y, rot_z
+from bt_manip.geometry import FloatArray
+from bt_manip.meshes import corners, obj_vertices
 from bt_manip.robot import RobotModel
+from bt_manip.urdf import Link, read_urdf
 
 log = logging.getLogger(__name__)
 
@@ -75,7 +75,7 @@ class HandGeometry:
         urdf: dict[str, object] = {}
         try:
             urdf = _hand_from_urdf(robot, approach)
-        except (OSError, ET.ParseError, KeyError, ValueError, AttributeError, IndexError, TypeError) as exc:
+        except (OSError, ServiceError, KeyError, ValueError, AttributeError, IndexError, TypeError) as exc:
             log.warning("hand geometry of %s: cannot read it from the URDF (%s); using estimates from the "
                         "gripper figures", robot.name, exc)
         axis = cfg_axis if cfg_axis is not None else urdf.get("closing")
@@ -105,41 +105,17 @@ class HandGeometry:
             source="urdf" if have_meshes else "config", body=body)
 
 
-def _origin(e: ET.Element | None) -> FloatArray:
-    m = np.eye(4)
-    if e is None:
-        return m
-    xyz = [float(v) for v in e.get("xyz", "0 0 0").split()]
-    r, p, y = (float(v) for v in e.get("rpy", "0 0 0").split())
-    m[:3, :3] = rot_z(y) @ rot_y(p) @ rot_x(r)
-    m[:3, 3] = xyz
-    return m
-
-
-def _geometry_vertices(link: ET.Element, urdf_dir: Path) -> FloatArray | None:
+def _geometry_vertices(link: Link) -> FloatArray | None:
     """Collision vertices (K, 3) of a link in its own frame (boxes: corners; .obj meshes: vertices)."""
     out = []
-    for col in link.findall("collision"):
-        geo = col.find("geometry")
-        if geo is None:
-            continue
-        t = _origin(col.find("origin"))
-        mesh, box = geo.find("mesh"), geo.find("box")
-        if box is not None:
-            s = np.array([float(v) for v in box.get("size", "0 0 0").split()]) / 2
-            v = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float) * s
-        elif mesh is not None:
-            name = mesh.get("filename", "")
-            for prefix in ("package://", "file://"):
-                if name.startswith(prefix):
-                    name = name[len(prefix):]
-            path = Path(name) if Path(name).is_absolute() else urdf_dir / name
-            if path.suffix.lower() != ".obj":
+    for shape in link.collisions:
+        t = shape.origin
+        if shape.kind == "box":
+            v = corners(np.zeros(3), np.array(shape.size) / 2)
+        elif shape.kind == "mesh":
+            if shape.mesh is None or shape.mesh.suffix.lower() != ".obj":
                 return None
-            with open(path, encoding="utf-8", errors="replace") as f:
-                v = np.array([[float(x) for x in line.split()[1:4]] for line in f if line.startswith("v ")])
-            scale = np.array([float(x) for x in mesh.get("scale", "1 1 1").split()])
-            v = v * scale
+            v = obj_vertices(shape.mesh) * np.array(shape.scale)
         else:
             return None
         out.append(v @ t[:3, :3].T + t[:3, 3])
@@ -148,34 +124,29 @@ def _geometry_vertices(link: ET.Element, urdf_dir: Path) -> FloatArray | None:
 
 def _hand_from_urdf(robot: RobotModel, approach: FloatArray) -> dict[str, object]:
     """Closing axis, fingertip reach, palm face and extent from the URDF (all movable joints at 0)."""
-    root = ET.parse(robot.urdf_path).getroot()
-    links = {e.get("name", ""): e for e in root.findall("link")}
-    by_child = {e.find("child").get("link"): e for e in root.findall("joint")}  # type: ignore[union-attr]
-    by_name = {e.get("name", ""): e for e in root.findall("joint")}
+    doc = read_urdf(robot.urdf_path)
+    links = doc.links
 
     def pose_of(link: str) -> FloatArray:
         m = np.eye(4)
         seen = 0
-        while link in by_child and seen < 1000:
-            j = by_child[link]
-            m = _origin(j.find("origin")) @ m
-            link = j.find("parent").get("link", "")  # type: ignore[union-attr]
+        while (j := doc.joint_of(link)) is not None and seen < 1000:
+            m = j.origin @ m
+            link = j.parent
             seen += 1
         return m
 
     hand_inv = np.linalg.inv(pose_of(robot.hand.hand_frame))
     out: dict[str, object] = {}
-    joint = by_name[robot.hand.hand_joints[0]]
-    axis = np.array([float(v) for v in (joint.find("axis").get("xyz", "1 0 0")  # type: ignore[union-attr]
-                                        if joint.find("axis") is not None else "1 0 0").split()])
-    finger_link = joint.find("child").get("link", "")  # type: ignore[union-attr]
+    joint = doc.joints[robot.hand.hand_joints[0]]
+    axis = joint.axis
+    finger_link = joint.child
     t_finger = hand_inv @ pose_of(finger_link)
     closing = t_finger[:3, :3] @ axis
     closing = closing / np.linalg.norm(closing)
     out["closing"] = closing
-    urdf_dir = robot.urdf_path.parent
-    palm_v = _geometry_vertices(links[robot.hand.attach_link], urdf_dir)
-    finger_v = _geometry_vertices(links[finger_link], urdf_dir)
+    palm_v = _geometry_vertices(links[robot.hand.attach_link])
+    finger_v = _geometry_vertices(links[finger_link])
     if palm_v is None or finger_v is None:
         return out
     palm_h = palm_v @ (hand_inv @ pose_of(robot.hand.attach_link))[:3, :3].T + (hand_inv @ pose_of(
@@ -191,24 +162,20 @@ def _hand_from_urdf(robot: RobotModel, approach: FloatArray) -> dict[str, object
     def pose_open(link: str) -> FloatArray:
         m = np.eye(4)
         seen = 0
-        while link in by_child and seen < 1000:
-            j = by_child[link]
-            t = _origin(j.find("origin"))
-            name = j.get("name", "")
-            if name in opened and j.get("type") == "prismatic":
-                ax_e = j.find("axis")
-                ax = np.array([float(v) for v in (ax_e.get("xyz", "1 0 0") if ax_e is not None else "1 0 0").split()])
+        while (j := doc.joint_of(link)) is not None and seen < 1000:
+            t = j.origin
+            if j.name in opened and j.type == "prismatic":
                 shift = np.eye(4)
-                shift[:3, 3] = ax * opened[name]
+                shift[:3, 3] = j.axis * opened[j.name]
                 t = t @ shift
             m = t @ m
-            link = j.find("parent").get("link", "")  # type: ignore[union-attr]
+            link = j.parent
             seen += 1
         return m
 
     children: dict[str, list[str]] = {}
-    for j in root.findall("joint"):
-        children.setdefault(j.find("parent").get("link", ""), []).append(j.find("child").get("link", ""))  # type: ignore[union-attr]
+    for jt in doc.joints.values():
+        children.setdefault(jt.parent, []).append(jt.child)
     moving = [robot.hand.attach_link]
     stack = list(children.get(robot.hand.attach_link, []))
     while stack:
@@ -216,14 +183,14 @@ def _hand_from_urdf(robot: RobotModel, approach: FloatArray) -> dict[str, object
         moving.append(link)
         stack += children.get(link, [])
     cur = robot.hand.attach_link
-    while cur in by_child and by_child[cur].get("type") == "fixed":
-        cur = by_child[cur].find("parent").get("link", "")  # type: ignore[union-attr]
+    while (j := doc.joint_of(cur)) is not None and j.type == "fixed":
+        cur = j.parent
         moving.append(cur)
     basis = np.stack([np.cross(closing - (closing @ approach) * approach, approach), closing, approach], axis=1)
     basis[:, 0] /= np.linalg.norm(basis[:, 0])
     boxes = []
     for link in moving:
-        v = _geometry_vertices(links[link], urdf_dir) if link in links else None
+        v = _geometry_vertices(links[link]) if link in links else None
         if v is None:
             continue
         t = hand_inv @ pose_open(link)
