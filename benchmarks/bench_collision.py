@@ -8,7 +8,7 @@ the default context (2 cm padding, self-collision on). Also timed: the arm again
 environment only (every self pair allowed), straight 1-rad motions (``valid(Q).all()`` against
 ``motion_free(Q)``), and the floating hand.
 
-The arm queries run the compiled broad phase (``bt_manip/services/collision_kernel.py``) unless
+The arm queries run the compiled broad phase (``bt_manip/services/collision/kernel.py``) unless
 ``--numpy`` selects the numpy path it replaced (the same verdicts).
 
 Run: ``python benchmarks/bench_collision.py [--n 20000] [--seed 0] [--numpy] [--profile]``.
@@ -28,7 +28,7 @@ from bt_manip.geometry import Pose
 from bt_manip.msgs import CollisionObject
 from bt_manip.robot import load_robot
 from bt_manip.services.base import CollisionContext
-from bt_manip.services.planning_scene import PybulletPlanningScene
+from bt_manip.services.collision import PybulletPlanningScene
 
 
 def build_clutter(scene: PybulletPlanningScene, rng: np.random.Generator) -> None:

@@ -52,7 +52,7 @@ CHECK_BUDGET_ENV = "BT_MANIP_PLANNER_CHECK_BUDGET"
 #: The default service implementations: (Services field, module, class, constructor arguments).
 DEFAULT_SERVICES = (
     ("kinematics", "bt_manip.services.kinematics", "TorchKinematics", ("robot",)),
-    ("scene", "bt_manip.services.planning_scene", "PybulletPlanningScene", ("robot",)),
+    ("scene", "bt_manip.services.collision", "PybulletPlanningScene", ("robot",)),
     ("motion_planner", "bt_manip.services.motion_planner", "OmplMotionPlanner", ("robot", "scene")),
     ("cartesian", "bt_manip.services.cartesian", "InterpolatedIK", ("robot", "kinematics", "scene")),
     ("retimer", "bt_manip.services.retimer", "ToppraRetimer", ("robot",)),

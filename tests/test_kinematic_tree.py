@@ -31,7 +31,7 @@ def test_tables_of_the_panda(tree, robot):
 
 
 def test_compiled_fk_equals_the_reference(tree):
-    from bt_manip.services import collision_kernel as kernel
+    from bt_manip.services.collision import kernel
 
     Q = random_q(tree, 50)
     base = np.eye(4)

@@ -14,7 +14,7 @@ def planner_setup(robot: str, planner: str, options: dict[str, Any]) -> dict[str
     loaded) and the OMPL planner, and the names of the objects the last problem added."""
     from bt_manip.robot import load_robot
     from bt_manip.services.motion_planner import OmplMotionPlanner
-    from bt_manip.services.planning_scene import PybulletPlanningScene
+    from bt_manip.services.collision import PybulletPlanningScene
 
     model = load_robot(robot)
     scene = PybulletPlanningScene(model, warm_up=True)

@@ -40,11 +40,11 @@ palm made a neighbour 3 cm away block every grasp of a small object.
 from __future__ import annotations
 
 import functools
-import xml.etree.ElementTree as ET
 from typing import Any
 
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import CollisionContext
+from bt_manip.urdf import read_urdf
 
 STAGES = ("move", "pregrasp", "grasp", "lift", "place", "retreat")
 #: Padding (m) of the arm links at the stages next to the object (grasp, lift, place, retreat),
@@ -56,15 +56,12 @@ WRIST_JOINTS = 2
 
 @functools.lru_cache(maxsize=8)
 def _wrist_links(urdf: str, last_joints: tuple[str, ...]) -> tuple[str, ...]:
-    root = ET.parse(urdf).getroot()
+    doc = read_urdf(urdf)
     children: dict[str, list[tuple[str, str]]] = {}
     child_of: dict[str, str] = {}
-    for j in root.findall("joint"):
-        parent, child = j.find("parent"), j.find("child")
-        if parent is None or child is None:
-            continue
-        children.setdefault(parent.get("link", ""), []).append((j.get("type", ""), child.get("link", "")))
-        child_of[j.get("name", "")] = child.get("link", "")
+    for j in doc.joints.values():
+        children.setdefault(j.parent, []).append((j.type, j.child))
+        child_of[j.name] = j.child
     out: list[str] = []
     stack = [child_of[name] for name in last_joints if name in child_of]
     while stack:  # each joint's child and the links fixed to it

@@ -1,7 +1,7 @@
 """Tables that services compute once per robot description, kept on disk between processes.
 
 The kinematics' compiled chain (:mod:`bt_manip.services.kinematics`) and the planning scene's
-self-collision grids (:mod:`bt_manip.services.planning_scene`) depend only on the robot's URDF
+self-collision grids (:mod:`bt_manip.services.collision`) depend only on the robot's URDF
 (and its collision meshes), a few settings and the code that computes them. Building them costs
 seconds (torch and pytorch-kinematics are imported for the chain alone; the grids take tens of
 thousands of pybullet distance queries); reading them back costs milliseconds.

@@ -13,7 +13,7 @@ from bt_manip.bench import peer as peer_mod
 from bt_manip.bench.mbm import load_problems
 from bt_manip.bench.peer import PeerError, PeerProcess, PybulletPlanningPeer, peer_setup, peer_unavailable
 from bt_manip.services.base import CollisionContext
-from bt_manip.services.planning_scene import PybulletPlanningScene
+from bt_manip.services.collision import PybulletPlanningScene
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "fixtures" / "mbm" / "problems"
 needs_peer = pytest.mark.skipif(importlib.util.find_spec("pybullet_planning") is None,

@@ -179,7 +179,7 @@ def test_zero_distance_and_bad_arguments(robot, kin):
 def test_with_the_pybullet_planning_scene(robot, kin):
     from bt_manip.geometry import Pose
     from bt_manip.msgs import CollisionObject
-    from bt_manip.services.planning_scene import PybulletPlanningScene
+    from bt_manip.services.collision import PybulletPlanningScene
 
     scene = PybulletPlanningScene(robot)
     try:

@@ -1,4 +1,4 @@
-"""The compiled broad phase (collision_kernel) against the numpy path and pybullet's answers."""
+"""The compiled broad phase (services/collision/kernel.py) against the numpy path and pybullet's answers."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import pytest
 
 from bt_manip.geometry import Pose
 from bt_manip.msgs import CollisionObject
-from bt_manip.services import collision_kernel as ck
 from bt_manip.services.base import ALL, CollisionContext
-from bt_manip.services.planning_scene import PybulletPlanningScene
+from bt_manip.services.collision import PybulletPlanningScene
+from bt_manip.services.collision import kernel as ck
 
 OBJECTS = (
     CollisionObject("table", "box", (0.8, 1.2, 0.04), Pose.of((0.55, 0.0, -0.02)), is_support=True),

@@ -14,7 +14,7 @@ import pytest
 
 from bt_manip.services import disk_cache
 from bt_manip.services.kinematics import TorchKinematics
-from bt_manip.services.planning_scene import PybulletPlanningScene
+from bt_manip.services.collision import PybulletPlanningScene
 
 
 @pytest.fixture

@@ -102,7 +102,7 @@ def test_path_valid_at_fine_resolution(robot):
 
 def test_path_valid_in_the_pybullet_scene(robot):
     """Around a pole in the real planning scene (default 2 cm padding), re-checked unpadded at a fine step."""
-    from bt_manip.services.planning_scene import PybulletPlanningScene
+    from bt_manip.services.collision import PybulletPlanningScene
 
     start, goal = _start_goal(robot)
     with PybulletPlanningScene(robot) as scene:

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose, quat_from_axis_angle
-from bt_manip.msgs import CollisionObject
+from bt_manip.msgs import CollisionObject, PickupGoal
 from bt_manip.services.base import ALL, CollisionContext, PlanningScene
-from bt_manip.services.planning_scene import PybulletPlanningScene, approach_context, lift_context
+from bt_manip.services.collision import PybulletPlanningScene
+from bt_manip.services.contexts import stage_context
 
 # The arm folded down through the table top (hand at about (0.56, -0.13, -0.09)), free of self-collision.
 FOLDED = np.array([0.0, 1.71, -0.74, -0.94, 1.61, 0.87, -0.74])
@@ -103,7 +106,8 @@ def test_padding(scene, robot):
     pads = tuple((link, 0.0) for link in robot.hand.hand_fingertip_links)
     ok = scene.valid(robot.home, CollisionContext(link_padding=pads))
     assert ok == (near <= set(robot.hand.hand_fingertip_links))
-    assert scene.valid(robot.home, approach_context(robot, "plate", None)) == ok
+    # the grasp stage's context: the plate may touch the touch links, the hand is unpadded
+    assert scene.valid(robot.home, stage_context(robot, PickupGoal(collision_object_name="plate"), "grasp"))
 
 
 def test_allowed_pairs(scene, robot):
@@ -119,7 +123,7 @@ def test_allowed_pairs(scene, robot):
                                                      (ALL, "panda_hand")))
     partial = zero.with_allowed(("plate", sorted(links)[0]))
     assert scene.valid(robot.home, partial) == (len(links) == 1)
-    assert scene.valid(robot.home, approach_context(robot, "plate", None))
+    assert scene.valid(robot.home, stage_context(robot, PickupGoal(collision_object_name="plate"), "grasp"))
 
 
 def held_object(scene: PybulletPlanningScene, robot) -> CollisionObject:
@@ -155,7 +159,8 @@ def test_attached_object_moves_and_collides(scene, robot):
     assert not scene.valid(q2, CollisionContext(attached_padding=0.03))
     assert scene.valid(q2, CollisionContext(attached_padding=0.03).with_allowed(("bar", "post")))
     # lift rule: the attached object may touch the support
-    assert scene.valid(q2, lift_context(robot, "bar", "post", CollisionContext(attached_padding=0.03)))
+    lift = stage_context(robot, PickupGoal(collision_object_name="bar", collision_support_surface_name="post"), "lift")
+    assert scene.valid(q2, replace(lift, attached_padding=0.03))
 
 
 def test_detach_at_new_pose(scene, robot):

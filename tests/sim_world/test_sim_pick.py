@@ -25,9 +25,12 @@ def session() -> Iterator[SimSession]:
 
 
 def test_pick_the_box_with_the_default_services(session: SimSession) -> None:
-    from bt_manip.services.planning_scene import approach_context, lift_context
+    from bt_manip.msgs import PickupGoal
+    from bt_manip.services.contexts import stage_context
 
     sv, robot = session.services, session.robot
+    goal = PickupGoal(collision_object_name="box1", collision_support_surface_name="table",
+                      allow_gripper_support_collision=True)
 
     def wait(ctl: object) -> tuple[ExecStatus, str]:
         for _ in range(2000):
@@ -52,7 +55,7 @@ def test_pick_the_box_with_the_default_services(session: SimSession) -> None:
             continue
         q_pre = ik.solutions[0]
         approach = sv.cartesian.line(q_pre, [0, 0, 1], grasp.desired_approach_distance, frame="hand",
-                                     ctx=approach_context(robot, "box1", "table", allow_support=True))
+                                     ctx=stage_context(robot, goal, "grasp"))
         if approach.distance < grasp.min_approach_distance:
             continue
         plan = sv.motion_planner.plan(sv.arm.joint_positions(), q_pre, time_budget=2.0, seed=0)
@@ -69,7 +72,7 @@ def test_pick_the_box_with_the_default_services(session: SimSession) -> None:
     assert sv.hand.is_occupied()
     sv.scene.attach("box1", sv.arm.joint_positions())
     lift = sv.cartesian.line(sv.arm.joint_positions(), [0, 0, 1], 0.10, frame="robot",
-                             ctx=lift_context(robot, "box1", "table"))
+                             ctx=stage_context(robot, goal, "lift"))
     assert lift.distance == pytest.approx(0.10)
     execute(lift.path)
     for _ in range(60):

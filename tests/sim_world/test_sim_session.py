@@ -14,8 +14,8 @@ from sim_world.backend import DEFAULT_SERVICES, SimSession, missing_services, op
 
 MISSING = [m for _, m, _, _ in DEFAULT_SERVICES if importlib.util.find_spec(m) is None]
 needs_planning_scene = pytest.mark.skipif(
-    importlib.util.find_spec("bt_manip.services.planning_scene") is None,
-    reason="bt_manip.services.planning_scene (PybulletPlanningScene) has not landed yet")
+    importlib.util.find_spec("bt_manip.services.collision") is None,
+    reason="bt_manip.services.collision (PybulletPlanningScene) has not landed yet")
 
 
 @pytest.fixture(scope="module")

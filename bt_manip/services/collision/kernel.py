@@ -5,7 +5,7 @@ apart), *in contact* (a proof: a grid cell in contact, or an inner sphere of a l
 the padding to a primitive object or to an inner sphere of the other link of a self pair) or
 *undecided* (some pairs may touch: the caller asks pybullet about exactly those pairs).
 
-The tests are the ones :class:`~bt_manip.services.planning_scene.PybulletPlanningScene` runs in
+The tests are the ones :class:`~bt_manip.services.collision.PybulletPlanningScene` runs in
 numpy (forward kinematics from the URDF's joint origins, the self-pair grids, the volumes' world
 AABBs, the slab boxes' AABBs and separating-axis test, the inner-sphere proofs), per
 configuration in a compiled loop: the per-call overhead of numpy, which dominated the cost of a
