@@ -1,0 +1,140 @@
+"""Layering rules of bt_manip, checked on the source with ``ast`` (no module is imported).
+
+Each rule is its own test function. A module-level import is an ``import``/``from ... import`` run
+when the module is imported: at the top level, or inside a top-level ``try``/``if`` (but not under
+``if TYPE_CHECKING:``). Imports inside functions are run later and are not counted.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Iterator
+from pathlib import Path
+
+PACKAGE = "bt_manip"
+ROOT = Path(__file__).resolve().parents[1] / PACKAGE
+
+
+def _modules() -> dict[str, Path]:
+    """Every module of the package by dotted name (a package by its ``__init__.py``)."""
+    out = {}
+    for path in sorted(ROOT.rglob("*.py")):
+        parts = list(path.relative_to(ROOT.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        out[".".join(parts)] = path
+    return out
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def _module_level_imports(body: list[ast.stmt]) -> Iterator[ast.Import | ast.ImportFrom]:
+    for node in body:
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        elif isinstance(node, ast.If):
+            if not _is_type_checking(node.test):
+                yield from _module_level_imports(node.body)
+            yield from _module_level_imports(node.orelse)
+        elif isinstance(node, ast.Try):
+            for block in (node.body, node.orelse, node.finalbody, *(h.body for h in node.handlers)):
+                yield from _module_level_imports(block)
+
+
+def import_graph() -> dict[str, dict[str, int]]:
+    """``{module: {imported bt_manip module: line}}`` of the module-level imports.
+
+    ``from pkg import name`` counts as importing ``pkg.name`` when that is a module, else ``pkg``;
+    importing ``a.b.c`` also runs ``a`` and ``a.b`` (their ``__init__``), which count as well.
+    """
+    mods = _modules()
+    graph: dict[str, dict[str, int]] = {}
+    for name, path in mods.items():
+        is_pkg = path.name == "__init__.py"
+        here = name if is_pkg else name.rpartition(".")[0]
+        deps: dict[str, int] = {}
+
+        def add(target: str, line: int) -> None:
+            parts = target.split(".")
+            for i in range(1, len(parts) + 1):
+                prefix = ".".join(parts[:i])
+                if prefix in mods and prefix != name and not name.startswith(prefix + "."):
+                    deps.setdefault(prefix, line)
+
+        for node in _module_level_imports(ast.parse(path.read_text(), str(path)).body):
+            if isinstance(node, ast.Import):
+                for alias in node.names:
+                    add(alias.name, node.lineno)
+                continue
+            base = node.module or ""
+            if node.level:
+                anchor = here.split(".")[: len(here.split(".")) - node.level + 1]
+                base = ".".join(anchor + ([base] if base else []))
+            for alias in node.names:
+                full = f"{base}.{alias.name}"
+                add(full if full in mods else base, node.lineno)
+        graph[name] = deps
+    return graph
+
+
+def cycles(graph: dict[str, dict[str, int]]) -> list[list[str]]:
+    """The strongly connected components with more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, {}):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(out)
+
+
+def test_cycle_finder_sees_a_cycle() -> None:
+    graph = {"a": {"b": 1}, "b": {"c": 2}, "c": {"a": 3}, "d": {"a": 4}}
+    assert cycles(graph) == [["a", "b", "c"]]
+    assert cycles({"a": {"b": 1}, "b": {}}) == []
+
+
+def test_import_graph_reads_the_source() -> None:
+    graph = import_graph()
+    assert "bt_manip.language.loader" in graph
+    assert "bt_manip.language.registry" in graph["bt_manip.language.loader"]
+    assert "bt_manip.language" in graph["bt_manip.behaviours.hand"]  # from bt_manip.language import ...
+    assert "bt_manip.language" not in graph["bt_manip.language.loader"]  # its own package is not an edge
+
+
+def test_no_module_level_import_cycle() -> None:
+    graph = import_graph()
+    found = cycles(graph)
+    lines = []
+    for comp in found:
+        members = set(comp)
+        edges = [f"    {a} -> {b} (line {line})" for a in comp for b, line in sorted(graph[a].items()) if b in members]
+        lines.append("  " + ", ".join(comp) + ":\n" + "\n".join(edges))
+    assert not found, "module-level import cycles in bt_manip:\n" + "\n".join(lines)
