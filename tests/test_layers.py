@@ -57,7 +57,7 @@ def import_graph() -> dict[str, dict[str, int]]:
         here = name if is_pkg else name.rpartition(".")[0]
         deps: dict[str, int] = {}
 
-        def add(target: str, line: int) -> None:
+        def add(target: str, line: int, name: str = name, deps: dict[str, int] = deps) -> None:
             parts = target.split(".")
             for i in range(1, len(parts) + 1):
                 prefix = ".".join(parts[:i])

@@ -18,9 +18,10 @@ from typing import Any
 
 from bt_manip import msgs
 from bt_manip.geometry import Pose
+from bt_manip.language.defaults import default_registry
 from bt_manip.language.loader import INPUT_KEYS, OUTPUT_KEYS, SUBTREE_CALL, SUBTREE_KEYS, TOP_KEYS
-from bt_manip.language.ports import Port, port_type_names
-from bt_manip.language.registry import NodeType, Registry, default_registry
+from bt_manip.language.ports import Port
+from bt_manip.language.registry import NodeType, Registry
 
 DRAFT = "http://json-schema.org/draft-07/schema#"
 IDENT = r"^[A-Za-z_][A-Za-z0-9_]*$"
@@ -136,8 +137,8 @@ def _numbers(n: int) -> dict[str, Any]:
     return {"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n}
 
 
-def _vars(inputs: bool) -> dict[str, Any]:
-    type_schema = {"anyOf": [{"enum": port_type_names()}, {"type": "string", "pattern": r"^list\[.+\]$"}],
+def _vars(inputs: bool, type_names: list[str]) -> dict[str, Any]:
+    type_schema = {"anyOf": [{"enum": type_names}, {"type": "string", "pattern": r"^list\[.+\]$"}],
                    "description": "a port type name"}
     body: dict[str, Any] = {"type": ["object", "null"], "additionalProperties": False,
                             "properties": {"type": type_schema, "description": {"type": "string"}}}
@@ -151,8 +152,7 @@ def _vars(inputs: bool) -> dict[str, Any]:
 
 
 def tree_schema(registry: Registry | None = None) -> dict[str, Any]:
-    """The JSON Schema (draft-07) of a tree file for the node types of ``registry`` (default: the
-    process-wide registry with every node source loaded)."""
+    """The JSON Schema (draft-07) of a tree file for the node types of ``registry`` (default: :func:`default_registry`)."""
     reg = registry if registry is not None else default_registry()
     b = _Builder()
     node_types = list(reg)
@@ -170,8 +170,8 @@ def tree_schema(registry: Registry | None = None) -> dict[str, Any]:
         "oneOf": [{"type": "string", "enum": bare},
                   {"type": "object", "minProperties": 1, "maxProperties": 1,
                    "propertyNames": {"enum": sorted(typed)}, "properties": typed}]}
-    b.defs["vars_in"] = _vars(True)
-    b.defs["vars_out"] = _vars(False)
+    b.defs["vars_in"] = _vars(True, reg.port_types.names())
+    b.defs["vars_out"] = _vars(False, reg.port_types.names())
     subtree_props = {"description": {"type": "string"}, "inputs": _ref("vars_in"), "outputs": _ref("vars_out"),
                      "root": _ref("node")}
     assert set(subtree_props) == set(SUBTREE_KEYS)

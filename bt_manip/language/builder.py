@@ -14,13 +14,14 @@ from typing import TYPE_CHECKING, Any
 
 import py_trees
 
-from bt_manip.errors import Problem, TreeError, choices_text, suggest
+from bt_manip.errors import BtManipError, Problem, TreeError, choices_text, suggest
 from bt_manip.language.builtins import SubtreeNode
 from bt_manip.language.node import Binding, Bindings, Blackboard
-from bt_manip.language.ports import convert
+from bt_manip.language.ports import PortTypes
 from bt_manip.language.spec import NodeSpec, Ref, SubtreeDef, TreeSpec
 
 if TYPE_CHECKING:
+    from bt_manip.language.registry import Registry
     from bt_manip.services.base import Services
 
 Behaviour = py_trees.behaviour.Behaviour
@@ -93,12 +94,15 @@ def kind_of(b: Behaviour) -> str:
     return "behaviour"
 
 
-def convert_inputs(d: SubtreeDef, inputs: Mapping[str, Any], *, strict: bool = True) -> dict[str, Any]:
-    """Check and convert the values given for a definition's inputs (defaults filled in).
+def convert_inputs(d: SubtreeDef, inputs: Mapping[str, Any], *, strict: bool = True,
+                   port_types: PortTypes | None = None) -> dict[str, Any]:
+    """Check and convert the values given for a definition's inputs (defaults filled in), by the
+    declared types of ``port_types`` (default: the standard types).
 
     Raises:
         TreeError: unknown inputs, missing required inputs (when ``strict``), values of the wrong type.
     """
+    types = port_types if port_types is not None else PortTypes.standard()
     problems: list[Problem] = []
     out: dict[str, Any] = {}
     for key, value in inputs.items():
@@ -108,7 +112,7 @@ def convert_inputs(d: SubtreeDef, inputs: Mapping[str, Any], *, strict: bool = T
                                     f"{suggest(key, d.inputs)}; inputs: {choices_text(d.inputs) or 'none'}"))
             continue
         try:
-            out[key] = convert(decl.type, value)
+            out[key] = types.convert(decl.type, value)
         except ValueError as exc:
             problems.append(Problem("inputs", 0, 0, key, f"input '{key}' ({decl.type}): {exc}"))
     for decl in d.inputs.values():
@@ -196,7 +200,8 @@ def build(spec: TreeSpec, services: Services | None = None, inputs: Mapping[str,
     if spec.root is None:
         raise TreeError([Problem(spec.file, 0, 0, "", "no 'root': nothing to build")])
     bb = blackboard if blackboard is not None else Blackboard()
-    for key, value in convert_inputs(spec.main, inputs or {}, strict=strict_inputs).items():
+    for key, value in convert_inputs(spec.main, inputs or {}, strict=strict_inputs,
+                                     port_types=spec.registry.port_types).items():
         bb.set(key, value)
     builder = _Builder(spec, services, bb)
     root = builder.node(spec.root, {}, "", "", 0, -1)
@@ -204,7 +209,7 @@ def build(spec: TreeSpec, services: Services | None = None, inputs: Mapping[str,
 
 
 def make_node(type_name: str, *, services: Services | None = None, blackboard: Blackboard | None = None,
-              name: str = "", children: list[Behaviour] | None = None, registry: Any = None,
+              name: str = "", children: list[Behaviour] | None = None, registry: Registry | None = None,
               **ports: Any) -> Behaviour:
     """One node built outside a tree, for unit tests of behaviours: ``"$key"`` strings bind a port to
     blackboard key ``key``; other values are literals converted by the port's type.
@@ -212,8 +217,7 @@ def make_node(type_name: str, *, services: Services | None = None, blackboard: B
     Raises:
         BtManipError: unknown node type or port, or a literal of the wrong type.
     """
-    from bt_manip.errors import BtManipError
-    from bt_manip.language.registry import default_registry
+    from bt_manip.language.defaults import default_registry
 
     reg = registry if registry is not None else default_registry()
     nt = reg.get(type_name)
@@ -229,7 +233,7 @@ def make_node(type_name: str, *, services: Services | None = None, blackboard: B
             bindings[pname] = Binding(key=key, fields=tuple(fields))
         else:
             try:
-                bindings[pname] = Binding(value=convert(p.type, v, p.choices))
+                bindings[pname] = Binding(value=reg.port_types.convert(p.type, v, p.choices))
             except ValueError as exc:
                 raise BtManipError(f"port '{pname}' of {type_name}: {exc}") from None
     bb = blackboard if blackboard is not None else Blackboard()

@@ -1,8 +1,8 @@
-"""Built-in node types: py_trees' composites and decorators under stable names, a few generic
-nodes (blackboard, waiting, scripted statuses) the candidate iterator :class:`TryEach` and the loop :class:`ForEach`.
+"""Built-in node types: py_trees' composites and decorators under stable names, the conditional
+:class:`IfThenElse` (``If``), a few generic nodes (blackboard, waiting, scripted statuses), the
+candidate iterator :class:`TryEach` and the loop :class:`ForEach`.
 
-Imported by :func:`bt_manip.language.registry.default_registry`; each is registered once in
-:data:`~bt_manip.language.registry.REGISTRY`.
+Importing this module registers nothing: :func:`register_builtins` adds them to a registry.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from py_trees.common import Status
 
 from bt_manip.language.node import Bindings, BtDecorator, BtNode, follow
 from bt_manip.language.ports import Port
-from bt_manip.language.registry import REGISTRY, NodeType, register_node
+from bt_manip.language.registry import NodeType, Registry
 
 if TYPE_CHECKING:
     from bt_manip.services.base import Services
@@ -68,22 +68,80 @@ def _check_parallel(ports: dict[str, Any], child_names: list[str]) -> list[str]:
     return out
 
 
-REGISTRY.add(NodeType("Sequence", "composite", (
-    Port.input("memory", "bool", default=True, literal_only=True,
-               description="resume from the running child (true) or restart from the first child each tick (false)"),
-), "Ticks children in order until one fails or is running (py_trees Sequence).", _sequence, SOURCE))
-REGISTRY.add(NodeType("Selector", "composite", (
-    Port.input("memory", "bool", default=False, literal_only=True,
-               description="resume from the running child (true) or re-check higher priorities each tick (false)"),
-), "Ticks children in order until one succeeds or is running (py_trees Selector).", _selector, SOURCE))
-REGISTRY.add(NodeType("Parallel", "composite", (
-    Port.input("policy", "str", default="SuccessOnAll", choices=_POLICIES, literal_only=True,
-               description="when the parallel succeeds; any child failure fails it"),
-    Port.input("synchronise", "bool", default=True, literal_only=True,
-               description="do not re-tick children that already succeeded (SuccessOnAll/SuccessOnSelected)"),
-    Port.input("selected", "list[str]", default=[], literal_only=True,
-               description="names of the children that must succeed (SuccessOnSelected)"),
-), "Ticks every child each tick; success by policy (py_trees Parallel).", _parallel, SOURCE, _check_parallel))
+class IfThenElse(py_trees.composites.Composite):
+    """``If``: its first child is the condition, the second the then-branch, an optional third the
+    else-branch.
+
+    The condition is ticked once per run: RUNNING keeps the ``If`` RUNNING; SUCCESS runs the then-branch,
+    FAILURE the else-branch, and the ``If`` returns that branch's status (a false condition without an
+    else-branch gives SUCCESS: nothing to do). The chosen branch is ticked on while it is RUNNING,
+    without the condition being ticked again.
+    """
+
+    def tick(self) -> Iterator[Behaviour]:
+        if self.status != Status.RUNNING:
+            for child in self.children:
+                if child.status != Status.INVALID:
+                    child.stop(Status.INVALID)
+            self.current_child = self.children[0]
+            self.initialise()
+        if self.current_child is self.children[0]:
+            condition = self.children[0]
+            yield from condition.tick()
+            if condition.status == Status.RUNNING:
+                self.status = Status.RUNNING
+                yield self
+                return
+            if condition.status == Status.SUCCESS:
+                self.current_child = self.children[1]
+            elif len(self.children) > 2:
+                self.current_child = self.children[2]
+            else:
+                self.feedback_message = "condition false, no else-branch"
+                self.stop(Status.SUCCESS)
+                yield self
+                return
+        branch = self.current_child
+        assert branch is not None  # set above, or kept from the previous RUNNING tick
+        yield from branch.tick()
+        self.feedback_message = "then-branch" if branch is self.children[1] else "else-branch"
+        if branch.status == Status.RUNNING:
+            self.status = Status.RUNNING
+        else:
+            self.stop(branch.status)
+        yield self
+
+
+def _if(name: str, b: Bindings, s: Services | None, children: list[Behaviour]) -> Behaviour:
+    return IfThenElse(name, children)
+
+
+def _check_if(ports: dict[str, Any], child_names: list[str]) -> list[str]:
+    if len(child_names) in (2, 3):
+        return []
+    return [f"If needs 2 or 3 children (condition, then-branch, optional else-branch), got {len(child_names)}"]
+
+
+def _register_composites(reg: Registry) -> None:
+    reg.add(NodeType("Sequence", "composite", (
+        Port.input("memory", "bool", default=True, literal_only=True,
+                   description="resume from the running child (true) or restart from the first child each tick (false)"),
+    ), "Ticks children in order until one fails or is running (py_trees Sequence).", _sequence, SOURCE))
+    reg.add(NodeType("Selector", "composite", (
+        Port.input("memory", "bool", default=False, literal_only=True,
+                   description="resume from the running child (true) or re-check higher priorities each tick (false)"),
+    ), "Ticks children in order until one succeeds or is running (py_trees Selector).", _selector, SOURCE))
+    reg.add(NodeType("Parallel", "composite", (
+        Port.input("policy", "str", default="SuccessOnAll", choices=_POLICIES, literal_only=True,
+                   description="when the parallel succeeds; any child failure fails it"),
+        Port.input("synchronise", "bool", default=True, literal_only=True,
+                   description="do not re-tick children that already succeeded (SuccessOnAll/SuccessOnSelected)"),
+        Port.input("selected", "list[str]", default=[], literal_only=True,
+                   description="names of the children that must succeed (SuccessOnSelected)"),
+    ), "Ticks every child each tick; success by policy (py_trees Parallel).", _parallel, SOURCE, _check_parallel))
+    reg.add(NodeType("If", "composite", (),
+                     "Children: a condition, a then-branch, an optional else-branch; runs the branch the condition "
+                     "chooses (a false condition without else: SUCCESS).", _if, "bt_manip", _check_if))
 
 
 # --------------------------------------------------------------------------- decorators
@@ -157,33 +215,33 @@ def _condition(name: str, b: Bindings, s: Services | None, children: list[Behavi
     return py_trees.decorators.Condition(name, children[0], _lit(b, "status", Status.SUCCESS))
 
 
-def _dec(name: str, factory: Any, description: str, *ports: Port) -> None:
-    REGISTRY.add(NodeType(name, "decorator", tuple(ports), description, factory, SOURCE))
+def _register_decorators(reg: Registry) -> None:
+    def dec(name: str, factory: Any, description: str, *ports: Port) -> None:
+        reg.add(NodeType(name, "decorator", tuple(ports), description, factory, SOURCE))
 
-
-_dec("Retry", _decorator(py_trees.decorators.Retry, num_failures=("num_failures", 3)),
-     "Re-ticks a failing child up to num_failures times (py_trees Retry).",
-     Port.input("num_failures", "int", default=3, literal_only=True, minimum=1, description="failures allowed before failing"))
-_dec("Repeat", _decorator(py_trees.decorators.Repeat, num_success=("num_success", -1)),
-     "Re-ticks a succeeding child num_success times (-1: forever); fails on a failure (py_trees Repeat).",
-     Port.input("num_success", "int", default=-1, literal_only=True, minimum=-1, description="successes needed (-1: forever)"))
-_dec("Timeout", _timeout, "Fails and stops a child still running after duration seconds of world time.",
-     Port.input("duration", "float", default=5.0, literal_only=True, minimum=0.0,
-                description="seconds (world clock when services are present, else wall clock)"))
-_dec("Inverter", _decorator(py_trees.decorators.Inverter), "Swaps SUCCESS and FAILURE (py_trees Inverter).")
-_dec("PassThrough", _decorator(py_trees.decorators.PassThrough), "Returns its child's status unchanged.")
-_dec("OneShot", _oneshot, "Ticks its child until it completes, then returns that status forever (py_trees OneShot).",
-     Port.input("policy", "str", default="ON_SUCCESSFUL_COMPLETION", literal_only=True,
-                choices=("ON_COMPLETION", "ON_SUCCESSFUL_COMPLETION"), description="what counts as done"))
-_dec("EternalGuard", _guard, "Ticks its child while condition holds; invalidates it and fails otherwise.",
-     Port.input("condition", "bool", required=True, description="checked before every tick (usually $key)"))
-_dec("Condition", _condition, "RUNNING until the child returns status, then SUCCESS (py_trees Condition).",
-     Port.input("status", "status", default=Status.SUCCESS, literal_only=True, description="the awaited status"))
-for _mapping in ("SuccessIsFailure", "FailureIsSuccess", "FailureIsRunning", "SuccessIsRunning",
-                 "RunningIsFailure", "RunningIsSuccess"):
-    _a, _b = _mapping.split("Is")
-    _dec(_mapping, _decorator(getattr(py_trees.decorators, _mapping)),
-         f"Maps the child's {_a.upper()} to {_b.upper()} (py_trees {_mapping}).")
+    dec("Retry", _decorator(py_trees.decorators.Retry, num_failures=("num_failures", 3)),
+        "Re-ticks a failing child up to num_failures times (py_trees Retry).",
+        Port.input("num_failures", "int", default=3, literal_only=True, minimum=1, description="failures allowed before failing"))
+    dec("Repeat", _decorator(py_trees.decorators.Repeat, num_success=("num_success", -1)),
+        "Re-ticks a succeeding child num_success times (-1: forever); fails on a failure (py_trees Repeat).",
+        Port.input("num_success", "int", default=-1, literal_only=True, minimum=-1, description="successes needed (-1: forever)"))
+    dec("Timeout", _timeout, "Fails and stops a child still running after duration seconds of world time.",
+        Port.input("duration", "float", default=5.0, literal_only=True, minimum=0.0,
+                   description="seconds (world clock when services are present, else wall clock)"))
+    dec("Inverter", _decorator(py_trees.decorators.Inverter), "Swaps SUCCESS and FAILURE (py_trees Inverter).")
+    dec("PassThrough", _decorator(py_trees.decorators.PassThrough), "Returns its child's status unchanged.")
+    dec("OneShot", _oneshot, "Ticks its child until it completes, then returns that status forever (py_trees OneShot).",
+        Port.input("policy", "str", default="ON_SUCCESSFUL_COMPLETION", literal_only=True,
+                   choices=("ON_COMPLETION", "ON_SUCCESSFUL_COMPLETION"), description="what counts as done"))
+    dec("EternalGuard", _guard, "Ticks its child while condition holds; invalidates it and fails otherwise.",
+        Port.input("condition", "bool", required=True, description="checked before every tick (usually $key)"))
+    dec("Condition", _condition, "RUNNING until the child returns status, then SUCCESS (py_trees Condition).",
+        Port.input("status", "status", default=Status.SUCCESS, literal_only=True, description="the awaited status"))
+    for mapping in ("SuccessIsFailure", "FailureIsSuccess", "FailureIsRunning", "SuccessIsRunning",
+                    "RunningIsFailure", "RunningIsSuccess"):
+        a, b = mapping.split("Is")
+        dec(mapping, _decorator(getattr(py_trees.decorators, mapping)),
+            f"Maps the child's {a.upper()} to {b.upper()} (py_trees {mapping}).")
 
 
 def _leaf(cls: type, **kwargs: Any) -> Any:
@@ -192,13 +250,13 @@ def _leaf(cls: type, **kwargs: Any) -> Any:
     return make
 
 
-REGISTRY.add(NodeType("Success", "leaf", (), "Always SUCCESS.", _leaf(py_trees.behaviours.Success), SOURCE))
-REGISTRY.add(NodeType("Failure", "leaf", (), "Always FAILURE.", _leaf(py_trees.behaviours.Failure), SOURCE))
-REGISTRY.add(NodeType("Running", "leaf", (), "Always RUNNING.", _leaf(py_trees.behaviours.Running), SOURCE))
+def _register_leaves(reg: Registry) -> None:
+    reg.add(NodeType("Success", "leaf", (), "Always SUCCESS.", _leaf(py_trees.behaviours.Success), SOURCE))
+    reg.add(NodeType("Failure", "leaf", (), "Always FAILURE.", _leaf(py_trees.behaviours.Failure), SOURCE))
+    reg.add(NodeType("Running", "leaf", (), "Always RUNNING.", _leaf(py_trees.behaviours.Running), SOURCE))
 
 
 # --------------------------------------------------------------------------- generic bt_manip nodes
-@register_node
 class SetBlackboard(BtNode):
     """Writes value to the blackboard key bound to key, then SUCCESS."""
 
@@ -212,7 +270,6 @@ class SetBlackboard(BtNode):
         return Status.SUCCESS
 
 
-@register_node
 class CheckBlackboard(BtNode):
     """SUCCESS when the key's value equals value, FAILURE otherwise (or when the key is unset)."""
 
@@ -231,7 +288,6 @@ class CheckBlackboard(BtNode):
         return Status.SUCCESS if ok else Status.FAILURE
 
 
-@register_node
 class Wait(BtNode):
     """RUNNING for the given number of ticks, then SUCCESS."""
 
@@ -249,7 +305,6 @@ class Wait(BtNode):
         return Status.RUNNING
 
 
-@register_node
 class Scripted(BtNode):
     """Returns the scripted statuses one per tick, then its last one (a stub for tests and dry runs)."""
 
@@ -339,7 +394,6 @@ class _ListLoop(BtDecorator):
         yield self
 
 
-@register_node
 class TryEach(_ListLoop):
     """Ticks its child once per item of a list, in order, until the child succeeds."""
 
@@ -374,7 +428,6 @@ class TryEach(_ListLoop):
         return Status.FAILURE
 
 
-@register_node
 class ForEach(_ListLoop):
     """Ticks its child once per item of a list, in order, until every item is done."""
 
@@ -422,3 +475,16 @@ class SubtreeNode(py_trees.decorators.Decorator):
 
     def update(self) -> Status:
         return self.decorated.status
+
+
+NODES: tuple[type, ...] = (SetBlackboard, CheckBlackboard, Wait, Scripted, TryEach, ForEach)
+"""The built-in node classes (registered by :func:`register_builtins` under their class names)."""
+
+
+def register_builtins(registry: Registry) -> None:
+    """Add every built-in node type to ``registry``."""
+    _register_composites(registry)
+    _register_decorators(registry)
+    _register_leaves(registry)
+    for cls in NODES:
+        registry.register(cls)

@@ -19,9 +19,9 @@ from typing import Any
 from bt_manip import msgs
 from bt_manip.errors import InputError, Problem, TreeError, choices_text, suggest
 from bt_manip.geometry import Pose
+from bt_manip.language.defaults import default_registry
 from bt_manip.language.node import parse_ref
-from bt_manip.language.ports import convert, is_port_type, unknown_type_message
-from bt_manip.language.registry import Registry, default_registry
+from bt_manip.language.registry import Registry
 from bt_manip.language.spec import Literal, NodeSpec, PortValue, Ref, SubtreeDef, TreeSpec, VarDecl
 from bt_manip.yamlio import PathT, YamlDoc, load_yaml, parse_yaml, path_text, short, type_name
 
@@ -238,8 +238,8 @@ class _Loader:
                 continue
             self._keys(doc, body, vp, vt, INPUT_KEYS if inputs else OUTPUT_KEYS)
             t = body.get("type", "any")
-            if not isinstance(t, str) or not is_port_type(t):
-                self.err(doc, vp + ("type",), vt + ".type", unknown_type_message(str(t)))
+            if not isinstance(t, str) or t not in self.registry.port_types:
+                self.err(doc, vp + ("type",), vt + ".type", self.registry.port_types.unknown_message(str(t)))
                 t = "any"
             decl.type = t
             if "required" in body:
@@ -250,7 +250,7 @@ class _Loader:
                              f"expected true or false, got {type_name(body['required'])}")
             if "default" in body and inputs:
                 try:
-                    decl.default = convert(t, body["default"])
+                    decl.default = self.registry.port_types.convert(t, body["default"])
                     decl.has_default = True
                 except ValueError as exc:
                     self.err(doc, vp + ("default",), vt + ".default", f"bad default for {t}: {exc}")
@@ -445,7 +445,7 @@ class _Loader:
         if isinstance(value, str) and value.startswith("$$"):
             value = value[1:]
         try:
-            return Literal(convert(tp, value, choices, minimum))
+            return Literal(self.registry.port_types.convert(tp, value, choices, minimum))
         except ValueError as exc:
             self.err(doc, ypath, tpath, f"{what} ({tp}): {exc}")
             return None
@@ -664,10 +664,11 @@ def loads_tree(text: str, file: str = "<string>", registry: Registry | None = No
 
 def validate_files(paths: list[str], registry: Registry | None = None) -> dict[str, list[Problem]]:
     """Problems of each file (an empty list when valid); library files without a root are valid."""
+    reg = registry if registry is not None else default_registry()
     out: dict[str, list[Problem]] = {}
     for p in paths:
         try:
-            load_tree(p, registry, require_root=False)
+            load_tree(p, reg, require_root=False)
             out[p] = []
         except TreeError as exc:
             out[p] = exc.problems

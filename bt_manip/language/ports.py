@@ -4,8 +4,8 @@ A port type is a *name*: ``int``, ``float``, ``bool``, ``str``, ``list``, ``dict
 ``pose`` (a :class:`~bt_manip.geometry.Pose` from ``{position: [x, y, z], orientation: [x, y, z, w]}``),
 ``status`` (a py_trees status name), every message class of :mod:`bt_manip.msgs` by class name
 (``PickupGoal``, ``Grasp``, ...; literals are converted with ``Cls.from_dict``) and its result-code
-enums, and ``list[T]`` for a list whose elements are converted as ``T``. More types are added with
-:func:`register_port_type`.
+enums, and ``list[T]`` for a list whose elements are converted as ``T``. Each registry holds its own
+table (:class:`PortTypes`); more types are added with ``registry.add_port_type(name, converter)``.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import py_trees
@@ -181,91 +181,118 @@ def _what(v: Any) -> str:
     return f"{type_name(v)} {short(v)}" if isinstance(v, (str, int, float)) and not isinstance(v, bool) else type_name(v)
 
 
-_TYPES: dict[str, Converter] = {
-    "any": lambda v: v,
-    "int": _int,
-    "float": _float,
-    "bool": _bool,
-    "str": _str,
-    "list": _list,
-    "dict": _dict,
-    "pose": _pose,
-    "status": _status,
-}
-for _cls in msgs.MESSAGES:
-    _TYPES[_cls.__name__] = _message(_cls)
-for _enum_cls in (msgs.ManipulationResult, msgs.GraspResultCode, msgs.PlaceLocationResultCode):
-    _TYPES[_enum_cls.__name__] = _enum(_enum_cls)
+def _standard_types() -> dict[str, Converter]:
+    out: dict[str, Converter] = {
+        "any": lambda v: v,
+        "int": _int,
+        "float": _float,
+        "bool": _bool,
+        "str": _str,
+        "list": _list,
+        "dict": _dict,
+        "pose": _pose,
+        "status": _status,
+    }
+    for cls in msgs.MESSAGES:
+        out[cls.__name__] = _message(cls)
+    for enum_cls in (msgs.ManipulationResult, msgs.GraspResultCode, msgs.PlaceLocationResultCode):
+        out[enum_cls.__name__] = _enum(enum_cls)
+    return out
+
+
+_LEGACY: dict[str, Converter] = {}
+"""Types added by the deprecated module-level :func:`register_port_type` (every new table includes them)."""
+
+
+class PortTypes:
+    """The port type names one registry knows, with their converters.
+
+    :meth:`standard` gives the built-in types (see the module docstring); :meth:`add` adds one.
+    ``list[T]`` is known for every known ``T``.
+    """
+
+    def __init__(self, types: dict[str, Converter] | None = None) -> None:
+        self._types: dict[str, Converter] = dict(types or {})
+
+    @classmethod
+    def standard(cls) -> PortTypes:
+        """A new table of the built-in types."""
+        return cls({**_standard_types(), **_LEGACY})
+
+    def copy(self) -> PortTypes:
+        """An independent table with the same types."""
+        return PortTypes(self._types)
+
+    def add(self, name: str, converter: Converter) -> None:
+        """Add a port type name; ``converter(value)`` converts a literal or raises ``ValueError``.
+
+        Raises:
+            BtManipError: the name is already a port type, or starts with ``list[``.
+        """
+        if name in self._types or name.startswith("list["):
+            raise BtManipError(f"port type '{name}' is already registered")
+        self._types[name] = converter
+
+    def names(self) -> list[str]:
+        """Every type name, sorted (``list[T]`` is accepted for each of them as well)."""
+        return sorted(self._types)
+
+    def __contains__(self, name: object) -> bool:
+        """Whether ``name`` is a known port type (including ``list[T]``)."""
+        if not isinstance(name, str):
+            return False
+        if name.startswith("list[") and name.endswith("]"):
+            return name[5:-1] in self
+        return name in self._types
+
+    def unknown_message(self, name: str) -> str:
+        """The message for an unknown port type name, with a suggestion."""
+        return f"unknown type '{name}'{suggest(name, self._types)}; valid types: {choices_text(self._types)} or list[T]"
+
+    def convert(self, type_name: str, value: Any, choices: Sequence[str] | None = None,
+                minimum: float | None = None) -> Any:
+        """Convert a literal ``value`` to port type ``type_name`` (at least ``minimum`` when given).
+
+        Raises:
+            ValueError: the value does not fit, with a message saying what was expected.
+        """
+        if type_name.startswith("list[") and type_name.endswith("]"):
+            inner = type_name[5:-1]
+            items = _list(value)
+            out = []
+            for i, item in enumerate(items):
+                try:
+                    out.append(self.convert(inner, item))
+                except ValueError as exc:
+                    raise ValueError(f"element [{i}]: {exc}") from None
+            return out
+        try:
+            conv = self._types[type_name]
+        except KeyError:
+            raise ValueError(self.unknown_message(type_name)) from None
+        try:
+            result = conv(value)
+        except msgs.MessageError as exc:
+            raise ValueError(str(exc)) from None
+        except TypeError as exc:
+            raise ValueError(str(exc)) from None
+        if choices is not None and result not in choices:
+            raise ValueError(f"unknown value {result!r}{suggest(str(result), choices)}; valid: {choices_text(choices)}")
+        if minimum is not None and isinstance(result, (int, float)) and not isinstance(result, bool) and result < minimum:
+            raise ValueError(f"must be at least {minimum}, got {result}")
+        return result
 
 
 def register_port_type(name: str, converter: Converter) -> None:
-    """Add a port type name; ``converter(value)`` converts a literal or raises ``ValueError``.
+    """Deprecated: add a port type to every registry made after the call.
+
+    Port types belong to a registry: use ``registry.add_port_type(name, converter)`` (a node package
+    does so in its ``register(registry)``; a message class in :data:`bt_manip.msgs.MESSAGES` is a port
+    type of every registry already). Kept so that older node modules still load.
 
     Raises:
         BtManipError: the name is already a port type.
     """
-    if name in _TYPES or name.startswith("list["):
+    if name in _LEGACY or name in _standard_types() or name.startswith("list["):
         raise BtManipError(f"port type '{name}' is already registered")
-    _TYPES[name] = converter
-
-
-def port_type_names() -> list[str]:
-    """Every registered port type name (``list[T]`` is accepted for each of them as well)."""
-    return sorted(_TYPES)
-
-
-def is_port_type(name: str) -> bool:
-    """Whether ``name`` is a known port type (including ``list[T]``)."""
-    if name.startswith("list[") and name.endswith("]"):
-        return is_port_type(name[5:-1])
-    return name in _TYPES
-
-
-def unknown_type_message(name: str) -> str:
-    """The message for an unknown port type name, with a suggestion."""
-    return f"unknown type '{name}'{suggest(name, _TYPES)}; valid types: {choices_text(_TYPES)} or list[T]"
-
-
-def convert(type_name: str, value: Any, choices: Sequence[str] | None = None,
-            minimum: float | None = None) -> Any:
-    """Convert a literal ``value`` to port type ``type_name`` (at least ``minimum`` when given).
-
-    Raises:
-        ValueError: the value does not fit, with a message saying what was expected.
-    """
-    if type_name.startswith("list[") and type_name.endswith("]"):
-        inner = type_name[5:-1]
-        items = _list(value)
-        out = []
-        for i, item in enumerate(items):
-            try:
-                out.append(convert(inner, item))
-            except ValueError as exc:
-                raise ValueError(f"element [{i}]: {exc}") from None
-        return out
-    try:
-        conv = _TYPES[type_name]
-    except KeyError:
-        raise ValueError(unknown_type_message(type_name)) from None
-    try:
-        result = conv(value)
-    except msgs.MessageError as exc:
-        raise ValueError(str(exc)) from None
-    except TypeError as exc:
-        raise ValueError(str(exc)) from None
-    if choices is not None and result not in choices:
-        raise ValueError(f"unknown value {result!r}{suggest(str(result), choices)}; valid: {choices_text(choices)}")
-    if minimum is not None and isinstance(result, (int, float)) and not isinstance(result, bool) and result < minimum:
-        raise ValueError(f"must be at least {minimum}, got {result}")
-    return result
-
-
-@dataclass
-class PortInfo:
-    """Ports of a node type by name (built once per type)."""
-
-    ports: tuple[Port, ...]
-    by_name: dict[str, Port] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.by_name = {p.name: p for p in self.ports}
+    _LEGACY[name] = converter

@@ -1,18 +1,19 @@
-"""The node registry: every node type a tree file may name, with its typed ports.
+"""The node registry: every node type a tree file may name, with its typed ports and port types.
 
-Node types come only from here (never from Python names in a file). Register a leaf or decorator
-class with :func:`register_node`; third-party packages register through the entry-point group
-``bt_manip.nodes`` (each entry point loads a module whose import registers nodes, or a callable
-``f(registry)``). :func:`default_registry` returns the process-wide registry after importing the
-modules of :mod:`bt_manip.behaviours` and the entry points.
+Node types come only from a registry (never from Python names in a file), and registration is
+explicit, as in BT.CPP's factory: ``registry.register(cls)`` adds a leaf or decorator class,
+``registry.add(NodeType(...))`` any node type, ``registry.add_port_type(name, converter)`` a port
+type. Importing a module registers nothing. :func:`bt_manip.language.defaults.default_registry`
+makes the registry of the built-ins, :mod:`bt_manip.behaviours` and the plug-ins of the entry-point
+group ``bt_manip.nodes`` (each a callable ``f(registry)``, or a module with a ``register(registry)``
+function).
 """
 
 from __future__ import annotations
 
-import importlib
+import functools
 import inspect
 import logging
-import pkgutil
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
@@ -22,7 +23,7 @@ import py_trees
 
 from bt_manip.errors import BtManipError
 from bt_manip.language.node import Bindings, BtDecorator, BtNode
-from bt_manip.language.ports import RESERVED_PORT_NAMES, Port, is_port_type, unknown_type_message
+from bt_manip.language.ports import RESERVED_PORT_NAMES, Converter, Port, PortTypes
 
 if TYPE_CHECKING:
     from bt_manip.services.base import Services
@@ -81,7 +82,7 @@ def _first_line(doc: str | None) -> str:
     return lines[0].strip() if lines else ""
 
 
-def _check_ports(type_name: str, ports: Sequence[Port]) -> None:
+def _check_ports(type_name: str, ports: Sequence[Port], types: PortTypes) -> None:
     seen: set[str] = set()
     for p in ports:
         if not isinstance(p, Port):
@@ -93,8 +94,8 @@ def _check_ports(type_name: str, ports: Sequence[Port]) -> None:
         if p.name in seen:
             raise RegistryError(f"node type '{type_name}': port '{p.name}' declared twice")
         seen.add(p.name)
-        if not is_port_type(p.type):
-            raise RegistryError(f"node type '{type_name}', port '{p.name}': {unknown_type_message(p.type)}")
+        if p.type not in types:
+            raise RegistryError(f"node type '{type_name}', port '{p.name}': {types.unknown_message(p.type)}")
 
 
 def _class_factory(cls: type) -> tuple[str, Factory]:
@@ -112,11 +113,15 @@ def _class_factory(cls: type) -> tuple[str, Factory]:
 
 
 class Registry:
-    """Node types by name. Registering a name twice is an error."""
+    """Node types by name, and the port types their ports may use. Registering a name twice is an error.
 
-    def __init__(self) -> None:
+    Args:
+        port_types: The port type table (default: a new table of the standard types).
+    """
+
+    def __init__(self, port_types: PortTypes | None = None) -> None:
         self._types: dict[str, NodeType] = {}
-        self._discovered = False
+        self.port_types: PortTypes = port_types if port_types is not None else PortTypes.standard()
         self.load_errors: list[str] = []
 
     # ------------------------------------------------------------------ registration
@@ -135,9 +140,18 @@ class Registry:
         old = self._types.get(node_type.name)
         if old is not None:
             raise RegistryError(f"node type '{node_type.name}' is already registered (by {old.source or 'unknown'})")
-        _check_ports(node_type.name, node_type.ports)
+        _check_ports(node_type.name, node_type.ports, self.port_types)
         self._types[node_type.name] = node_type
         return node_type
+
+    def add_port_type(self, name: str, converter: Converter) -> None:
+        """Add a port type name to this registry (before the node types whose ports use it);
+        ``converter(value)`` converts a literal or raises ``ValueError`` saying what was expected.
+
+        Raises:
+            BtManipError: the name is already a port type.
+        """
+        self.port_types.add(name, converter)
 
     def register(self, cls: type, name: str | None = None) -> type:
         """Register a :class:`BtNode` or :class:`BtDecorator` subclass under ``name`` (default: its
@@ -171,9 +185,8 @@ class Registry:
 
     def copy(self) -> Registry:
         """An independent registry with the same types (for tests that add their own)."""
-        out = Registry()
+        out = Registry(self.port_types.copy())
         out._types = dict(self._types)
-        out._discovered = self._discovered
         out.load_errors = list(self.load_errors)
         return out
 
@@ -181,66 +194,54 @@ class Registry:
         """Every node type with its ports, as plain data (``bt-manip nodes --json``)."""
         return [t.to_dict() for t in self]
 
-    # ------------------------------------------------------------------ discovery
-    def discover(self) -> None:
-        """Import the modules of :mod:`bt_manip.behaviours` and the ``bt_manip.nodes`` entry points
-        (once). A module that fails to import is logged and listed in :attr:`load_errors`."""
-        if self._discovered:
-            return
-        self._discovered = True
-        behaviours: Any = None
-        try:
-            behaviours = importlib.import_module("bt_manip.behaviours")
-        except Exception as exc:  # noqa: BLE001 - reported, the other node sources still load
-            msg = f"bt_manip.behaviours: {type(exc).__name__}: {exc}"
-            log.error("cannot load node package %s", msg)
-            self.load_errors.append(msg)
-        if behaviours is not None and hasattr(behaviours, "__path__"):
-            for info in sorted(pkgutil.walk_packages(behaviours.__path__, "bt_manip.behaviours."),
-                               key=lambda m: m.name):
-                try:
-                    importlib.import_module(info.name)
-                except Exception as exc:  # noqa: BLE001 - a broken module must not hide the others
-                    msg = f"{info.name}: {type(exc).__name__}: {exc}"
-                    log.error("cannot load node module %s", msg)
-                    self.load_errors.append(msg)
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
+    # ------------------------------------------------------------------ plug-ins
+    def load_entry_points(self, plugins: Sequence[Any] | None = None) -> None:
+        """Call the plug-ins of the ``bt_manip.nodes`` entry points on this registry: each entry point
+        is a callable ``f(registry)`` or a module with a ``register(registry)`` function. A plug-in
+        that fails is logged and listed in :attr:`load_errors`; the others still load.
+
+        Args:
+            plugins: The entry points (default: those installed, looked up once per process).
+        """
+        for ep in plugins if plugins is not None else installed_plugins():
             try:
                 obj = ep.load()
-                if callable(obj) and not inspect.ismodule(obj):
-                    obj(self)
-            except Exception as exc:  # noqa: BLE001
+                hook = getattr(obj, "register", None) if inspect.ismodule(obj) else obj
+                if not callable(hook):
+                    raise RegistryError("expected a callable f(registry) or a module with register(registry)")
+                hook(self)
+            except Exception as exc:  # noqa: BLE001 - a broken plug-in must not hide the others
                 msg = f"entry point {ep.name} ({ep.value}): {type(exc).__name__}: {exc}"
                 log.error("cannot load node plug-in %s", msg)
                 self.load_errors.append(msg)
 
 
-REGISTRY = Registry()
-"""The process-wide registry that :func:`register_node` adds to."""
+@functools.cache
+def installed_plugins() -> tuple[Any, ...]:
+    """The installed entry points of the ``bt_manip.nodes`` group (looked up once: the lookup reads
+    every installed package's metadata)."""
+    return tuple(entry_points(group=ENTRY_POINT_GROUP))
+
 
 C = TypeVar("C", bound=type)
 
 
 def register_node(cls: C | None = None, *, name: str | None = None, registry: Registry | None = None) -> Any:
-    """Register a node class: ``@register_node``, ``@register_node(name="X")`` or ``register_node(cls, name="X")``.
+    """Register a node class on ``registry``: ``register_node(cls, registry=reg)``, or as a decorator
+    ``@register_node(name="X", registry=reg)`` (the same as ``reg.register(cls, name)``).
+
+    Without a registry it only returns the class: registration is explicit (a project node is listed
+    in :data:`bt_manip.behaviours.NODES`), so the bare ``@register_node`` of older modules is inert.
 
     Raises:
         RegistryError: the name is already registered, or the class or its ports are invalid.
     """
-    reg = registry if registry is not None else REGISTRY
 
     def deco(c: C) -> C:
-        reg.register(c, name)
+        if registry is not None:
+            registry.register(c, name)
         return c
 
     if cls is None:
         return deco
     return deco(cls)
-
-
-def default_registry() -> Registry:
-    """The process-wide registry with built-ins, :mod:`bt_manip.behaviours` and plug-ins loaded."""
-    import bt_manip.language.builtins  # noqa: F401 - registers the built-in nodes
-
-    REGISTRY.discover()
-    return REGISTRY

@@ -9,6 +9,7 @@ from typing import Any
 import py_trees
 import pytest
 
+from bt_manip.errors import TreeError
 from bt_manip.language import BuiltTree, build, load_tree, loads_tree
 
 S, F, R, I = (  # noqa: E741
@@ -285,3 +286,49 @@ def test_field_reference_problems() -> None:
     tree = make("inputs: {d: {type: any, default: {a: 1}}}\nroot: {CheckBlackboard: {key: $d.b, value: 1}}\n")
     with pytest.raises(Exception, match="reads \\$d.b: no item 'b' in dict"):
         tree.root.tick_once()
+
+
+IF = """
+root:
+  Sequence:
+    name: seq
+    children:
+      - If:
+          name: if
+          children:
+            - Scripted: {{name: cond, statuses: {cond}}}
+            - Scripted: {{name: then, statuses: [RUNNING, SUCCESS]}}
+{orelse}
+      - Success: {{name: after}}
+"""
+ELSE = "            - Scripted: {name: else, statuses: [FAILURE]}"
+
+
+def test_if_runs_the_branch_the_condition_chooses() -> None:
+    # condition true: the then-branch runs on while RUNNING, the condition is not ticked again
+    tree = make(IF.format(cond="[SUCCESS]", orelse=ELSE))
+    assert ticks(tree, 2, "if", "cond", "then", "else") == [(R, R, S, R, I), (S, S, S, S, I)]
+    assert node(tree, "cond").calls == 1  # type: ignore[attr-defined]
+    # condition false: the else-branch's status is the If's
+    tree = make(IF.format(cond="[FAILURE]", orelse=ELSE))
+    assert ticks(tree, 1, "if", "then", "else") == [(F, F, I, F)]
+    # condition false, no else-branch: SUCCESS, the sequence goes on
+    tree = make(IF.format(cond="[FAILURE]", orelse=""))
+    assert ticks(tree, 1, "if", "then", "after") == [(S, S, I, S)]
+    # a RUNNING condition keeps the If RUNNING, then it is re-ticked on the next tick
+    tree = make(IF.format(cond="[RUNNING, FAILURE]", orelse=ELSE))
+    assert ticks(tree, 2, "if", "cond", "else") == [(R, R, R, I), (F, F, F, F)]
+    assert node(tree, "cond").calls == 2  # type: ignore[attr-defined]
+    # a new run ticks the condition again
+    tree = make(IF.format(cond="[SUCCESS, FAILURE]", orelse=ELSE))
+    assert ticks(tree, 3, "if", "then", "else") == [(R, R, R, I), (S, S, S, I), (F, F, I, F)]
+
+
+def test_if_needs_two_or_three_children() -> None:
+    with pytest.raises(TreeError) as info:
+        loads_tree("root:\n  If:\n    children: [Success]\n", "if.yaml")
+    [p] = info.value.problems
+    assert str(p) == ("if.yaml:2:3: root: If needs 2 or 3 children (condition, then-branch, optional "
+                      "else-branch), got 1")
+    with pytest.raises(TreeError, match="got 4"):
+        loads_tree("root:\n  If:\n    children: [Success, Success, Success, Failure]\n", "if.yaml")

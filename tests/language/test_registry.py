@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from types import SimpleNamespace
+from types import ModuleType, SimpleNamespace
 from typing import Any
 
 import py_trees
@@ -13,6 +13,7 @@ from bt_manip.errors import BtManipError, TreeError
 from bt_manip.language import (
     Bindings,
     Blackboard,
+    BtDecorator,
     BtNode,
     Port,
     PortError,
@@ -118,11 +119,25 @@ def test_entry_point_plugins(monkeypatch: pytest.MonkeyPatch) -> None:
 
     eps = [SimpleNamespace(name="good", value="pkg:plugin", load=lambda: plugin),
            SimpleNamespace(name="bad", value="pkg:broken", load=lambda: broken)]
-    monkeypatch.setattr(registry_module, "entry_points", lambda group: eps if group == "bt_manip.nodes" else [])
     reg = Registry()
-    reg.discover()
+    reg.load_entry_points(eps)
     assert calls == [reg] and "PluginPlan" in reg
     assert any("boom" in e for e in reg.load_errors)
+
+    # a module plug-in is called through its register(registry); one without it is a load error
+    good_module = ModuleType("good_plugin")
+    good_module.register = lambda r: r.register(Plan, name="ModulePlan")  # type: ignore[attr-defined]
+    mods = [SimpleNamespace(name="mod", value="good_plugin", load=lambda: good_module),
+            SimpleNamespace(name="bare", value="bare_plugin", load=lambda: ModuleType("bare_plugin"))]
+    reg = Registry()
+    reg.load_entry_points(mods)
+    assert "ModulePlan" in reg
+    assert reg.load_errors == ["entry point bare (bare_plugin): RegistryError: expected a callable f(registry) "
+                               "or a module with register(registry)"]
+
+    # the default registry loads the installed plug-ins (looked up once per process)
+    monkeypatch.setattr(registry_module, "installed_plugins", lambda: tuple(eps[:1]))
+    assert "PluginPlan" in default_registry()
 
 
 def test_message_ports_and_read_write() -> None:
@@ -158,26 +173,80 @@ def test_read_errors_and_defaults() -> None:
     assert "grasps" not in bb
 
 
-def test_register_port_type() -> None:
-    def even(v: Any) -> int:
-        if not isinstance(v, int) or v % 2:
-            raise ValueError(f"expected an even integer, got {v!r}")
-        return v
+def _even(v: Any) -> int:
+    if not isinstance(v, int) or v % 2:
+        raise ValueError(f"expected an even integer, got {v!r}")
+    return v
 
-    register_port_type("even_test", even)
+
+class Evens(BtNode):
+    PORTS = (Port.input("n", "even_test", default=0), Port.input("many", "list[even_test]", default=[]))
+
+
+def test_port_types_belong_to_a_registry() -> None:
+    reg = default_registry()
+    with pytest.raises(RegistryError, match="unknown type 'even_test'"):
+        reg.register(Evens)
+    reg.add_port_type("even_test", _even)
     with pytest.raises(BtManipError, match="already registered"):
-        register_port_type("even_test", even)
-    reg = Registry()
-
-    class Evens(BtNode):
-        PORTS = (Port.input("n", "even_test", default=0), Port.input("many", "list[even_test]", default=[]))
-
+        reg.add_port_type("even_test", _even)
     reg.register(Evens)
-    base = default_registry().copy()
-    base.register(Evens)
-    loads_tree("root: {Evens: {n: 4, many: [2, 6]}}", "e.yaml", base)
+    loads_tree("root: {Evens: {n: 4, many: [2, 6]}}", "e.yaml", reg)
     with pytest.raises(TreeError) as info:
-        loads_tree("root: {Evens: {n: 3, many: [2, 5]}}", "e.yaml", base)
+        loads_tree("root: {Evens: {n: 3, many: [2, 5]}}", "e.yaml", reg)
     assert [p.message for p in info.value.problems] == [
         "port 'n' of Evens (even_test): expected an even integer, got 3",
         "port 'many' of Evens (list[even_test]): element [1]: expected an even integer, got 5"]
+    # a copy has its own table; other registries do not see the type
+    copy = reg.copy()
+    copy.add_port_type("odd_test", lambda v: v)
+    assert "odd_test" not in reg.port_types and "even_test" in copy.port_types
+    assert "even_test" not in default_registry().port_types and "even_test" not in Registry().port_types
+    assert "list[PickupGoal]" in Registry().port_types and "list[nope]" not in Registry().port_types
+
+
+def test_deprecated_module_level_register_port_type() -> None:
+    """The old call still works: the type is in every registry made afterwards."""
+    register_port_type("legacy_even_test", _even)
+    with pytest.raises(BtManipError, match="already registered"):
+        register_port_type("legacy_even_test", _even)
+    with pytest.raises(BtManipError, match="already registered"):
+        register_port_type("int", _even)
+    assert "legacy_even_test" in Registry().port_types
+
+
+def test_default_registry_is_explicit_and_new_each_call() -> None:
+    one, two = default_registry(), default_registry()
+    assert one is not two and one.names() == two.names()
+    one.register(Plan)
+    assert "Plan" in one and "Plan" not in two
+    assert Registry().names() == []  # a registry starts empty of node types
+    # the bare decorator of older modules registers nothing anywhere
+    @register_node
+    class Stray(Plan):
+        pass
+
+    assert "Stray" not in default_registry()
+
+
+def test_every_project_node_class_is_listed() -> None:
+    """A node class defined in bt_manip.behaviours but missing from NODES would be unreachable (a class
+    that other classes of the package subclass, such as ArmMotion, is a base, not a node type)."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    from bt_manip import behaviours
+
+    defined = set()
+    for info in pkgutil.iter_modules(behaviours.__path__, "bt_manip.behaviours."):
+        module = importlib.import_module(info.name)
+        for _, obj in inspect.getmembers(module, inspect.isclass):
+            if obj.__module__ == module.__name__ and issubclass(obj, BtNode | BtDecorator):
+                defined.add(obj)
+    bases = {b for c in defined for b in c.__mro__[1:]}
+    assert len(defined - bases) > 20
+    missing = sorted(c.__qualname__ for c in defined - bases - set(behaviours.NODES))
+    assert not missing, f"node classes not in bt_manip.behaviours.NODES: {missing}"
+    reg = default_registry()
+    assert all((getattr(c, "NODE_TYPE", "") or c.__name__) in reg for c in behaviours.NODES)
