@@ -140,12 +140,14 @@ root:
                 - TestGrasps: {goal: $pickup, grasps: $grasps, plans: $plans, tested: $tested, feasible: $feasible}
                 # No database grasp feasible (a neighbour in the way of every one): a second pass with
                 # the cluster planner's candidates on the object's point cluster, tested the same way.
-                - Selector:
+                - If:
                     name: cluster_fallback
                     children:
-                      - Inverter: {name: some_feasible, child: {CheckBlackboard: {key: $feasible, value: 0}}}
-                      - Inverter: {name: not_from_database, child: {CheckBlackboard: {key: $grasp_source,
-                                                                                       value: database}}}
+                      - Sequence:
+                          name: none_feasible_from_database
+                          children:
+                            - CheckBlackboard: {name: none_feasible, key: $feasible, value: 0}
+                            - CheckBlackboard: {name: from_database, key: $grasp_source, value: database}
                       - Sequence:
                           name: cluster_pass
                           children:
