@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from bt_manip import cli
-from bt_manip.commands._progress import progress_bar
+from bt_manip.bench.console import progress_bar
 
 TREE = Path(__file__).resolve().parent / "fixtures" / "trees" / "valid" / "pick_and_place.yaml"
 

@@ -21,9 +21,11 @@ Then whether the outcome is the one the original object_manipulator gives for th
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import multiprocessing
+import sys
 import tempfile
 import time
 import traceback
@@ -40,6 +42,7 @@ from py_trees.common import Status
 
 from bt_manip.bench.scenes import KINDS as SCENE_KINDS
 from bt_manip.bench.scenes import goal_for, random_scene
+from bt_manip.errors import BtManipError, choices_text
 
 #: Ticks an episode may run (pick and place takes about 1,000 ticks; 10 ms each).
 MAX_TICKS = 6000
@@ -424,3 +427,54 @@ def _counts(values: Any) -> dict[str, int]:
     for v in values:
         out[v] = out.get(v, 0) + 1
     return dict(sorted(out.items()))
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    from bt_manip.bench.report import machine_info
+
+    if args.episodes < 1 or (args.workers is not None and args.workers < 1) or args.first < 0:
+        raise BtManipError("--episodes and --workers must be at least 1, --first at least 0")
+    kinds = args.kinds.split(",") if args.kinds else None
+    unknown = [k for k in kinds or [] if k not in CAMPAIGN]
+    if unknown:
+        raise BtManipError(f"unknown fault kind {', '.join(unknown)}; kinds: {choices_text(CAMPAIGN)}")
+    if args.ray is not None:
+        from bt_manip.bench.scale_out import check_ray
+
+        check_ray()  # before any episode runs
+
+    def progress(done: int, total: int, row: dict[str, Any]) -> None:
+        verdict = ("VIOLATION " + "; ".join(row["violations"])) if row.get("violations") else \
+            ("as expected" if row.get("as_expected") else ("not injected" if not row.get("fired") else "unexpected"))
+        print(f"[{done}/{total}] episode {row['index']} {row['kind']}: {row.get('pickup')}"
+              f"{'/' + str(row.get('place')) if row.get('tree') == 'pick_and_place' else ''}  {verdict}",
+              file=sys.stderr, flush=True)
+
+    rows = run_campaign(args.episodes, args.seed, args.workers if args.ray else (args.workers or 1), kinds, progress,
+                        args.timeout or EPISODE_TIMEOUT, first=args.first, ray=args.ray)
+    figures = summarise(rows)
+    print(f"fault campaign: {figures['episodes']} episodes (seed {args.seed}), {figures['fault_kinds']} fault kinds, "
+          f"{figures['injected']} faults injected")
+    print(f"  violations {figures['violations']}, tracebacks {figures['tracebacks']}, hangs {figures['hangs']}")
+    print(f"  {'kind':22s} {'episodes':>8s} {'injected':>8s} {'as expected':>12s} {'violations':>10s}")
+    for name, k in figures["by_fault"].items():
+        rate = f"{100 * k['as_expected_rate']:.1f}%" if k["as_expected_rate"] is not None else "-"
+        print(f"  {name:22s} {k['episodes']:8d} {k['injected']:8d} {k['as_expected']:5d} {rate:>6s} {k['violations']:10d}")
+    if args.json:
+        out = Path(args.json)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps({**figures, "seed": args.seed, "first": args.first, "kinds": kinds,
+                                       "machine": machine_info(),
+                                       "rows": [{k: r.get(k) for k in ("index", "seed", "kind", "scene_kind", "shape",
+                                                                      "entry", "status", "pickup", "place", "executed",
+                                                                      "place_executed", "fired", "as_expected",
+                                                                      "ticks", "wall_s")}
+                                                for r in rows]}, indent=1) + "\n")
+        except OSError as exc:
+            raise BtManipError(f"cannot write {out}: {exc}") from None
+        print(f"wrote {out}")
+    return 0 if not (figures["violations"] or figures["tracebacks"] or figures["hangs"]) else 1

@@ -21,6 +21,7 @@ so where none was found.
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 import math
@@ -477,7 +478,7 @@ def _reactive_section(results: dict[str, dict[str, Any]]) -> list[str]:
 
 
 def _tick_section(t: dict[str, Any]) -> list[str]:
-    from bt_manip.commands.bench_extra import LABELS
+    from bt_manip.bench.tick import LABELS
 
     svc = (f"stub services replaying {t.get('recorded_calls', 0)} service answers recorded from one real run "
            f"({t.get('scene')}, {t.get('goal')}, seed {t.get('seed')}), so only tree overhead is timed"
@@ -609,3 +610,18 @@ def write_report(inputs: Path, out: Path, plot: Path) -> list[str]:
     except OSError as exc:
         raise BtManipError(f"cannot write the report: {exc}") from None
     return [f"{k}.json" for k in results]
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """Write the report from whichever JSON outputs exist (at least one)."""
+
+    out = Path(args.out)
+    plot = Path(args.plot) if args.plot else out.with_name(f"{out.stem}_times.png")
+    written = write_report(Path(args.inputs), out, plot)
+    print(f"wrote {out} ({', '.join(written)})")
+    if plot.exists():
+        print(f"wrote {plot}")
+    return 0

@@ -9,6 +9,7 @@ process from spawning to the end, alternately, so that the machine's load falls 
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import statistics
@@ -162,3 +163,24 @@ def default_goal() -> str:
     from bt_manip.api import TREES_DIR
 
     return str(Path(TREES_DIR).parent / "config" / "goals" / "pickup_box1.yaml")
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    from bt_manip.bench.report import machine_info
+
+    if args.repeats < 1:
+        raise BtManipError("--repeats must be at least 1")
+    fig = measure(args.tree, args.scene, args.goal or default_goal(), repeats=args.repeats, seed=args.seed,
+                  cache=not args.no_cache)
+    print(report(fig))
+    if args.json:
+        out = Path(args.json)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        data: dict[str, Any] = {**fig.to_json(), "tree": args.tree, "scene": args.scene, "cache": not args.no_cache,
+                                "machine": machine_info()}
+        out.write_text(json.dumps(data, indent=2) + "\n")
+        print(f"wrote {out}")
+    return 0

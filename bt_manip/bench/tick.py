@@ -24,9 +24,11 @@ A tree of generic nodes (no services) is measured the same way without the recor
 
 from __future__ import annotations
 
+import argparse
 import copy
 import logging
 import statistics
+import sys
 import tempfile
 import time
 from collections import deque
@@ -39,6 +41,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
+from bt_manip.bench.console import progress_bar, write_json
 from bt_manip.errors import BtManipError
 from bt_manip.executive import Executive
 from bt_manip.language import TreeSpec, build, load_tree
@@ -320,3 +323,65 @@ def load(tree: str | Path) -> TreeSpec:
     from bt_manip.api import tree_path
 
     return load_tree(str(tree_path(tree)))
+
+
+# --------------------------------------------------------------------------- the command
+
+
+LABELS = {"py_trees": "py_trees BehaviourTree.tick()", "py_trees_root": "py_trees root.tick() drained",
+          "executive": "Executive.tick(), no tick log",
+          "executive_log": "Executive.tick(), tick log to a file"}
+
+
+def _relative(path: str) -> str:
+    """``path`` relative to the working directory when it lies below it (results carry no machine paths)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return Path(path).name
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """Record (unless ``--services none``), then time the three variants; print a table."""
+    from bt_manip.bench.report import command_from_args, machine_info
+
+    if args.runs < 1 or args.max_ticks < 1:
+        raise BtManipError("--runs and --max-ticks must be at least 1")
+    spec = load(args.tree)
+    recording = None
+    t0 = time.perf_counter()
+    if args.services == "recorded":
+        print(f"recording one run of {spec.name} in {args.scene} ...", file=sys.stderr, flush=True)
+        recording = record(spec, args.scene, args.goal, seed=args.seed)
+        print(f"recorded {recording.calls()} service answers over {recording.ticks} ticks "
+              f"({recording.status.name}) in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+
+    with progress_bar(args.runs, "runs", "run") as bar:
+        def progress(k: int, n: int) -> None:
+            bar.update(k - bar.n)
+
+        figures = measure(spec, recording, runs=args.runs, max_ticks=args.max_ticks, progress=progress)
+    report: dict[str, Any] = {
+        "tree": spec.name, "file": _relative(spec.file), "services": args.services,
+        "scene": args.scene if recording else None, "goal": str(args.goal) if recording else None,
+        "seed": args.seed, "recorded_calls": recording.calls() if recording else 0, **figures,
+        "command": command_from_args(["bench", "tick"], args, {
+            "tree": "--tree", "scene": "--scene", "goal": "--goal", "services": "--services", "seed": "--seed",
+            "runs": "--runs", "max_ticks": "--max-ticks", "json": "--json"}, ("--tree", "--goal", "--scene", "--json")),
+        "machine": machine_info(),
+    }
+    from bt_manip.language import build
+
+    built = build(spec, recording.services() if recording else None,
+                  recording.inputs if recording else None, strict_inputs=False)
+    report["nodes"] = len(built.nodes)
+    print(f"tree {spec.name}: {report['nodes']} nodes, {figures['ticks']} ticks per run ({figures['status']}), "
+          f"{args.runs} runs per variant (interleaved); services: "
+          f"{'stubs replaying ' + str(report['recorded_calls']) + ' recorded answers' if recording else 'none'}")
+    print(f"{'variant':40s} {'us/tick best':>13s} {'median':>8s} {'ratio':>6s} {'(median)':>9s}")
+    for name, v in figures["variants"].items():
+        print(f"{LABELS[name]:40s} {v['us_per_tick_best']:13.1f} {v['us_per_tick_median']:8.1f} "
+              f"{v['ratio_best']:6.2f} {v['ratio_median']:9.2f}")
+    if args.json:
+        write_json(args.json, report)
+    return 0

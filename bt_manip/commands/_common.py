@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -104,18 +103,3 @@ def check_output_path(path: str) -> None:
         raise BtManipError(f"{path}: cannot write here: {exc.strerror or exc}") from None
     if not os.access(p.parent, os.W_OK):
         raise BtManipError(f"{path}: cannot write here: the directory is not writable")
-
-
-def write_json(path: str | os.PathLike[str], data: Any) -> Path:
-    """Write ``data`` as indented JSON to ``path`` (its directory created); returns the path.
-
-    Raises:
-        BtManipError: the file cannot be written (what the system said).
-    """
-    out = Path(path)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise BtManipError(f"--json {out}: cannot write it ({exc.strerror or exc})") from None
-    return out

@@ -1,26 +1,10 @@
-"""Progress bars of long commands (``bench ...``, ``grasp-db build``): tqdm on standard error with an
-ETA, shown only when standard error is a terminal (quiet in logs, pipes and CI)."""
+"""``run --verbose``'s progress: a line as each task-level node finishes (the progress bars of long
+commands are in :mod:`bt_manip.bench.console`)."""
 
 from __future__ import annotations
 
 import sys
 from typing import IO, Any
-
-from tqdm import tqdm
-
-
-def is_terminal(stream: IO[str] | None = None) -> bool:
-    """Whether ``stream`` (default: standard error) is a terminal."""
-    s = stream if stream is not None else sys.stderr
-    return bool(getattr(s, "isatty", lambda: False)())
-
-
-def progress_bar(total: int, desc: str, unit: str = "it", stream: IO[str] | None = None) -> tqdm[Any]:
-    """A bar over ``total`` steps (elapsed, ETA, rate), disabled when ``stream`` is not a terminal."""
-    s = stream if stream is not None else sys.stderr
-    return tqdm(total=total, desc=desc, unit=unit, file=s, disable=not is_terminal(s), dynamic_ncols=True,
-                smoothing=0.1)
-
 
 DONE = ("SUCCESS", "FAILURE")
 

@@ -1,82 +1,53 @@
 """``bt-manip bench <name>``: benchmarks of the backend services; they print figures.
 
-The group is a registry: a module adds a benchmark with :func:`add_bench` (before or after the
-command line is built); ``planner`` (the MotionBenchMaker problems through the OMPL planner) is
-registered here.
+This module only parses arguments: :data:`BENCHES` is the explicit table of the benchmarks, each
+with its arguments (``configure``) and the module of :mod:`bt_manip.bench` whose ``run_cli(args)``
+does the work (imported when that benchmark runs).
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import sys
-import time
-from collections.abc import Callable
+import importlib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
+from bt_manip.bench.pick_place import REACTIVE_MODES
 from bt_manip.bench.scale_out import add_ray_argument
-from bt_manip.commands._common import write_json
-from bt_manip.commands._progress import is_terminal, progress_bar
-from bt_manip.errors import BtManipError
+from bt_manip.bench.scenes import KINDS
 
 Configure = Callable[[argparse.ArgumentParser], None]
 Run = Callable[[argparse.Namespace], int]
 
 
 @dataclass(frozen=True)
-class _Bench:
-    name: str
-    help: str
-    configure: Configure
-    run: Run
+class Bench:
+    """One ``bt-manip bench NAME``.
 
-
-_benches: dict[str, _Bench] = {}
-_groups: list[Any] = []  # the live ``bench`` sub-parser groups (one per built command line)
-
-
-def add_bench(name: str, help: str, configure: Configure, run: Run) -> None:
-    """Register ``bt-manip bench NAME``.
-
-    Args:
+    Attributes:
         name: Sub-command name.
         help: One line for ``--help``.
         configure: Adds the sub-command's arguments to its parser.
-        run: ``args -> exit status``.
+        run: ``args -> exit status``, or the name of a module whose ``run_cli`` it is.
     """
-    bench = _Bench(name, help, configure, run)
-    _benches[name] = bench
-    for group in _groups:
-        if name not in group.choices:
-            _add(group, bench)
+
+    name: str
+    help: str
+    configure: Configure
+    run: Run | str
 
 
-def _add(group: Any, bench: _Bench) -> None:
-    parser = group.add_parser(bench.name, help=bench.help, description=bench.help)
-    bench.configure(parser)
-    parser.set_defaults(func=bench.run)
+def _runner(run: Run | str) -> Run:
+    if not isinstance(run, str):
+        return run
+
+    def lazy(args: argparse.Namespace) -> int:
+        return int(importlib.import_module(run).run_cli(args))
+
+    return lazy
 
 
-def register(subparsers: Any) -> None:
-    """Add the ``bench`` group to the ``bt-manip`` command line."""
-    parser = subparsers.add_parser("bench", help="run a benchmark and print its figures",
-                                   description="Benchmarks of the backend services.")
-    group = parser.add_subparsers(dest="bench", metavar="BENCH")
-    _groups[:] = [group]
-    for bench in _benches.values():
-        _add(group, bench)
-
-    def no_bench(args: argparse.Namespace) -> int:
-        parser.print_help()
-        return 2
-
-    parser.set_defaults(func=no_bench)
-
-
-# --------------------------------------------------------------------------- bench planner
 def _configure_planner(p: argparse.ArgumentParser) -> None:
     p.add_argument("--problems", required=True, metavar="PATH",
                    help="the MotionBenchMaker problems.tar.bz2 archive or the directory it unpacks to")
@@ -102,221 +73,105 @@ def _configure_planner(p: argparse.ArgumentParser) -> None:
     add_ray_argument(p)
 
 
-def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Figures of a group of problem outcomes. Times are over the valid problems (an unsolved one
-    counts with the time it used); path lengths over the solved ones. ``median_ms`` and ``p95_ms``
-    are wall-clock planning + simplification; ``cpu_median_ms`` is the process CPU time of the
-    whole request (less sensitive to other load on the machine)."""
-    valid = [r for r in rows if r["valid"]]
-    solved = [r for r in valid if r["solved"]]
-    times = np.array([r["time_ms"] for r in valid])
-    cpu = [r["cpu_ms"] for r in valid if r.get("cpu_ms") is not None]
-    lengths = np.array([r["path_length"] for r in solved])
-    checks = [r["checks"] for r in valid if r.get("checks") is not None]
-    return {
-        "problems": len(rows),
-        "valid": len(valid),
-        "solved": len(solved),
-        "median_ms": float(np.median(times)) if len(times) else None,
-        "p95_ms": float(np.percentile(times, 95)) if len(times) else None,
-        "max_ms": float(np.max(times)) if len(times) else None,
-        "path_length_median": float(np.median(lengths)) if len(lengths) else None,
-        "cpu_median_ms": float(np.median(cpu)) if cpu else None,
-        "validity_checks_median": float(np.median(checks)) if checks else None,
-    }
+def _configure_tick(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tree", default="pick_and_place", help="tree file or shipped tree name (default pick_and_place)")
+    p.add_argument("--scene", default="tabletop", help="scene of the recorded run (default tabletop)")
+    p.add_argument("--goal", default="config/goals/pick_and_place_box1.yaml",
+                   help="goal file of the recorded run (default config/goals/pick_and_place_box1.yaml)")
+    p.add_argument("--services", choices=("recorded", "none"), default="recorded",
+                   help="recorded: stubs replaying one real run's service answers (default); none: a tree of "
+                        "generic nodes, no services")
+    p.add_argument("--seed", type=int, default=0, help="seed of the recorded run")
+    p.add_argument("--runs", type=int, default=30, help="timed runs of the whole task per variant (default 30)")
+    p.add_argument("--max-ticks", type=int, default=2000, help="ticks per run for a tree that does not end")
+    p.add_argument("--json", metavar="OUT", help="also write the figures to this JSON file")
 
 
-def _fmt(x: float | None, spec: str) -> str:
-    return "-" if x is None else format(x, spec)
+def _configure_report(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--inputs", default="benchmarks/results", metavar="DIR",
+                   help="directory of planner.json, pick_place.json, tick.json (default benchmarks/results)")
+    p.add_argument("--out", default="docs/benchmarks.md", metavar="MD", help="the report (default docs/benchmarks.md)")
+    p.add_argument("--plot", default=None, metavar="PNG",
+                   help="the time-distribution plot (default: benchmarks_times.png next to --out)")
 
 
-def run_planner_bench(args: argparse.Namespace) -> int:
-    """Plan every MBM problem; print per-scenario and overall figures (stdout), progress (stderr)."""
-    from bt_manip.bench.mbm import load_problems
-    from bt_manip.bench.planner import plan_problem, planner_setup
-    from bt_manip.bench.report import command_from_args, machine_info
-    from bt_manip.robot import load_robot
-
-    if not args.timeout > 0:
-        raise BtManipError(f"--timeout must be positive, got {args.timeout}")
-    if args.limit is not None and args.limit < 1:
-        raise BtManipError(f"--limit must be at least 1, got {args.limit}")
-    robot = load_robot(args.robot)
-    if getattr(args, "ray", None) is not None:
-        from bt_manip.bench.scale_out import check_ray
-
-        check_ray()  # before the problems are loaded
-    t_load = time.perf_counter()
-    problems = load_problems(args.problems, robot, scenario=args.scenario, limit=args.limit)
-    print(f"loaded {len(problems)} problems in {time.perf_counter() - t_load:.1f} s", file=sys.stderr)
-    options: dict[str, Any] = {}
-    if args.simplify_time is not None:
-        options["simplify_time"] = args.simplify_time
-    if args.resolution is not None:
-        options["resolution"] = args.resolution
-    if args.planner_range is not None:
-        options["planner_range"] = args.planner_range
-    rows: list[dict[str, Any]] = []
-    peer_rows: list[dict[str, Any]] = []
-    tty = is_terminal()
-    peer_name = getattr(args, "peer", None)
-    if peer_name is not None:
-        from bt_manip.bench.peer import peer_unavailable
-        why = peer_unavailable(peer_name)
-        if why:
-            raise BtManipError(f"--peer {peer_name}: {why}")
-    ray_address = getattr(args, "ray", None)
-    if ray_address is not None and peer_name is not None:
-        raise BtManipError("--peer runs in this process only; leave out --ray to compare with the peer")
-    with contextlib.ExitStack() as stack:
-        state = planner_setup(args.robot, args.planner, options)
-        scene, planner = state["scene"], state["planner"]
-        stack.callback(scene.close)
-        peer = None
-        if peer_name is not None:
-            from bt_manip.bench.peer import PeerProcess, peer_setup
-            peer = stack.enter_context(PeerProcess(peer_setup(robot, scene.excluded_self_pairs)))
-        jobs = [(i, prob, args.seed, args.timeout, args.fingers) for i, prob in enumerate(problems)]
-        t_all = time.perf_counter()
-        bar = stack.enter_context(progress_bar(len(problems), "problems", "problem"))
-        if ray_address is not None:
-            from bt_manip.bench.scale_out import gather
-
-            def finished(index: int, row: dict[str, Any]) -> None:
-                if tty:
-                    bar.set_postfix_str(f"{row['problem']} {row['code']}", refresh=False)
-                    bar.update()
-                else:
-                    print(f"[{index + 1:4d}/{len(problems)}] {row['problem']} {row['code']}", file=sys.stderr,
-                          flush=True)
-
-            rows = gather(ray_address, plan_problem, jobs, progress=finished, setup=planner_setup,
-                          setup_args=(args.robot, args.planner, options))
-        for i, prob in enumerate(problems if ray_address is None else ()):
-            rows.append(plan_problem(state, jobs[i]))
-            fingers = prob.fingers if args.fingers == "clip" else prob.request_fingers
-            if peer is not None:
-                pr = peer.solve(prob.objects, prob.start, prob.goal, fingers, args.timeout, args.seed + i)
-                peer_rows.append({"scenario": prob.scenario, "problem": prob.name, "code": pr.code, "message": "",
-                                  "valid": pr.valid, "solved": pr.solved, "time_ms": pr.time_ms,
-                                  "path_length": pr.path_length, "checks": None, "cpu_ms": pr.cpu_ms})
-            last = i + 1 == len(problems) or problems[i + 1].scenario != prob.scenario
-            if tty:
-                bar.set_postfix_str(f"{prob.name} {rows[-1]['code']}", refresh=False)
-                bar.update()
-            elif last:
-                done = [r for r in rows if r["scenario"] == prob.scenario]
-                also = ""
-                if peer is not None:
-                    pdone = [r for r in peer_rows if r["scenario"] == prob.scenario]
-                    also = f" (peer {sum(r['solved'] for r in pdone)})"
-                print(f"[{i + 1:4d}/{len(problems)}] {prob.scenario}: {sum(r['solved'] for r in done)} of "
-                      f"{len(done)} solved{also}", file=sys.stderr, flush=True)
-        wall = time.perf_counter() - t_all
-
-    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
-    report: dict[str, Any] = {
-        "overall": _stats(rows),
-        "scenarios": {s: _stats([r for r in rows if r["scenario"] == s]) for s in scenarios},
-        "invalid": [{"problem": r["problem"], "code": r["code"], "message": r["message"]}
-                    for r in rows if not r["valid"]],
-        "unsolved": [{"problem": r["problem"], "code": r["code"], "message": r["message"]}
-                     for r in rows if r["valid"] and not r["solved"]],
-        "settings": {"planner": planner.planner_name, "timeout_s": args.timeout, "seed": args.seed,
-                     "resolution_rad": planner.resolution, "simplify_time_s": planner.simplify_time,
-                     "range_rad": planner.planner_range, "padding_m": 0.0, "fingers": args.fingers},
-        "times_ms": [r["time_ms"] for r in rows if r["valid"]],
-        "command": command_from_args(["bench", "planner"], args, {
-            "problems": "--problems", "scenario": "--scenario", "limit": "--limit", "timeout": "--timeout",
-            "seed": "--seed", "planner": "--planner", "robot": "--robot", "simplify_time": "--simplify-time",
-            "resolution": "--resolution", "planner_range": "--range", "fingers": "--fingers", "peer": "--peer",
-            "json": "--json"}, ("--problems", "--json")),
-        "machine": machine_info(),
-    }
-    if peer_name is not None:
-        report["peer"] = _peer_report(peer_name, rows, peer_rows, scenarios)
-    head = (f"{'scenario':<18} {'problems':>8} {'valid':>6} {'solved':>6} {'median ms':>10} {'p95 ms':>8} "
-            f"{'max ms':>8} {'length':>7} {'checks':>7} {'cpu ms':>7}")
-    print(f"MotionBenchMaker: {planner.planner_name}, budget {args.timeout:g} s, resolution "
-          f"{planner.resolution:g} rad, simplification <= {planner.simplify_time:g} s, padding 0, "
-          f"fingers {'clipped to the URDF' if args.fingers == 'clip' else 'as requested'}")
-    print(head)
-    print("-" * len(head))
-    for name, st in [*report["scenarios"].items(), ("overall", report["overall"])]:
-        if name == "overall":
-            print("-" * len(head))
-        print(f"{name:<18} {st['problems']:>8} {st['valid']:>6} {st['solved']:>6} {_fmt(st['median_ms'], '.1f'):>10} "
-              f"{_fmt(st['p95_ms'], '.1f'):>8} {_fmt(st['max_ms'], '.1f'):>8} "
-              f"{_fmt(st['path_length_median'], '.2f'):>7} {_fmt(st['validity_checks_median'], '.0f'):>7} "
-              f"{_fmt(st['cpu_median_ms'], '.1f'):>7}")
-    print(f"(medians over the valid problems: planning + simplification wall-clock time, validity checks, "
-          f"process CPU time; length: joint-space L2 of the simplified path, over the solved ones; "
-          f"total {wall:.1f} s)")
-    for title, key in (("invalid problems", "invalid"), ("valid but unsolved", "unsolved")):
-        if report[key]:
-            print(f"{title}:")
-            for r in report[key]:
-                print(f"  {r['problem']}: {r['code']}: {r['message']}")
-    if peer_name is not None:
-        _print_peer(report["peer"], head)
-    if args.json:
-        write_json(args.json, report)
-    return 0
+def _configure_faults(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--episodes", type=int, default=30, help="number of episodes (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the scenes, the faults and the runs")
+    p.add_argument("--first", type=int, default=0, metavar="I",
+                   help="start at episode I (to rerun an example: --first I --episodes 1)")
+    p.add_argument("--kinds", default=None, metavar="K1,K2", help="only these fault kinds (default: every kind)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="episodes run in this many processes (default 1); with --ray: at most this many actors "
+                        "(default one per CPU)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="with --workers > 1: seconds an episode may take before it counts as a hang")
+    p.add_argument("--json", metavar="OUT", help="write the figures, the examples and the per-episode rows here")
+    add_ray_argument(p)
 
 
-def _peer_report(name: str, rows: list[dict[str, Any]], peer_rows: list[dict[str, Any]],
-                 scenarios: list[str]) -> dict[str, Any]:
-    """The peer's figures beside ours: each side's own statistics, the ratio of the medians (peer /
-    ours), and both sides over the problems valid for both."""
-    ours, theirs = _stats(rows), _stats(peer_rows)
-    both = [i for i, (a, b) in enumerate(zip(rows, peer_rows, strict=True)) if a["valid"] and b["valid"]]
-    common_ours = _stats([rows[i] for i in both])
-    common_peer = _stats([peer_rows[i] for i in both])
-
-    def ratio(a: float | None, b: float | None) -> float | None:
-        return a / b if a is not None and b is not None and b > 0 else None
-
-    return {
-        "name": name,
-        "settings": {"function": "pybullet_planning.plan_joint_motion", "max_time_s": "the --timeout budget",
-                     "max_iterations": "unbounded", "smoothing_iterations": 20, "resolution_rad_per_joint": 0.05,
-                     "padding_m": 0.0, "robot": "the same URDF at the origin, fixed base",
-                     "self_collision_exclusions": "the planning scene's excluded_self_pairs"},
-        "ours": ours,
-        "overall": theirs,
-        "scenarios": {s: _stats([r for r in peer_rows if r["scenario"] == s]) for s in scenarios},
-        "ratio_of_medians": ratio(theirs["median_ms"], ours["median_ms"]),
-        "ratio_of_cpu_medians": ratio(theirs.get("cpu_median_ms"), ours.get("cpu_median_ms")),
-        "common": {"problems": len(both), "ours": common_ours, "peer": common_peer,
-                   "ratio_of_medians": ratio(common_peer["median_ms"], common_ours["median_ms"]),
-                   "solved_by_both": sum(1 for i in both if rows[i]["solved"] and peer_rows[i]["solved"])},
-        "invalid": [{"problem": r["problem"], "code": r["code"]} for r in peer_rows if not r["valid"]],
-        "unsolved": [{"problem": r["problem"], "code": r["code"]} for r in peer_rows if r["valid"] and not r["solved"]],
-        "times_ms": [r["time_ms"] for r in peer_rows if r["valid"]],
-    }
+def _configure_pick_place(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenes", type=int, default=10, help="number of scenes (default 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the scene generator and the runs")
+    p.add_argument("--first", type=int, default=0, metavar="I",
+                   help="start at scene I (to rerun a failed scene of a campaign: --first I --scenes 1)")
+    p.add_argument("--kind", choices=KINDS, default="single", help="scene distribution (default single)")
+    p.add_argument("--known", action="store_true", help="the target is a known (recognised) object")
+    p.add_argument("--workers", type=int, default=None,
+                   help="scenes run in this many processes (default 1); with --ray: at most this many actors "
+                        "(default one per CPU)")
+    p.add_argument("--tree", default="pick_and_place", help="the pick-and-place tree (a shipped name or a file)")
+    p.add_argument("--json", metavar="OUT", help="write the figures (and the per-scene rows) here; each row is "
+                   "also appended to OUT.rows.jsonl as it completes")
+    add_ray_argument(p)
+    p.add_argument("--rows", metavar="ROWS", help="run nothing: summarise ROWS, the OUT.rows.jsonl that an interrupted "
+                   "run left, with --json (give the options it was run with; --scenes: the scenes it planned)")
+    p.add_argument("--faults", metavar="FILE", help="a fault table applied to every scene (see docs/benchmarks.md)")
+    p.add_argument("--reactive", choices=REACTIVE_MODES, default="off",
+                   help="off: the open-loop trees; on: every use_reactive_* flag set; both: each scene both ways "
+                        "(the same seeds), reported side by side")
 
 
-def _print_peer(peer: dict[str, Any], head: str) -> None:
-    print()
-    print(f"peer {peer['name']} (plan_joint_motion, same problems, geometry and budget):")
-    print(head.replace(" checks", "       "))
-    print("-" * len(head))
-    for name, st in [*peer["scenarios"].items(), ("overall", peer["overall"])]:
-        if name == "overall":
-            print("-" * len(head))
-        print(f"{name:<18} {st['problems']:>8} {st['valid']:>6} {st['solved']:>6} {_fmt(st['median_ms'], '.1f'):>10} "
-              f"{_fmt(st['p95_ms'], '.1f'):>8} {_fmt(st['max_ms'], '.1f'):>8} "
-              f"{_fmt(st['path_length_median'], '.2f'):>7} {'':>7} {_fmt(st.get('cpu_median_ms'), '.1f'):>7}")
-    ours, theirs = peer["ours"], peer["overall"]
-    print(f"ours: {ours['solved']}/{ours['valid']} solved, median {_fmt(ours['median_ms'], '.1f')} ms, p95 "
-          f"{_fmt(ours['p95_ms'], '.1f')} ms, length {_fmt(ours['path_length_median'], '.2f')}; peer: "
-          f"{theirs['solved']}/{theirs['valid']} solved, median {_fmt(theirs['median_ms'], '.1f')} ms, p95 "
-          f"{_fmt(theirs['p95_ms'], '.1f')} ms, length {_fmt(theirs['path_length_median'], '.2f')}")
-    c = peer["common"]
-    print(f"ratio of medians (peer / ours): {_fmt(peer['ratio_of_medians'], '.1f')}x (process CPU time: "
-          f"{_fmt(peer['ratio_of_cpu_medians'], '.1f')}x); over the {c['problems']} problems valid for both: "
-          f"{_fmt(c['ratio_of_medians'], '.1f')}x, solved by both {c['solved_by_both']}")
+def _configure_startup(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tree", default="pickup", help="tree file or shipped tree name (default pickup)")
+    p.add_argument("--scene", default="tabletop", help="scene file or shipped scene name (default tabletop)")
+    p.add_argument("--goal", default=None, help="goal file (default config/goals/pickup_box1.yaml)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--repeats", type=int, default=3, help="alternating reference and task runs (default 3); medians")
+    p.add_argument("--no-cache", action="store_true",
+                   help="measure with the disk cache off (BT_MANIP_NO_CACHE=1): every table rebuilt")
+    p.add_argument("--json", metavar="OUT", help="also write the figures to this JSON file")
 
 
-add_bench("planner", "plan the MotionBenchMaker problems with the OMPL planner", _configure_planner,
-          run_planner_bench)
+BENCHES: tuple[Bench, ...] = (
+    Bench("planner", "plan the MotionBenchMaker problems with the OMPL planner", _configure_planner,
+          "bt_manip.bench.planner"),
+    Bench("tick", "executive tick overhead against bare py_trees on a task tree (stub services)",
+          _configure_tick, "bt_manip.bench.tick"),
+    Bench("report", "write docs/benchmarks.md from the benches' JSON outputs", _configure_report,
+          "bt_manip.bench.report"),
+    Bench("faults", "fault campaign: one injected fault per randomised scene, the original's semantics checked",
+          _configure_faults, "bt_manip.bench.faults"),
+    Bench("pick-place", "pick and place over randomised scenes: success rate, failure codes, planning times",
+          _configure_pick_place, "bt_manip.bench.pick_place"),
+    Bench("startup", "process start to a task's first tick, split by step, against importing the libraries",
+          _configure_startup, "bt_manip.bench.startup"),
+)
+"""Every benchmark of ``bt-manip bench``, in ``--help`` order."""
+
+
+def register(subparsers: Any, benches: Sequence[Bench] = BENCHES) -> None:
+    """Add the ``bench`` group, with ``benches``, to the ``bt-manip`` command line."""
+    parser = subparsers.add_parser("bench", help="run a benchmark and print its figures",
+                                   description="Benchmarks of the backend services.")
+    group = parser.add_subparsers(dest="bench", metavar="BENCH")
+    for bench in benches:
+        sub = group.add_parser(bench.name, help=bench.help, description=bench.help)
+        bench.configure(sub)
+        sub.set_defaults(func=_runner(bench.run))
+
+    def no_bench(args: argparse.Namespace) -> int:
+        parser.print_help()
+        return 2
+
+    parser.set_defaults(func=no_bench)

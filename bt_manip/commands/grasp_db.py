@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from bt_manip.bench.console import progress_bar
 from bt_manip.bench.scale_out import add_ray_argument
-from bt_manip.commands._progress import progress_bar
 from bt_manip.errors import BtManipError
 
 

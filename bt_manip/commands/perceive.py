@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from bt_manip.commands._common import write_json
+from bt_manip.bench.console import write_json
 from bt_manip.msgs import to_dict
 
 

@@ -184,6 +184,7 @@ def test_bench_planner_bad_problems(tmp_path, capsys):
 
 
 def test_bench_group_takes_more_benchmarks(capsys):
+    """The table of benchmarks is explicit: a command line built with one more lists and runs it."""
     ran: list[argparse.Namespace] = []
 
     def configure(p: argparse.ArgumentParser) -> None:
@@ -193,15 +194,17 @@ def test_bench_group_takes_more_benchmarks(capsys):
         ran.append(args)
         return 0
 
-    bench_cmd.add_bench("dummy-test", "a test benchmark", configure, run)
-    try:
-        assert cli.run(["bench", "dummy-test", "--size", "4"]) == 0
-        assert ran and ran[0].size == 4
-        assert cli.run(["bench"]) == 2
-        out = capsys.readouterr().out
-        assert "planner" in out and "dummy-test" in out
-    finally:
-        bench_cmd._benches.pop("dummy-test", None)
+    parser = argparse.ArgumentParser(prog="bt-manip")
+    bench_cmd.register(parser.add_subparsers(dest="command"),
+                       (*bench_cmd.BENCHES, bench_cmd.Bench("dummy-test", "a test benchmark", configure, run)))
+    args = parser.parse_args(["bench", "dummy-test", "--size", "4"])
+    assert args.func(args) == 0 and ran and ran[0].size == 4
+    args = parser.parse_args(["bench"])
+    assert args.func(args) == 2
+    out = capsys.readouterr().out
+    assert "planner" in out and "dummy-test" in out and "pick-place" in out
+    assert [b.name for b in bench_cmd.BENCHES] == ["planner", "tick", "report", "faults", "pick-place", "startup"]
+    assert cli.run(["bench", "dummy-test"]) == 2  # not in the shipped table
 
 
 def test_meshes_and_removals_are_refused(tmp_path):
