@@ -23,7 +23,7 @@ from typing import Any
 from py_trees.common import Status
 
 from bt_manip import msgs
-from bt_manip.backend import Session, describe_scene, load_backend
+from bt_manip.backend import ResettableSession, Session, describe_scene, load_backend
 from bt_manip.errors import BtManipError
 from bt_manip.executive import Executive, Failure, NodeError, summarise
 from bt_manip.faults import FaultInjector, FaultTable, table_of
@@ -179,9 +179,8 @@ class Task:
         self.executive.close()
         if self.faults is not None:
             self.faults.uninstall()  # the world's own services back, for the reset
-        reset = getattr(self.session, "reset", None)
-        if callable(reset):
-            reset()
+        if isinstance(self.session, ResettableSession):
+            self.session.reset()
         else:
             fresh = self._reopen()
             self.session.close()
@@ -216,7 +215,7 @@ class Task:
                 results[key] = value
         outputs = {k: ex.get(k) for k in ex.spec.outputs if ex.get(k) is not None}
         return TaskOutcome(ex.status, ex.tick_count, float(s.clock.time), self.wall_time,
-                           sum(t for _, t in s.timings), results, self.session.object_poses(), list(s.timings),
+                           s.rec.planning_time, results, self.session.object_poses(), list(s.rec.timings),
                            self.faults.to_json() if self.faults is not None else [],
                            ex.failure(), list(ex.errors), outputs, interrupted)
 
@@ -242,7 +241,8 @@ class Task:
 
 def perceived_objects(session: Session) -> tuple[dict[str, msgs.GraspableObject], str]:
     """What perception saw when the session opened (perceiving now if it has not)."""
-    seen = getattr(session, "last_perception", None) or session.services.perception.perceive()
+    world_model = session.services.world_model
+    seen = (world_model.last_perception if world_model is not None else None) or session.services.perception.perceive()
     return {o.collision_name: o for o in seen.objects}, seen.support_surface
 
 
@@ -400,9 +400,9 @@ class Workcell:
 
     def pickup(self, target: str, **goal: Any) -> msgs.PickupResult:
         """Pick up ``target``; ``goal`` holds more pickup-section keys. Perceives the scene first."""
-        refresh = getattr(self.session, "refresh_planning_scene", None)
-        if refresh is not None and self.held is None:
-            refresh()
+        world_model = self.session.services.world_model
+        if world_model is not None and self.held is None:
+            world_model.refresh()
         robot_frame = self.session.services.robot.hand.robot_frame
         goal_file = goal_from_doc(YamlDoc("<pickup goal>", {"pickup": {"target": target, **goal}}), robot_frame)
         ex = self._run("pickup", goal_inputs(goal_file, self.session))

@@ -47,6 +47,17 @@ class Session(Protocol):
         ...
 
 
+@runtime_checkable
+class ResettableSession(Session, Protocol):
+    """A session that can put its world back as it opened it, in this process (a task's ``reload``
+    re-opens the world otherwise)."""
+
+    def reset(self) -> None:
+        """Back to the scene as opened: the world, the controllers and perception anew, the planning
+        scene refilled from a new perception, the recorded timings and trajectories cleared."""
+        ...
+
+
 # Optional session methods (a backend without them cannot run the world faults of
 # :mod:`bt_manip.faults` or the fault campaign's ground-truth checks):
 #   world_faults() -> list[str]: the world faults it offers;

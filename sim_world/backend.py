@@ -1,5 +1,9 @@
 """The ``sim`` backend: a session of the pybullet world with the simulated robot's services.
 
+The simulated world supplies the arm and hand controllers, the hand's sensors, perception (and the
+scene's known object shapes for the recogniser) and the clock; the planning services are
+bt_manip's defaults (:func:`bt_manip.services.defaults.build_services`).
+
 Registered as the entry point ``sim = "sim_world.backend:open_session"`` (group
 ``bt_manip.backends``); ``bt_manip`` reaches it through :func:`bt_manip.backend.load_backend`.
 """
@@ -7,7 +11,6 @@ Registered as the entry point ``sim = "sim_world.backend:open_session"`` (group
 from __future__ import annotations
 
 import functools
-import importlib
 import logging
 import os
 import time
@@ -20,9 +23,8 @@ from bt_manip.errors import ServiceError, choices_text
 from bt_manip.geometry import Pose
 from bt_manip.goals import SceneInfo
 from bt_manip.robot import RobotModel, load_robot
-from bt_manip.services.base import PerceptionResult, Services
-from bt_manip.services.object_model import ModelRecord
-from bt_manip.services.recognition import ModelFitRecogniser
+from bt_manip.services.base import Closeable, PerceptionResult, Services
+from bt_manip.services.defaults import UnavailableService, build_database_planner, build_recogniser, build_services
 from sim_world.camera import SimCamera
 from sim_world.controllers import SimArmController, SimClock, SimHandController
 from sim_world.perception import ModelRegistry, SimPerception
@@ -49,38 +51,6 @@ OPTIONS: dict[str, Any] = {
 #: worlds in the processes it starts plan deterministically too).
 CHECK_BUDGET_ENV = "BT_MANIP_PLANNER_CHECK_BUDGET"
 
-#: The default service implementations: (Services field, module, class, constructor arguments).
-DEFAULT_SERVICES = (
-    ("kinematics", "bt_manip.services.kinematics", "TorchKinematics", ("robot",)),
-    ("scene", "bt_manip.services.collision", "PybulletPlanningScene", ("robot",)),
-    ("motion_planner", "bt_manip.services.motion_planner", "OmplMotionPlanner", ("robot", "scene")),
-    ("cartesian", "bt_manip.services.cartesian", "InterpolatedIK", ("robot", "kinematics", "scene")),
-    ("retimer", "bt_manip.services.retimer", "ToppraRetimer", ("robot",)),
-    ("cluster_planner", "bt_manip.services.grasp_planning", "ClusterGraspPlanner", ("robot",)),
-)
-
-
-class UnavailableService:
-    """Stands in for a service whose module is not installed: any use raises :class:`ServiceError`."""
-
-    def __init__(self, field: str, module: str) -> None:
-        self._field = field
-        self._module = module
-
-    def __getattr__(self, name: str) -> Any:
-        if name.startswith("__"):
-            raise AttributeError(name)
-        raise ServiceError(f"the {self._field} service is not available: module '{self._module}' is not installed")
-
-    def __repr__(self) -> str:
-        return f"UnavailableService({self._field!r}, {self._module!r})"
-
-
-def missing_services(services: Services) -> list[str]:
-    """Names of the :class:`Services` fields that are :class:`UnavailableService` stand-ins."""
-    return [name for name, *_ in DEFAULT_SERVICES if isinstance(getattr(services, name), UnavailableService)]
-
-
 class SimSession:
     """A running simulated world (implements :class:`bt_manip.backend.Session`).
 
@@ -92,7 +62,6 @@ class SimSession:
         world: The physics world (ground truth; for tests, results and pictures only).
         camera: The scene camera.
         models: Known object models (stand-in object database).
-        last_perception: The last result of :meth:`refresh_planning_scene`.
         startup: Seconds each step of opening took (``world``, each service by its field,
             ``database_planner``, ``perception``, ``warm_up``), for ``bt-manip bench startup``.
     """
@@ -106,8 +75,6 @@ class SimSession:
         self.services = services
         self.camera = camera
         self.models = models
-        self.last_perception: PerceptionResult | None = None
-        self._perceived: set[str] = set()
         self.startup: dict[str, float] = {}
         self._opened: tuple[int, bool, dict[str, Any]] = (0, False, dict(OPTIONS))
 
@@ -119,15 +86,9 @@ class SimSession:
         planner re-seeded, the timings and executed trajectories cleared."""
         seed, gui, opts = self._opened
         s = self.services
-        scene = s.scene
-        if not isinstance(scene, UnavailableService):
-            for name in list(scene.attached_objects()):
-                scene.detach(name, self.robot.home)
-            for name in list(scene.object_names()):
-                scene.remove_object(name)
-            if hasattr(scene, "set_fingers"):
-                scene.set_fingers(self.robot.hand_posture("open"))
-        if s.database_planner is not None and hasattr(s.database_planner, "close"):
+        if s.world_model is not None:
+            s.world_model.forget()
+        if isinstance(s.database_planner, Closeable):
             s.database_planner.close()
         s.database_planner = None
         self.world.close()
@@ -138,12 +99,8 @@ class SimSession:
         s.perception, s.arm, s.hand, s.clock, s.rng = (parts["perception"], parts["arm"], parts["hand"],
                                                        parts["clock"], parts["rng"])
         s.sensors = parts["sensors"]
-        s.extras["models"] = self.models
-        s.extras["recogniser"] = parts["recogniser"]
-        s.timings.clear()
-        s.executed.clear()
-        self.last_perception = None
-        self._perceived = set()
+        s.recogniser = parts["recogniser"]
+        s.rec.clear()
         if opts["perceive"]:
             self.refresh_planning_scene()
 
@@ -156,29 +113,17 @@ class SimSession:
         if not isinstance(self.services.retimer, UnavailableService):
             self.services.retimer.retime(np.stack([robot.home, robot.home + 0.1 * (robot.upper - robot.home)]))
 
-    def refresh_planning_scene(self) -> PerceptionResult:
-        """Perceive and make the planning scene match what was seen (the robot's belief).
+    @property
+    def last_perception(self) -> PerceptionResult | None:
+        """The last result of :meth:`refresh_planning_scene`."""
+        return self.services.world_model.last_perception if self.services.world_model is not None else None
 
-        Every collision object perception reports is added or replaced; objects added by an earlier
-        refresh and no longer seen are removed, unless attached to the hand.
-        """
-        result = self.services.perception.perceive()
-        self.last_perception = result
-        scene = self.services.scene
-        if isinstance(scene, UnavailableService):
-            log.warning("no planning scene service: perception results are not stored")
-            return result
-        seen = {co.name for co in result.collision_objects}
-        attached = set(scene.attached_objects())
-        for name in sorted(self._perceived - seen - attached):
-            if name in scene.object_names():
-                scene.remove_object(name)
-        for co in result.collision_objects:
-            if co.name in attached:
-                continue
-            scene.add_object(co)
-        self._perceived = seen
-        return result
+    def refresh_planning_scene(self) -> PerceptionResult:
+        """Perceive and make the planning scene match what was seen (the services' world model,
+        :class:`bt_manip.services.defaults.PerceptionSync`)."""
+        if self.services.world_model is None:
+            raise ServiceError("this session's services have no world model")
+        return self.services.world_model.refresh()
 
     def object_poses(self) -> dict[str, Pose]:
         """Ground-truth world poses of the movable objects (for results, never for planning)."""
@@ -214,12 +159,7 @@ class SimSession:
 
     def close(self) -> None:
         """Release the planning scene's and the world's pybullet clients."""
-        scene = self.services.scene
-        if not isinstance(scene, UnavailableService) and hasattr(scene, "close"):
-            scene.close()
-        db_planner = self.services.database_planner
-        if db_planner is not None and hasattr(db_planner, "close"):
-            db_planner.close()
+        self.services.close()
         self.world.close()
 
     def __enter__(self) -> SimSession:
@@ -240,7 +180,7 @@ def _world_parts(sc: Scene, world: SimWorld, seed: int, opts: dict[str, Any],
         spec = replace(spec, depth_noise=float(opts["depth_noise"]))
     camera = SimCamera(world, spec)
     models = ModelRegistry.from_scene(sc)
-    recogniser = build_recogniser(models, database_planner)
+    recogniser = build_recogniser(models.shapes(), database_planner)
     perception = SimPerception(world, camera, np.random.default_rng([seed, 1]),
                                position_noise=float(opts["position_noise"]), yaw_noise=float(opts["yaw_noise"]),
                                box_padding=float(opts["box_padding"]), registry=models, recogniser=recogniser)
@@ -267,77 +207,6 @@ def _check_options(options: dict[str, Any] | None) -> dict[str, Any]:
     return opts
 
 
-def build_default_services(robot: RobotModel, times: dict[str, float] | None = None) -> dict[str, Any]:
-    """The default planning services, by :class:`Services` field; a module not installed yet gives an
-    :class:`UnavailableService` (logged), any other import or construction error propagates. ``times``
-    receives the seconds each one took (its module's import included)."""
-    built: dict[str, Any] = {"robot": robot}
-    for field, module_name, cls_name, args in DEFAULT_SERVICES:
-        t0 = time.perf_counter()
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name != module_name:
-                raise
-            log.warning("service %s unavailable: module %s is not installed", field, module_name)
-            built[field] = UnavailableService(field, module_name)
-            continue
-        if any(isinstance(built.get(a), UnavailableService) for a in args):
-            dep = next(a for a in args if isinstance(built.get(a), UnavailableService))
-            built[field] = UnavailableService(field, f"{module_name} (needs {dep})")
-            continue
-        built[field] = getattr(module, cls_name)(*(built[a] for a in args))
-        if times is not None:
-            times[field] = time.perf_counter() - t0
-    del built["robot"]
-    return built
-
-
-#: The database planner returns at most this many grasps (the best cluster representatives): in the
-#: shipped scenes the first feasible database grasp is nearly always among them, and every further
-#: candidate that fails its feasibility test is one more entry in ``PickupResult.attempted_grasps``.
-DATABASE_MAX_GRASPS = 10
-
-#: The database planner's order: the grasp most likely clear among neighbours where the ones before
-#: it were blocked, by the builder's clearance bit sets
-#: (:func:`bt_manip.services.grasp_database.clutter_order`).
-DATABASE_ORDER = "clutter"
-
-
-def build_database_planner(robot: RobotModel, grasp_db: Any, seed: int = 0) -> Any:
-    """The database grasp planner of the ``grasp_db`` option, or None.
-
-    ``"default"`` is the shipped database (``bt_manip/data/grasps.sqlite``; a warning and no planner
-    when it is absent); ``None``, ``""`` or ``"none"`` means no database; anything else is a path or URL that
-    must open (a missing or corrupt file raises :class:`~bt_manip.services.grasp_database.GraspDatabaseError`
-    naming it). The planner returns the best :data:`DATABASE_MAX_GRASPS` cluster representatives in the
-    :data:`DATABASE_ORDER` order.
-    """
-    if grasp_db is None or str(grasp_db) in ("", "none"):
-        return None
-    from bt_manip.services.grasp_database import DEFAULT_DB, DatabaseGraspPlanner
-
-    if grasp_db == "default":
-        if not DEFAULT_DB.exists():
-            log.warning("the shipped grasp database %s is missing: known objects use the cluster planner", DEFAULT_DB)
-            return None
-        grasp_db = DEFAULT_DB
-    return DatabaseGraspPlanner(robot, grasp_db, seed=seed, order=DATABASE_ORDER, max_grasps=DATABASE_MAX_GRASPS)
-
-
-def build_recogniser(models: ModelRegistry, database_planner: Any) -> ModelFitRecogniser:
-    """The recogniser of a session: the grasp database's models (when one is open), then the scene's
-    declared known shapes not in it (the stand-in object database; shapes only, never poses)."""
-    shapes: list[ModelRecord] = []
-    db = getattr(database_planner, "db", None)
-    if db is not None:
-        shapes += db.models()
-    recogniser = ModelFitRecogniser([*shapes, *models.shapes()])
-    if db is not None:  # the planner offers symmetric twins by the periods the recogniser reduces yaws by
-        database_planner.symmetry = recogniser.symmetry
-    return recogniser
-
-
 def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | None = None, seed: int = 0,
                  gui: bool = False, options: dict[str, Any] | None = None) -> SimSession:
     """Open the simulated world of a scene with the simulated robot's services.
@@ -361,26 +230,18 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
     model = robot if isinstance(robot, RobotModel) else load_robot(robot if robot is not None else sc.robot)
     world = SimWorld(sc, model, seed=seed, gui=gui)
     startup = {"world": time.perf_counter() - t0}
-    planning: dict[str, Any] = {}
+    services: Services | None = None
     database_planner = None
     try:
         t0 = time.perf_counter()
         database_planner = build_database_planner(model, opts["grasp_db"], seed)
         startup["database_planner"] = time.perf_counter() - t0
         parts = _world_parts(sc, world, seed, opts, database_planner)
-        camera, models, perception = parts["camera"], parts["models"], parts["perception"]
-        arm, hand, clock, rng = parts["arm"], parts["hand"], parts["clock"], parts["rng"]
-        sensors = parts["sensors"]
-        planning = build_default_services(model, startup)
-        if opts["planner_check_budget"] is not None and hasattr(planning["motion_planner"], "check_budget"):
-            planning["motion_planner"].check_budget = int(opts["planner_check_budget"])
-        services = Services(robot=model, kinematics=planning["kinematics"], scene=planning["scene"],
-                            motion_planner=planning["motion_planner"], cartesian=planning["cartesian"],
-                            retimer=planning["retimer"], arm=arm, hand=hand, perception=perception, clock=clock,
-                            cluster_planner=planning["cluster_planner"], database_planner=database_planner,
-                            sensors=sensors, rng=rng,
-                            extras={"models": models, "recogniser": parts["recogniser"]})
-        session = SimSession(sc, model, world, services, camera, models)
+        services = build_services(model, arm=parts["arm"], hand=parts["hand"], perception=parts["perception"],
+                                  clock=parts["clock"], sensors=parts["sensors"], rng=parts["rng"],
+                                  database_planner=database_planner, recogniser=parts["recogniser"],
+                                  check_budget=opts["planner_check_budget"], times=startup)
+        session = SimSession(sc, model, world, services, parts["camera"], parts["models"])
         session.startup = startup
         session._opened = (seed, gui, opts)
         if opts["perceive"]:
@@ -392,11 +253,10 @@ def open_session(scene: str | Path | Scene, *, robot: str | Path | RobotModel | 
             session.warm_up()
             startup["warm_up"] = time.perf_counter() - t0
     except BaseException:
-        if database_planner is not None and hasattr(database_planner, "close"):
+        if services is not None:
+            services.close()
+        elif database_planner is not None:
             database_planner.close()
-        ps = planning.get("scene")
-        if ps is not None and not isinstance(ps, UnavailableService) and hasattr(ps, "close"):
-            ps.close()
         world.close()
         raise
     return session

@@ -219,7 +219,7 @@ def test_step_needs_a_scene_for_faults(tmp_path: Path, capsys: pytest.CaptureFix
 def test_injector_without_faults_changes_nothing() -> None:
     class S:
         motion_planner = Counter()
-        extras: dict[str, Any] = {}
+        feasibility = None
 
     s = S()
     inj = FaultInjector(table_of([]), s)  # type: ignore[arg-type]

@@ -1,6 +1,7 @@
 """Layering rules of bt_manip, checked on the source with ``ast`` (no module is imported).
 
-Each rule is its own test function. A module-level import is an ``import``/``from ... import`` run
+Each rule is its own test function. What the behaviours import is scanned over every import
+statement, module level or not (:func:`test_behaviours_import_only_contracts_messages_geometry_and_the_tree_language`). A module-level import is an ``import``/``from ... import`` run
 when the module is imported: at the top level, or inside a top-level ``try``/``if`` (but not under
 ``if TYPE_CHECKING:``). Imports inside functions are run later and are not counted.
 """
@@ -8,6 +9,7 @@ when the module is imported: at the top level, or inside a top-level ``try``/``i
 from __future__ import annotations
 
 import ast
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -138,3 +140,65 @@ def test_no_module_level_import_cycle() -> None:
         edges = [f"    {a} -> {b} (line {line})" for a in comp for b, line in sorted(graph[a].items()) if b in members]
         lines.append("  " + ", ".join(comp) + ":\n" + "\n".join(edges))
     assert not found, "module-level import cycles in bt_manip:\n" + "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- behaviours' imports
+BEHAVIOURS = ROOT / "behaviours"
+
+#: What a behaviour may import from bt_manip: the contracts (``services/base.py``), the messages
+#: (``msgs``, the goal files of ``goals`` and their located YAML, the failure reasons of ``reasons``),
+#: geometry, errors, the tree language, and the other behaviour modules.
+ALLOWED = ("bt_manip.services.base", "bt_manip.msgs", "bt_manip.goals", "bt_manip.yamlio", "bt_manip.reasons",
+           "bt_manip.geometry", "bt_manip.errors", "bt_manip.language", "bt_manip.behaviours")
+
+#: Besides the standard library: arrays and the behaviour-tree library.
+THIRD_PARTY = ("numpy", "py_trees")
+
+#: Imports not allowed yet, (behaviour module, imported module), for their owners to remove: the
+#: feasibility nodes (pickup, place, place_aware) and the reactive nodes.
+KNOWN_VIOLATIONS = {
+    ("pickup", "bt_manip.services.feasibility"),
+    ("pickup", "bt_manip.services.grasp_surroundings"),
+    ("place", "bt_manip.services.contexts"),
+    ("place", "bt_manip.services.place_locations"),
+    ("place_aware", "bt_manip.services.contexts"),
+    ("place_aware", "bt_manip.services.place_aware"),
+    ("reactive", "bt_manip.robot"),
+    ("reactive", "bt_manip.services.contexts"),
+    ("reactive", "bt_manip.services.feasibility"),
+}
+
+
+def _imports(path: Path) -> set[str]:
+    """The modules ``path`` imports (``from bt_manip import msgs`` is ``bt_manip.msgs``)."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            if node.module in ("bt_manip", "bt_manip.services"):
+                out |= {f"{node.module}.{a.name}" for a in node.names}
+            else:
+                out.add(node.module)
+    return out
+
+
+def _allowed(module: str) -> bool:
+    if module.startswith("bt_manip"):
+        return any(module == a or module.startswith(a + ".") for a in ALLOWED)
+    top = module.split(".")[0]
+    return top in sys.stdlib_module_names or top in THIRD_PARTY or top == "__future__"
+
+
+def test_behaviours_import_only_contracts_messages_geometry_and_the_tree_language() -> None:
+    found = {(p.stem, m) for p in sorted(BEHAVIOURS.glob("*.py")) for m in _imports(p) if not _allowed(m)}
+    assert found - KNOWN_VIOLATIONS == set(), "behaviours importing beyond the contracts"
+    assert KNOWN_VIOLATIONS - found == set(), "fixed: take these out of KNOWN_VIOLATIONS"
+
+
+def test_the_scan_sees_nested_and_package_imports(tmp_path: Path) -> None:
+    p = tmp_path / "m.py"
+    p.write_text("from bt_manip import msgs\nfrom bt_manip.services import kinematics\n"
+                 "def f():\n    import pybullet\n    from bt_manip.services.base import Services\n")
+    assert _imports(p) == {"bt_manip.msgs", "bt_manip.services.kinematics", "pybullet", "bt_manip.services.base"}
+    assert [m for m in sorted(_imports(p)) if not _allowed(m)] == ["bt_manip.services.kinematics", "pybullet"]

@@ -7,7 +7,6 @@ RUNNING while the arm moves and report a result code on failure (see :mod:`.outc
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import replace
 from typing import Any
 
@@ -15,13 +14,18 @@ import numpy as np
 from py_trees.common import Status
 
 from bt_manip.behaviours.outcome import CODE_NAMES, report_failure
+from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import GripperTranslation, from_dict
-from bt_manip.services.base import CollisionContext, ExecStatus, Services
-from bt_manip.services.cartesian import ANCHOR_LIMIT_TOLERANCE
-from bt_manip.services.contexts import STAGES, stage_context
-from bt_manip.services.feasibility import translation_frame
+from bt_manip.services.base import (
+    ANCHOR_LIMIT_TOLERANCE,
+    STAGES,
+    CollisionContext,
+    ExecStatus,
+    Services,
+    translation_frame,
+)
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +45,10 @@ class ArmMotion(BtNode):
     )
 
     def context(self) -> CollisionContext:
-        return stage_context(self.need_services().robot, self.read("goal"), self.read("stage"))
+        rules = self.need_services().collision_rules
+        if rules is None:
+            raise ServiceError(f"{self.name}: the services have no collision rules (Services.collision_rules)")
+        return rules.context(self.read("goal"), self.read("stage"))
 
     def plan_path(self, s: Services) -> tuple[np.ndarray | None, str]:
         """The (M, dof) path to execute, or (None, reason)."""
@@ -54,10 +61,9 @@ class ArmMotion(BtNode):
         if path is None:
             self._error = why
             return
-        t0 = time.perf_counter()
-        traj = s.retimer.retime(path, float(self.read("velocity_scale")), float(self.read("acceleration_scale")))
-        s.record("timing", time.perf_counter() - t0)
-        s.executed.append((self.name, traj))
+        with s.rec.timed("timing"):
+            traj = s.retimer.retime(path, float(self.read("velocity_scale")), float(self.read("acceleration_scale")))
+        s.rec.executed_trajectory(self.name, traj)
         s.arm.execute(traj)
         self.feedback_message = f"executing {traj.duration:.2f} s"
 
@@ -117,10 +123,9 @@ class MoveArmTo(ArmMotion):
         goals = np.atleast_2d(np.asarray(joints, dtype=float))
         if goals.shape[1] != s.robot.dof:
             return None, f"joint goal has {goals.shape[1]} values, the arm has {s.robot.dof} joints"
-        t0 = time.perf_counter()
-        result = s.motion_planner.plan(start, goals, ctx=self.context(), time_budget=float(self.read("time_budget")),
-                                       seed=int(self.read("seed")))
-        s.record("motion_plan", time.perf_counter() - t0)
+        with s.rec.timed("motion_plan"):
+            result = s.motion_planner.plan(start, goals, ctx=self.context(),
+                                           time_budget=float(self.read("time_budget")), seed=int(self.read("seed")))
         if not result.success:
             return None, f"{result.code.name}: {result.message}"
         return result.path, ""
@@ -195,13 +200,12 @@ class InterpolatedMove(ArmMotion):
     def plan_path(self, s: Services) -> tuple[np.ndarray | None, str]:
         direction, frame, desired, minimum = self._line()
         start = np.asarray(s.arm.joint_positions(), dtype=float)
-        t0 = time.perf_counter()
-        ctx = self.context()
-        if self.read("held_start_contacts"):
-            ctx = held_start_contacts(s, ctx, start)
-        res = s.cartesian.line(start, direction, desired, frame=frame, ctx=ctx,
-                               fingers=s.hand.finger_positions(), anchor_contact=float(self.read("anchor_contact")))
-        s.record("cartesian_path", time.perf_counter() - t0)
+        with s.rec.timed("cartesian_path"):
+            ctx = self.context()
+            if self.read("held_start_contacts"):
+                ctx = held_start_contacts(s, ctx, start)
+            res = s.cartesian.line(start, direction, desired, frame=frame, ctx=ctx, fingers=s.hand.finger_positions(),
+                                   anchor_contact=float(self.read("anchor_contact")))
         self.write("achieved", float(res.distance))
         if res.distance < minimum - 1e-6:
             return None, (f"moved {res.distance:.3f} m of {desired:.3f} m, short of the minimum "

@@ -14,19 +14,19 @@ from bt_manip.behaviours.reactive import sensing_problem
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, GraspResult, GraspResultCode, ManipulationResult, PickupGoal, PickupResult
 from bt_manip.reasons import summarise_results
-from bt_manip.services.base import Services
+from bt_manip.services.base import FeasibilityTesting, Services
 from bt_manip.services.feasibility import FeasibilityTester
 from bt_manip.services.grasp_surroundings import support_height, surroundings_points
 
 log = logging.getLogger(__name__)
 
 
-def feasibility_tester(s: Services) -> FeasibilityTester:
+def feasibility_tester(s: Services) -> FeasibilityTesting:
     """The services' feasibility tester (built once per Services bundle)."""
-    tester = s.extras.get("feasibility_tester")
+    tester = s.feasibility
     if tester is None:
         tester = FeasibilityTester(s.robot, s.kinematics, s.scene, s.cartesian)
-        s.extras["feasibility_tester"] = tester
+        s.feasibility = tester
     return tester
 
 

@@ -6,7 +6,7 @@ from py_trees.common import Status
 
 from bt_manip.geometry import Pose
 from bt_manip.language import BtNode, Port, register_node
-from bt_manip.services.contexts import object_name
+from bt_manip.services.base import object_name
 
 _PORTS = (
     Port.input("object", "str", default="", description="collision name; empty: the goal's object"),

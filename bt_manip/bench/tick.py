@@ -172,12 +172,13 @@ class Recording:
     def services(self) -> Any:
         """A fresh Services bundle of stubs replaying a copy of the tape."""
         from bt_manip.services.base import Services
+        from bt_manip.services.contexts import StageRules
 
         tape = copy.deepcopy(self.tape)
         stubs: dict[str, Any] = {f: Replayer(f, tape) if self.present.get(f, True) else None for f in SERVICE_FIELDS}
         return Services(robot=self.robot, clock=StubClock(self.period, self.start_time),
-                        rng=np.random.default_rng(self.seed),
-                        extras={"feasibility_tester": Replayer("feasibility_tester", tape)}, **stubs)
+                        rng=np.random.default_rng(self.seed), feasibility=Replayer("feasibility_tester", tape),
+                        collision_rules=StageRules(self.robot), **stubs)
 
 
 def record(spec: TreeSpec, scene: str, goal: str | Path, seed: int = 0, backend: str = "sim",
@@ -192,7 +193,8 @@ def record(spec: TreeSpec, scene: str, goal: str | Path, seed: int = 0, backend:
     from bt_manip.api import goal_inputs
     from bt_manip.backend import load_backend
     from bt_manip.goals import load_goal
-    from bt_manip.services.feasibility import FeasibilityTester
+    from bt_manip.services.defaults import default_feasibility
+    from bt_manip.services.recorder import Recorder as Timings
 
     session = load_backend(backend)(scene, seed=seed, gui=False, options=None)
     try:
@@ -204,10 +206,8 @@ def record(spec: TreeSpec, scene: str, goal: str | Path, seed: int = 0, backend:
         tape: Tape = {}
         fields: dict[str, Any] = {f: Recorder(f, getattr(real, f), tape) if getattr(real, f) is not None else None
                                   for f in SERVICE_FIELDS}
-        tester = FeasibilityTester(real.robot, real.kinematics, real.scene, real.cartesian)
-        extras = dict(real.extras)
-        extras["feasibility_tester"] = Recorder("feasibility_tester", tester, tape)
-        recording = replace(real, extras=extras, timings=[], executed=[], **fields)
+        tester = Recorder("feasibility_tester", default_feasibility(real), tape)
+        recording = replace(real, feasibility=tester, rec=Timings(), **fields)
         start_time = float(real.clock.time)
         ex = Executive(spec, services=recording, inputs=inputs)
         status = ex.run(max_ticks)

@@ -217,12 +217,12 @@ def run_demo(out: str | Path, scene: str = DEFAULT_SCENE, goal: str | Path = DEF
         _pictures(session, files, before, after, target, start, list(task.executive.get("place/locations") or []),
                   session.object_poses().get(target))
         s = session.services
-        plot_trajectories(files["trajectories.png"], s.executed, s.robot.velocity, s.robot.acceleration,
+        plot_trajectories(files["trajectories.png"], s.rec.executed, s.robot.velocity, s.robot.acceleration,
                           s.robot.arm_joints, s.robot.lower, s.robot.upper)
     result = outcome.to_json()
     result["scene"] = perception["scene"]
     result["seed"] = seed
-    result["executed_motion_s"] = round(sum(t.duration for _, t in s.executed), 3)
+    result["executed_motion_s"] = round(sum(t.duration for _, t in s.rec.executed), 3)
     stages: dict[str, list[float]] = {}
     for stage, seconds in outcome.timings:
         stages.setdefault(stage, []).append(seconds)

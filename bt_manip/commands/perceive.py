@@ -30,8 +30,8 @@ def perceive_report(session: Any) -> dict[str, Any]:
     t0 = time.perf_counter()
     result = session.services.perception.perceive()
     seconds = time.perf_counter() - t0
-    recogniser = session.services.extras.get("recogniser")
-    names = getattr(recogniser, "models", {})
+    recogniser = session.services.recogniser
+    names = recogniser.models if recogniser is not None else {}
     recs = dict(result.recognitions)
     shapes = {co.name: co for co in result.collision_objects}
     clusters, recognised, unknown = [], [], []

@@ -112,7 +112,7 @@ class FaultInjector:
     Args:
         table: The faults.
         services: The services bundle to wrap (its fields are replaced by proxies).
-        session: The world session (``apply_world_fault`` for world faults, ``refresh_planning_scene``).
+        session: The world session (``apply_world_fault`` for world faults).
     """
 
     def __init__(self, table: FaultTable, services: Services, session: Any = None) -> None:
@@ -161,11 +161,9 @@ class FaultInjector:
                 if name not in names:
                     raise FaultInjectionError(f"{f.location}: this world offers no world fault '{name}'"
                                               f"; it offers: {choices_text(names) or 'none'}")
-        self.services.extras.pop("feasibility_tester", None)  # built with the unwrapped services
-        if any(f.service == "perception" for f in self.table.faults):
-            refresh = getattr(self.session, "refresh_planning_scene", None)
-            if refresh is not None:
-                refresh()
+        self.services.feasibility = None  # built with the unwrapped services; again on first use
+        if any(f.service == "perception" for f in self.table.faults) and self.services.world_model is not None:
+            self.services.world_model.refresh()
 
     def uninstall(self) -> None:
         """Put the wrapped services back in the services bundle (before the world is reset for a reload)."""
@@ -173,7 +171,7 @@ class FaultInjector:
             if getattr(self.services, name) is p:
                 setattr(self.services, name, p.inner)
         self._proxies.clear()
-        self.services.extras.pop("feasibility_tester", None)  # built with the proxies
+        self.services.feasibility = None  # built with the proxies; again on first use
 
     def attach(self, executive: Executive) -> None:
         """Check the node names against the executive's tree and observe it.

@@ -1,10 +1,14 @@
-"""The service protocols behaviours depend on, and the plain data they exchange.
+"""The service contracts behaviours depend on, and the plain data they exchange.
 
-Each backend service is a small :class:`typing.Protocol`; the default implementations live in
-the sibling modules (``kinematics``, ``planning_scene``, ``motion_planner``, ``cartesian``,
-``retimer``, ``grasp_planning``) and in ``sim_world`` for the simulated robot (controllers,
-perception, clock). Frames: every pose is in the robot's ``robot_frame`` unless said otherwise;
-joint vectors are in ``RobotModel.arm_joints`` order, shape (dof,) or (N, dof).
+Each service is a small :class:`typing.Protocol`; a backend can be written from this module alone.
+The default planning services (``kinematics``, ``planning_scene``, ``motion_planner``,
+``cartesian``, ``retimer``, ``grasp_planning``, the feasibility tester, the collision rules and the
+perception -> planning-scene sync) are built by :mod:`bt_manip.services.defaults`; a backend
+supplies only the arm, the hand, its sensors, perception and the clock (``sim_world`` for the
+simulated robot). Optional capabilities are Protocols of their own (:class:`MotionChecker`,
+:class:`Closeable`), checked with ``isinstance``. Frames: every pose is in the robot's
+``robot_frame`` unless said otherwise; joint vectors are in ``RobotModel.arm_joints`` order,
+shape (dof,) or (N, dof).
 """
 
 from __future__ import annotations
@@ -18,9 +22,18 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from bt_manip.geometry import FloatArray, Pose
+from bt_manip.services.recorder import Recorder
+from bt_manip.services.tactile import BACK_CELL as BACK_CELL
+from bt_manip.services.tactile import PAD_CELLS as PAD_CELLS
+from bt_manip.services.tactile import PAD_COLUMNS as PAD_COLUMNS
+from bt_manip.services.tactile import PAD_ROWS as PAD_ROWS
+from bt_manip.services.tactile import PRESSURE_CELLS as PRESSURE_CELLS
+from bt_manip.services.tactile import SIDE_CELLS as SIDE_CELLS
+from bt_manip.services.tactile import TIP_CELLS as TIP_CELLS
+from bt_manip.services.tactile import HandSample as HandSample
 
 if TYPE_CHECKING:
-    from bt_manip.msgs import CollisionObject, Grasp, GraspableObject
+    from bt_manip.msgs import CollisionObject, Grasp, GraspableObject, GripperTranslation, PickupGoal
     from bt_manip.robot import RobotModel
 
 #: The special name that, in an allowed pair, stands for every object and link.
@@ -67,6 +80,32 @@ class CollisionContext:
             if name == link:
                 return pad
         return default if self.default_padding is None else self.default_padding
+
+
+#: The task stages whose collision rules differ (see :mod:`bt_manip.services.contexts`).
+STAGES = ("move", "pregrasp", "grasp", "lift", "place", "retreat")
+
+
+@runtime_checkable
+class CollisionRules(Protocol):
+    """Which collisions each stage of a task allows, and how much it pads (the default:
+    :class:`bt_manip.services.contexts.StageRules`, the original's allowed-collision rules)."""
+
+    def context(self, goal: Any, stage: str) -> CollisionContext:
+        """The context of ``stage`` (one of :data:`STAGES`) for a Pickup/PlaceGoal (or None: no object).
+
+        Raises:
+            ValueError: an unknown stage (the message lists the valid ones).
+        """
+        ...
+
+
+def object_name(goal: Any) -> str:
+    """The collision name of a pickup or place goal's object."""
+    name = getattr(goal, "collision_object_name", "") or ""
+    if not name and getattr(goal, "target", None) is not None:
+        name = goal.target.collision_name
+    return str(name)
 
 
 @dataclass(frozen=True)
@@ -181,6 +220,38 @@ class PlanningScene(Protocol):
                            ) -> list[list[Contact]]:
         """:meth:`hand_contacts` of several (hand pose, fingers, context) queries."""
         ...
+
+    def set_fingers(self, fingers: Sequence[float]) -> None:
+        """The finger joint positions of queries given no ``fingers``."""
+        ...
+
+    def close(self) -> None:
+        """Release the scene's resources."""
+        ...
+
+
+@runtime_checkable
+class MotionChecker(Protocol):
+    """A planning scene that checks whole motions at once (optional: a motion planner checks a
+    motion's states with :meth:`PlanningScene.valid` otherwise)."""
+
+    def motion_free(self, Q: FloatArray, ctx: CollisionContext | None = None,
+                    fingers: Sequence[float] | None = None, coarse: int = 8) -> bool:
+        """Whether every configuration of ``Q`` (N, dof) is collision-free, stopping at the first
+        contact; the first ``coarse`` rows are tried first."""
+        ...
+
+    def motion_checker(self, ctx: CollisionContext | None = None,
+                       fingers: Sequence[float] | None = None) -> Callable[..., bool]:
+        """:meth:`motion_free` bound to one context and finger vector: ``checker(Q, *ignored)``."""
+        ...
+
+
+@runtime_checkable
+class Closeable(Protocol):
+    """A service holding resources (a physics client, a database connection) to release."""
+
+    def close(self) -> None: ...
 
 
 # --------------------------------------------------------------------------- motion planning
@@ -316,6 +387,16 @@ class CartesianPlanner(Protocol):
         ...
 
 
+#: Anchors this close (rad) outside a joint limit are taken as on it: a measured state may overshoot
+#: a little (tracking at a limit, the wrist springing back when the hand lets go of a load).
+ANCHOR_LIMIT_TOLERANCE = 0.03
+
+
+def translation_frame(robot: RobotModel, translation: GripperTranslation) -> str:
+    """``"hand"`` or ``"robot"``: the frame a Cartesian planner should read the direction in."""
+    return "hand" if translation.direction.frame_id == robot.hand.hand_frame else "robot"
+
+
 # --------------------------------------------------------------------------- timing
 @dataclass(frozen=True, eq=False)
 class Trajectory:
@@ -389,77 +470,6 @@ class HandController(Protocol):
     def is_occupied(self) -> bool: ...
 
 
-#: Cells of one fingertip pressure array (the PR2's layout): 0 back; 1, 2 the -x side (proximal,
-#: distal); 3, 4 the +x side (proximal, distal); 5, 6 the tip (-x, +x half); 7 + 3 * row + column the
-#: front pad, 5 rows (row 0 at the tip) by 3 columns (column 0 at -x). x is the hand frame's x axis
-#: (across the fingers, normal to the closing direction) on every finger, so that a column means the
-#: same side of the hand on both pads.
-PRESSURE_CELLS = 22
-PAD_ROWS, PAD_COLUMNS = 5, 3
-BACK_CELL = 0
-SIDE_CELLS = (1, 2, 3, 4)
-TIP_CELLS = (5, 6)
-PAD_CELLS = tuple(range(7, 22))
-
-
-@dataclass(frozen=True, eq=False)
-class HandSample:
-    """One sample of the hand's sensors (taken every control tick).
-
-    Attributes:
-        time: Simulated time of the sample (s).
-        pressure: (fingers, 22) normal force per cell (N), fingers in ``hand_fingertip_links`` order.
-        finger_positions: Finger joint positions (m), ``hand_joints`` order.
-        finger_efforts: Finger joint efforts (N), ``hand_joints`` order (positive squeezes).
-        palm_force: Normal force (N) on the palm link (a touch before the fingers touch).
-        wrist_force: (3,) the force (N) the hand exerts on the arm at the wrist joint (a wrist
-            force sensor, in that joint's frame): the hand's and the held object's weight, plus
-            whatever pushes on them.
-        slip: The slip detector's verdict (high-pass filtered pad-force change above a fraction of the grip).
-        slip_signal: The filtered pad-force change (N), what the detector thresholds.
-        true_slip_speed: Ground truth (simulation only): max tangential speed (m/s) of the pad contacts
-            relative to the finger; for tests, never for control.
-    """
-
-    time: float
-    pressure: FloatArray
-    finger_positions: tuple[float, ...]
-    finger_efforts: tuple[float, ...]
-    palm_force: float
-    wrist_force: FloatArray
-    slip: bool
-    slip_signal: float
-    true_slip_speed: float
-    threshold: float = 0.5
-
-    def pad_force(self, finger: int) -> float:
-        """Total normal force (N) on a finger's front pad."""
-        return float(np.sum(self.pressure[finger, list(PAD_CELLS)]))
-
-    @property
-    def grip_force(self) -> float:
-        """The smaller of the two pads' total forces (N): what squeezes the object."""
-        return min(self.pad_force(f) for f in range(len(self.pressure)))
-
-    def touching(self, finger: int, cells: Sequence[int] = tuple(range(PRESSURE_CELLS))) -> bool:
-        """Whether any of ``cells`` of ``finger`` is above the contact threshold."""
-        return bool(np.any(self.pressure[finger, list(cells)] > self.threshold))
-
-    @property
-    def palm_contact(self) -> bool:
-        return self.palm_force > self.threshold
-
-    def pad_centroid(self, finger: int) -> tuple[float, float] | None:
-        """(row, column) force centroid of a finger's pad cells above the threshold, or None."""
-        pad = self.pressure[finger, list(PAD_CELLS)].reshape(PAD_ROWS, PAD_COLUMNS)
-        pad = np.where(pad > self.threshold, pad, 0.0)
-        total = float(pad.sum())
-        if total <= 0:
-            return None
-        rows, cols = np.mgrid[0:PAD_ROWS, 0:PAD_COLUMNS]
-        return float((pad * rows).sum() / total), float((pad * cols).sum() / total)
-
-
 @runtime_checkable
 class HandSensors(Protocol):
     """The hand's tactile and proprioceptive sensing, sampled every control tick."""
@@ -525,6 +535,9 @@ class Recogniser(Protocol):
     accepted model id, pose ``T_frame_model`` and score, or ``None`` and why).
     """
 
+    #: The known models by id (each with its ``key``, the model's name).
+    models: Any
+
     def recognise(self, points: FloatArray, view: Any, support_z: float | None = None) -> Any: ...
 
 
@@ -542,12 +555,56 @@ class GraspPlanner(Protocol):
              surroundings: FloatArray | None = None) -> list[Grasp]: ...
 
 
+@runtime_checkable
+class GraspTester(Protocol):
+    """Tests grasp candidates against the planning scene (the default:
+    :class:`bt_manip.services.feasibility.FeasibilityTester`)."""
+
+    def test_grasps(self, goal: PickupGoal, grasps: Sequence[Grasp], q_near: FloatArray | None = None,
+                    rng: np.random.Generator | None = None) -> Any:
+        """A feasibility report: ``results[i]`` grasp i's GraspResult, ``plans`` the feasible ones."""
+        ...
+
+
+@runtime_checkable
+class PlaceTester(Protocol):
+    """Tests place locations of a held object against the planning scene."""
+
+    def test_places(self, goal: Any, locations: Sequence[Pose], object_in_hand: Pose, held: Sequence[float],
+                    q_near: FloatArray | None = None, rng: np.random.Generator | None = None) -> Any:
+        """A feasibility report: ``results[i]`` location i's PlaceLocationResult, ``plans`` the feasible ones."""
+        ...
+
+
+@runtime_checkable
+class FeasibilityTesting(GraspTester, PlaceTester, Protocol):
+    """Both testers in one (what a Services bundle carries)."""
+
+
+@runtime_checkable
+class WorldModel(Protocol):
+    """Keeps the planning scene what perception last saw (the robot's belief; the default:
+    :class:`bt_manip.services.defaults.PerceptionSync`)."""
+
+    #: The last result of :meth:`refresh` (None before the first).
+    last_perception: PerceptionResult | None
+
+    def refresh(self) -> PerceptionResult:
+        """Perceive and make the planning scene match what was seen."""
+        ...
+
+    def forget(self) -> None:
+        """Forget what was perceived (a reset world)."""
+        ...
+
+
 @dataclass
 class Services:
     """Every service a tree's behaviours may call, for one robot.
 
     ``clock`` advances the world by one control period per executive tick (a no-op clock for
     stub services). ``database_planner`` is ``None`` when no grasp database is configured.
+    ``rec`` records every planning timing and executed trajectory.
     """
 
     robot: RobotModel
@@ -565,13 +622,32 @@ class Services:
     #: The hand's sensors, or None when the hand has none (the reactive trees refuse such a robot).
     sensors: HandSensors | None = None
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
-    extras: dict[str, Any] = field(default_factory=dict)
-    #: (stage, seconds) of every planning computation, in order (grasp planning, feasibility,
-    #: each motion plan, each Cartesian path, each timing), for results and benchmarks.
-    timings: list[tuple[str, float]] = field(default_factory=list)
-    #: (node name, trajectory) of every trajectory sent to the arm, in order.
-    executed: list[tuple[str, Trajectory]] = field(default_factory=list)
+    #: The feasibility tester of grasps and place locations (built on first use when None).
+    feasibility: FeasibilityTesting | None = None
+    #: The collision rules of each stage (None: a bundle of stubs; the motion nodes refuse it).
+    collision_rules: CollisionRules | None = None
+    #: The recogniser perception asks about clusters, when the backend has one.
+    recogniser: Recogniser | None = None
+    #: The perception -> planning-scene sync (None: the planning scene is filled by hand).
+    world_model: WorldModel | None = None
+    rec: Recorder = field(default_factory=Recorder)
+
+    @property
+    def timings(self) -> list[tuple[str, float]]:
+        """(stage, seconds) of every planning computation, in order (:attr:`Recorder.timings`)."""
+        return self.rec.timings
+
+    @property
+    def executed(self) -> list[tuple[str, Trajectory]]:
+        """(node name, trajectory) of every trajectory sent to the arm (:attr:`Recorder.executed`)."""
+        return self.rec.executed
 
     def record(self, stage: str, seconds: float) -> None:
-        """Add a planning timing."""
-        self.timings.append((stage, float(seconds)))
+        """Add a planning timing (:meth:`Recorder.add_timing`)."""
+        self.rec.add_timing(stage, seconds)
+
+    def close(self) -> None:
+        """Release the services' resources (the planning scene's and the planners' that hold any)."""
+        for service in (self.scene, self.database_planner, self.cluster_planner):
+            if isinstance(service, Closeable):
+                service.close()

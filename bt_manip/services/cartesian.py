@@ -30,6 +30,7 @@ import numpy as np
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, quat_to_matrix
 from bt_manip.robot import RobotModel
+from bt_manip.services import base
 from bt_manip.services.base import CartesianResult, CollisionContext, Contact, Kinematics, PlanningScene, StopReason
 
 log = logging.getLogger(__name__)
@@ -76,10 +77,6 @@ def _poses(t: FloatArray) -> list[Pose]:
     quats = _quats(t[:, :3, :3]).tolist()
     return [Pose((p[0], p[1], p[2]), (q[0], q[1], q[2], q[3])) for p, q in zip(t[:, :3, 3].tolist(), quats, strict=True)]
 
-
-#: Anchors this close (rad) outside a joint limit are taken as on it: a measured state may overshoot
-#: a little (tracking at a limit, the wrist springing back when the hand lets go of a load).
-ANCHOR_LIMIT_TOLERANCE = 0.03
 
 class _Line:
     """The state of one line of a batch while it is advanced."""
@@ -284,7 +281,7 @@ class InterpolatedIK:
         n_lines = len(q0s)
         # A measured configuration may overshoot a limit by a little (tracking at the limit): pull
         # anchors within ANCHOR_LIMIT_TOLERANCE of the limits back onto them.
-        tol = ANCHOR_LIMIT_TOLERANCE
+        tol = base.ANCHOR_LIMIT_TOLERANCE
         close_to_limit = (q0s >= robot.lower - tol) & (q0s <= robot.upper + tol)
         q0s = np.where(close_to_limit, np.clip(q0s, robot.lower, robot.upper), q0s)
         d = np.asarray(directions, dtype=float)

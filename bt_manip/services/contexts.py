@@ -43,10 +43,9 @@ import functools
 from typing import Any
 
 from bt_manip.robot import RobotModel
-from bt_manip.services.base import CollisionContext
+from bt_manip.services.base import STAGES, CollisionContext, object_name
 from bt_manip.urdf import read_urdf
 
-STAGES = ("move", "pregrasp", "grasp", "lift", "place", "retreat")
 #: Padding (m) of the arm links at the stages next to the object (grasp, lift, place, retreat),
 #: and of the hand and the wrist at the move stage.
 NEAR_PADDING = 0.002
@@ -78,14 +77,6 @@ def wrist_links(robot: RobotModel) -> tuple[str, ...]:
     touch = set(robot.hand.hand_touch_links) | set(robot.hand.hand_fingertip_links)
     links = _wrist_links(str(robot.urdf_path), tuple(robot.arm_joints[-WRIST_JOINTS:]))
     return tuple(link for link in links if link not in touch)
-
-
-def object_name(goal: Any) -> str:
-    """The collision name of a pickup or place goal's object."""
-    name = getattr(goal, "collision_object_name", "") or ""
-    if not name and getattr(goal, "target", None) is not None:
-        name = goal.target.collision_name
-    return str(name)
 
 
 def stage_context(robot: RobotModel, goal: Any, stage: str) -> CollisionContext:
@@ -129,3 +120,13 @@ def stage_context(robot: RobotModel, goal: Any, stage: str) -> CollisionContext:
         attached_padding=attached_padding,
         ignore_all=bool(getattr(goal, "ignore_collisions", False)),
     )
+
+
+class StageRules:
+    """The :class:`~bt_manip.services.base.CollisionRules` of :func:`stage_context` for one robot."""
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.robot = robot
+
+    def context(self, goal: Any, stage: str) -> CollisionContext:
+        return stage_context(self.robot, goal, stage)

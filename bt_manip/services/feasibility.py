@@ -51,6 +51,7 @@ from bt_manip.services.base import (
     Kinematics,
     PlanningScene,
     StopReason,
+    translation_frame,
 )
 from bt_manip.services.contexts import stage_context
 
@@ -90,11 +91,6 @@ def translation_pose(robot: RobotModel, pose: Pose, translation: GripperTranslat
     x, y, z = _unit(translation.direction.vector)
     return _moved(pose, (x * distance, y * distance, z * distance),
                   translation.direction.frame_id == robot.hand.hand_frame)
-
-
-def translation_frame(robot: RobotModel, translation: GripperTranslation) -> str:
-    """``"hand"`` or ``"robot"``: the frame a Cartesian planner should read the direction in."""
-    return "hand" if translation.direction.frame_id == robot.hand.hand_frame else "robot"
 
 
 @dataclass(frozen=True, eq=False)

@@ -10,10 +10,8 @@ Joint vectors are in ``RobotModel.arm_joints`` order (rad), shape (dof,) or (N, 
 
 Two process-wide OMPL facilities need care:
 
-* **Logging.** The bindings cannot subclass ``OutputHandler``. OMPL's console output is therefore
-  sent to an ``OutputHandlerFile`` on an unlinked temporary file, which :class:`_OmplLogBridge`
-  reads after each request and re-emits through the ``bt_manip.ompl`` Python logger (OMPL's own
-  level follows that logger's effective level). Nothing reaches stdout or stderr.
+* **Logging.** OMPL's console output is re-emitted through the ``bt_manip.ompl`` Python logger
+  (:mod:`bt_manip.services.ompl_log`); nothing reaches stdout or stderr.
 * **Seeding.** OMPL draws every sampler's seed from one global generator. ``RNG.setSeed`` is
   documented as "once per process", but it does reseed that generator when called again (and logs
   an error, which the bridge demotes to DEBUG). A seeded :meth:`OmplMotionPlanner.plan` reseeds it
@@ -35,8 +33,6 @@ from __future__ import annotations
 import functools
 import logging
 import math
-import os
-import tempfile
 import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -48,13 +44,13 @@ import ompl.util as ou
 
 from bt_manip.errors import ServiceError, choices_text, suggest
 from bt_manip.geometry import FloatArray
-from bt_manip.services.base import CollisionContext, PlanCode, PlanningScene, PlanResult
+from bt_manip.services.base import CollisionContext, MotionChecker, PlanCode, PlanningScene, PlanResult
+from bt_manip.services.ompl_log import log_bridge
 
 if TYPE_CHECKING:
     from bt_manip.robot import RobotModel
 
 logger = logging.getLogger(__name__)
-ompl_logger = logging.getLogger("bt_manip.ompl")
 
 #: Planners that stop at their first solution (the optimising ones would spend the whole budget).
 _PLANNER_CANDIDATES = ("RRTConnect", "RRT", "PRM", "KPIECE1", "BKPIECE1", "LBKPIECE1", "EST", "BiEST",
@@ -67,67 +63,6 @@ LIMIT_TOLERANCE = 1e-4
 def available_planners() -> list[str]:
     """Names of the planners these OMPL bindings provide (``EST`` and others are not bound in 2.0.1)."""
     return [name for name in _PLANNER_CANDIDATES if hasattr(og, name)]
-
-
-# --------------------------------------------------------------------------- logging bridge
-class _OmplLogBridge:
-    """Routes OMPL's console messages into Python logging (see the module docstring)."""
-
-    _LEVELS = {"Debug": logging.DEBUG, "Info": logging.INFO, "Warning": logging.WARNING, "Error": logging.ERROR}
-    _DEMOTED = ("Random number generation already started",)
-
-    def __init__(self) -> None:
-        fd, path = tempfile.mkstemp(prefix="bt_manip_ompl_", suffix=".log")
-        os.close(fd)
-        self._handler = ou.OutputHandlerFile(path)  # must stay alive: OMPL keeps a raw pointer
-        ou.useOutputHandler(self._handler)
-        self._file = open(path, encoding="utf-8", errors="replace")  # noqa: SIM115 - lives with the process
-        os.unlink(path)
-        self._level: int | None = None
-
-    def sync_level(self) -> None:
-        """Set OMPL's log level from the ``bt_manip.ompl`` logger's effective level."""
-        level = ompl_logger.getEffectiveLevel()
-        if level == self._level:
-            return
-        self._level = level
-        if level <= logging.DEBUG:
-            ou.setLogLevel(ou.LOG_DEBUG)
-        elif level <= logging.INFO:
-            ou.setLogLevel(ou.LOG_INFO)
-        elif level <= logging.WARNING:
-            ou.setLogLevel(ou.LOG_WARN)
-        else:
-            ou.setLogLevel(ou.LOG_ERROR)
-
-    def drain(self) -> None:
-        """Re-emit every OMPL message written since the last call."""
-        text = self._file.read()
-        if not text:
-            return
-        records: list[list[str]] = []
-        for line in text.splitlines():
-            head, sep, rest = line.partition(":")
-            if sep and head in self._LEVELS:
-                records.append([head, rest.strip()])
-            elif records and line.strip():
-                records[-1][1] += " (" + line.strip() + ")"
-        for head, message in records:
-            level = self._LEVELS[head]
-            if message.startswith(self._DEMOTED):
-                level = logging.DEBUG
-            ompl_logger.log(level, "%s", message)
-
-
-_bridge: _OmplLogBridge | None = None
-
-
-def _log_bridge() -> _OmplLogBridge:
-    """The process's one bridge (OMPL's output handler is process-wide), created on first use."""
-    global _bridge
-    if _bridge is None:
-        _bridge = _OmplLogBridge()
-    return _bridge
 
 
 # --------------------------------------------------------------------------- motion validation
@@ -451,7 +386,7 @@ class OmplMotionPlanner:
         self._dof = robot.dof
         self._lower = np.asarray(robot.lower, dtype=float)
         self._upper = np.asarray(robot.upper, dtype=float)
-        self._bridge = _log_bridge()
+        self._bridge = log_bridge()
 
     # ------------------------------------------------------------------ helpers
     def _space(self) -> ob.RealVectorStateSpace:
@@ -475,11 +410,8 @@ class OmplMotionPlanner:
         return ok, np.clip(q, self._lower, self._upper)
 
     def _explain(self, q: FloatArray, ctx: CollisionContext | None, fingers: Sequence[float] | None) -> str:
-        contacts = getattr(self.scene, "contacts", None)
-        if contacts is None:
-            return ""
         try:
-            found = contacts(q, ctx, fingers)
+            found = self.scene.contacts(q, ctx, fingers)
         except Exception:  # an explanation must never hide the result
             logger.debug("contacts() failed while explaining a collision", exc_info=True)
             return ""
@@ -563,9 +495,9 @@ class OmplMotionPlanner:
         g = np.array([q for _, q in inside])
 
         valid = self.scene.valid
-        all_free = getattr(self.scene, "motion_free", None) if self.batched_motions else None
-        if all_free is not None and hasattr(self.scene, "motion_checker"):
-            all_free = self.scene.motion_checker(ctx, fingers)  # the same answers, resolved once per request
+        all_free = None  # the scene's motion check, resolved once per request
+        if self.batched_motions and isinstance(self.scene, MotionChecker):
+            all_free = self.scene.motion_checker(ctx, fingers)
         ends_ok = np.asarray(valid(np.vstack([q0, g]), ctx, fingers), dtype=bool).reshape(-1)
         checks = 1 + len(g)
         if not ends_ok[0]:

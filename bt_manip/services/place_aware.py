@@ -22,8 +22,8 @@ import numpy as np
 from bt_manip.geometry import Pose
 from bt_manip.msgs import CollisionObject, PlaceGoal
 from bt_manip.robot import RobotModel
-from bt_manip.services.base import Kinematics, PlanningScene
-from bt_manip.services.feasibility import FeasibilityTester, GraspPlan
+from bt_manip.services.base import Kinematics, PlaceTester, PlanningScene
+from bt_manip.services.feasibility import GraspPlan
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +68,7 @@ class PlaceCheck:
     seconds: float = 0.0
 
 
-def check_places(robot: RobotModel, kinematics: Kinematics, scene: PlanningScene, tester: FeasibilityTester,
+def check_places(robot: RobotModel, kinematics: Kinematics, scene: PlanningScene, tester: PlaceTester,
                  plans: Sequence[GraspPlan], goal: PlaceGoal, object_name: str,
                  rng: np.random.Generator | None = None, enough: int = 0) -> list[PlaceCheck]:
     """Test the place locations of ``goal`` for each grasp plan, in order (see the module docstring).

@@ -68,7 +68,8 @@ class SceneRecorder:
 
     def scene(self) -> dict[str, Any]:
         """The ``scene`` record: links, collision objects, clusters."""
-        seen = getattr(self.session, "last_perception", None)
+        world_model = self.session.services.world_model
+        seen = world_model.last_perception if world_model is not None else None
         objects, clusters, support = [], [], ""
         if seen is not None:
             support = seen.support_surface
@@ -126,11 +127,11 @@ class SceneRecorder:
     def _paths(self) -> list[dict[str, Any]]:
         s = self.session.services
         out = []
-        for name, traj in s.executed[self._executed:]:
+        for name, traj in s.rec.executed[self._executed:]:
             hand = s.kinematics.fk(np.asarray(traj.positions, dtype=float))[:, :3, 3]
             keep = np.unique(np.r_[np.arange(0, len(hand), max(1, len(hand) // 60)), len(hand) - 1])
             out.append({"node": name, "points": _r(self.base.apply(hand[keep]))})
-        self._executed = len(s.executed)
+        self._executed = len(s.rec.executed)
         return out
 
 

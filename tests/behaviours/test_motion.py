@@ -11,6 +11,8 @@ from bt_manip.behaviours.motion import MoveArmTo
 from bt_manip.language.node import Bindings
 from bt_manip.robot import load_robot
 from bt_manip.services.base import PlanCode, PlanResult
+from bt_manip.services.contexts import StageRules
+from bt_manip.services.recorder import Recorder
 
 ROBOT = load_robot("panda")
 
@@ -26,7 +28,7 @@ class RecordingPlanner:
 
 def planned_start(measured: np.ndarray) -> np.ndarray:
     planner = RecordingPlanner()
-    services = SimpleNamespace(robot=ROBOT, motion_planner=planner, record=lambda *a: None,
+    services = SimpleNamespace(robot=ROBOT, motion_planner=planner, rec=Recorder(), collision_rules=StageRules(ROBOT),
                                arm=SimpleNamespace(joint_positions=lambda: measured))
     node = MoveArmTo("move", Bindings.of(joints=list(ROBOT.home)), services)  # type: ignore[arg-type]
     path, why = node.plan_path(services)  # type: ignore[arg-type]

@@ -60,7 +60,7 @@ class ScriptedTester:
 
 def services(**kw: Any) -> Any:
     recorded: list[tuple[str, float]] = []
-    base = dict(robot=ROBOT, scene=None, database_planner=None, cluster_planner=None, extras={}, sensors=None,
+    base = dict(robot=ROBOT, scene=None, database_planner=None, cluster_planner=None, feasibility=None, sensors=None,
                 rng=np.random.default_rng(0), arm=SimpleNamespace(joint_positions=lambda: ROBOT.home),
                 recorded=recorded, record=lambda stage, t: recorded.append((stage, t)))
     return SimpleNamespace(**{**base, **kw})
@@ -125,7 +125,7 @@ def test_a_reactive_option_on_a_hand_without_sensors_is_an_error_naming_the_opti
 
 def test_test_grasps_writes_results_in_candidate_order_and_appends_a_second_pass() -> None:
     tester = ScriptedTester({A: G.GRASP_IN_COLLISION, B: G.SUCCESS, C: G.SUCCESS})
-    s = services(extras={"feasibility_tester": tester})
+    s = services(feasibility=tester)
     goal = PickupGoal(target=GraspableObject(cluster=CLUSTER))
     first = Bindings.of(goal=goal, grasps=[A, B], plans="$plans", tested="$tested", feasible="$n")
     node = pickup.TestGrasps("test", first, s)

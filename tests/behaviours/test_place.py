@@ -57,7 +57,7 @@ class StubScene:
 
 def services(**kw: Any) -> Any:
     recorded: list[str] = []
-    base = dict(robot=ROBOT, scene=StubScene(TABLE, SHELF, BOX), extras={}, rng=np.random.default_rng(0),
+    base = dict(robot=ROBOT, scene=StubScene(TABLE, SHELF, BOX), feasibility=None, rng=np.random.default_rng(0),
                 arm=SimpleNamespace(joint_positions=lambda: ROBOT.home),
                 hand=SimpleNamespace(finger_positions=lambda: (0.025, 0.025)),
                 recorded=recorded, record=lambda stage, t: recorded.append(stage))
@@ -126,7 +126,7 @@ L1, L2, L3 = (Pose.of((0.4, y, 0.06)) for y in (-0.2, 0.0, 0.2))
 
 def test_test_place_locations_lists_every_location_with_its_result() -> None:
     tester = ScriptedTester([P.PLACE_IN_COLLISION, P.SUCCESS, P.RETREAT_OUT_OF_REACH])
-    s = services(extras={"feasibility_tester": tester})
+    s = services(feasibility=tester)
     held = Pose.of((0.0, 0.0, 0.1))
     bindings = Bindings.of(goal=PlaceGoal(place_locations=(L1, L2, L3)), object_in_hand=held, plans="$plans",
                            tested="$tested")

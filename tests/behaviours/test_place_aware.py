@@ -66,7 +66,7 @@ def plans(n: int) -> list[Any]:
 def services(tester: Any, scene: Any = None) -> Any:
     recorded: list[str] = []
     return SimpleNamespace(robot=ROBOT, scene=scene if scene is not None else AttachingScene(TABLE, SHELF, BOX),
-                           kinematics=SimpleNamespace(fk=lambda q: np.eye(4)), extras={"feasibility_tester": tester},
+                           kinematics=SimpleNamespace(fk=lambda q: np.eye(4)), feasibility=tester,
                            rng=np.random.default_rng(0), recorded=recorded,
                            record=lambda stage, t: recorded.append(stage))
 

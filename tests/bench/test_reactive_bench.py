@@ -55,7 +55,7 @@ def biased_run(seed: int) -> tuple[Any, Any, list[dict[str, Any]]]:
     seen = PerceptionResult((GraspableObject(cluster=PointCluster(points=((0.49, -0.01, 0.1), (0.51, 0.01, 0.1))),
                                              collision_name="box1"),), (box,), "table")
     services = SimpleNamespace(perception=SimpleNamespace(perceive=lambda: seen), rng=np.random.default_rng(seed),
-                               extras={})
+                               world_model=None)
     table = table_of({"faults": [{"service": "perception", "random_bias": {"distance": 0.015, "yaw": 0.1}}]})
     injector = FaultInjector(table, services)  # type: ignore[arg-type]
     injector.install()

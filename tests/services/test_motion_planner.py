@@ -363,11 +363,19 @@ def test_free_straight_line_is_returned_directly(robot):
     assert result.validity_checks == 2 + math.ceil(np.linalg.norm(goal - start) / 0.03)
 
 
-class BatchJointBoxScene(JointBoxScene):
-    """JointBoxScene with ``motion_free`` (what the planner's lazy motion checks need)."""
+class MotionCheck:
+    """``motion_free`` and ``motion_checker`` by ``valid`` (a :class:`MotionChecker`: what the planner's
+    lazy motion checks need)."""
 
     def motion_free(self, Q, ctx=None, fingers=None, coarse=8):
         return bool(np.all(self.valid(np.asarray(Q, dtype=float), ctx, fingers)))
+
+    def motion_checker(self, ctx=None, fingers=None):
+        return lambda Q, *_: self.motion_free(Q, ctx, fingers)
+
+
+class BatchJointBoxScene(MotionCheck, JointBoxScene):
+    """JointBoxScene with batched motion checks."""
 
 
 def test_lazy_motion_checks_return_fully_checked_paths(robot, caplog):
@@ -404,7 +412,7 @@ def test_lazy_motion_checks_return_fully_checked_paths(robot, caplog):
                                                                           strict=True))
 
 
-class PocketScene:
+class PocketScene(MotionCheck):
     """Free except for a box (half-width ``half``, joint space) about ``goal``, which is open only along a
     tube of half-width ``width`` from the goal toward +joint 1: a goal in a narrow dead end, where
     RRT-Connect's 1 rad extensions from the goal almost never stay free. ``margin`` grows the obstacle."""
@@ -418,9 +426,6 @@ class PocketScene:
         tube = np.all(np.abs(d[:, 1:]) < self.width, axis=1) & (d[:, 0] > -0.05)
         ok = ~np.all(np.abs(d) < self.half, axis=1) | tube
         return bool(ok[0]) if q.ndim == 1 else ok
-
-    def motion_free(self, Q, ctx=None, fingers=None, coarse=8):
-        return bool(np.all(self.valid(np.asarray(Q, dtype=float), ctx, fingers)))
 
 
 def test_escape_tree_frees_a_goal_in_a_dead_end(robot, caplog):

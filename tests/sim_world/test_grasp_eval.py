@@ -13,6 +13,7 @@ from py_trees.common import Status
 from bt_manip.api import open_task
 from bt_manip.geometry import Pose, matrix_to_quat, quat_from_rpy, quat_to_matrix
 from bt_manip.robot import load_robot
+from bt_manip.services.defaults import DATABASE_ORDER
 from bt_manip.services.grasp_database import (
     GraspDatabase,
     build,
@@ -22,7 +23,6 @@ from bt_manip.services.grasp_database import (
     symmetry_turns,
     twin_order,
 )
-from sim_world.backend import DATABASE_ORDER
 from sim_world.grasp_eval import (
     CLUTTER_LAYOUTS,
     GraspEvalError,

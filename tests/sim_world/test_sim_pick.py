@@ -11,7 +11,8 @@ import pytest
 
 from bt_manip.geometry import Pose
 from bt_manip.services.base import ExecStatus, HandPosture
-from sim_world.backend import DEFAULT_SERVICES, SimSession, open_session
+from bt_manip.services.defaults import DEFAULT_SERVICES
+from sim_world.backend import SimSession, open_session
 
 MISSING = [m for _, m, _, _ in DEFAULT_SERVICES if importlib.util.find_spec(m) is None]
 pytestmark = pytest.mark.skipif(bool(MISSING), reason=f"service modules not landed yet: {', '.join(MISSING)}")

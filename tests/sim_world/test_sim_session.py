@@ -10,7 +10,8 @@ import pytest
 
 from bt_manip.backend import Session, load_backend
 from bt_manip.errors import SceneError, ServiceError
-from sim_world.backend import DEFAULT_SERVICES, SimSession, missing_services, open_session
+from bt_manip.services.defaults import DEFAULT_SERVICES, missing_services
+from sim_world.backend import SimSession, open_session
 
 MISSING = [m for _, m, _, _ in DEFAULT_SERVICES if importlib.util.find_spec(m) is None]
 needs_planning_scene = pytest.mark.skipif(
