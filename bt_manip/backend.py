@@ -83,11 +83,22 @@ def load_backend(name: str = "sim") -> Callable[..., Session]:
     raise BtManipError(f"no backend '{name}'; installed backends: {choices_text(backend_names()) or 'none'}")
 
 
+@runtime_checkable
+class DescribingFactory(Protocol):
+    """A session factory that also reads a scene's names without starting a world."""
+
+    def __call__(self, scene: Any, **kwargs: Any) -> Session: ...
+
+    def describe(self, scene: Any) -> SceneInfo:
+        """The objects, surfaces and robot frame of ``scene``."""
+        ...
+
+
 def describe_scene(scene: Any, backend: str = "sim") -> SceneInfo | None:
     """The scene's names from the backend's ``describe`` (None when the backend has none).
 
     Raises:
         BtManipError: a bad scene or robot file (located), or no such backend.
     """
-    describe = getattr(load_backend(backend), "describe", None)
-    return describe(scene) if describe is not None else None
+    factory = load_backend(backend)
+    return factory.describe(scene) if isinstance(factory, DescribingFactory) else None

@@ -57,7 +57,7 @@ DONE = (Status.SUCCESS, Status.FAILURE)
 
 
 class Observer(Protocol):
-    """Told what the executive does (see :meth:`Executive.add_observer`); either method may be absent."""
+    """Told what the executive does (see :meth:`Executive.add_observer`); an observer has both methods."""
 
     def node_entered(self, node: NodeInfo) -> None:
         """``node`` is being entered: ticked while not RUNNING, just before its ``initialise``."""
@@ -264,8 +264,7 @@ class Executive:
                 if st is Status.FAILURE:
                     self._fail_tick[n.index] = self.tick_count
         for obs in self._observers:
-            if hasattr(obs, "tick_ended"):
-                obs.tick_ended(self.tick_count)
+            obs.tick_ended(self.tick_count)
         if self._logging:
             self._record()
         if self.services is not None:
@@ -429,8 +428,7 @@ class Executive:
 
         def initialise() -> None:
             for obs in self._observers:
-                if hasattr(obs, "node_entered"):
-                    obs.node_entered(info)
+                obs.node_entered(info)
             original()
 
         b.initialise = initialise  # type: ignore[method-assign]
