@@ -28,9 +28,9 @@ from collections import Counter
 import numpy as np
 
 from bt_manip import api
-from bt_manip.behaviours.pickup import feasibility_tester
 from bt_manip.geometry import Pose, quat_from_axis_angle
 from bt_manip.msgs import Grasp
+from bt_manip.services.defaults import default_feasibility
 
 GOAL = api.TREES_DIR.parent / "config" / "goals" / "pickup_box1.yaml"
 
@@ -67,7 +67,7 @@ def main() -> None:
         centre = np.asarray(s.scene.object_pose(goal.target.collision_name).position, dtype=float)
         grasps = candidates(planned, centre, args.candidates, np.random.default_rng(args.seed))
         q_near = np.asarray(s.arm.joint_positions(), dtype=float)
-        tester = feasibility_tester(s)
+        tester = default_feasibility(s)
         tester.test_grasps(goal, grasps, q_near=q_near, rng=np.random.default_rng(args.seed))  # warm-up
         prof = cProfile.Profile() if args.profile else None
         walls: list[float] = []

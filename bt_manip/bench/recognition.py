@@ -43,7 +43,8 @@ def run_scene(index: int, seed: int) -> list[dict[str, Any]]:
         with open_session(path, seed=seed + index) as session:
             result = session.last_perception
             assert result is not None
-            recogniser = session.services.extras["recogniser"]
+            recogniser = session.services.recogniser
+            assert recogniser is not None
             truth = session.object_poses()
             seconds = session.services.perception.last_timing.get(  # type: ignore[attr-defined]  # the sim's
                 "recognition_s", 0.0)

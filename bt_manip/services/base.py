@@ -540,6 +540,10 @@ class Recogniser(Protocol):
 
     def recognise(self, points: FloatArray, view: Any, support_z: float | None = None) -> Any: ...
 
+    def symmetry(self, model_id: int) -> float:
+        """A known model's symmetry period (rad) about its resting vertical (0: any angle)."""
+        ...
+
 
 @runtime_checkable
 class GraspPlanner(Protocol):

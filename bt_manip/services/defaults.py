@@ -30,6 +30,7 @@ from bt_manip.services.contexts import StageRules
 
 if TYPE_CHECKING:
     from bt_manip.robot import RobotModel
+    from bt_manip.services.feasibility import FeasibilityTester
     from bt_manip.services.grasp_database import DatabaseGraspPlanner
     from bt_manip.services.object_model import ModelRecord
     from bt_manip.services.recognition import ModelFitRecogniser
@@ -193,7 +194,7 @@ class PerceptionSync:
         self._perceived = set()
 
 
-def default_feasibility(services: Services) -> Any:
+def default_feasibility(services: Services) -> FeasibilityTester:
     """The default feasibility tester on the bundle's kinematics, scene and Cartesian planner."""
     from bt_manip.services.feasibility import FeasibilityTester
 
