@@ -24,12 +24,14 @@ import json
 import logging
 import os
 import tempfile
-import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from bt_manip.errors import ServiceError
+from bt_manip.urdf import read_urdf
 
 log = logging.getLogger(__name__)
 
@@ -70,10 +72,10 @@ def urdf_digest(urdf: Path) -> str:
     data = urdf.read_bytes()
     h = hashlib.sha256(data)
     try:
-        root = ET.fromstring(data)
-    except ET.ParseError:
+        doc = read_urdf(urdf)
+    except ServiceError:
         return h.hexdigest()
-    names = sorted({m.get("filename", "") for m in root.iterfind(".//collision//mesh")} - {""})
+    names = sorted({s.filename for lk in doc.links.values() for s in lk.collisions if s.kind == "mesh"} - {""})
     for name in names:
         rel = name[len("package://"):] if name.startswith("package://") else name
         h.update(name.encode())

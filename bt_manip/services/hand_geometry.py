@@ -16,7 +16,7 @@ import numpy as np
 
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import FloatArray
-from bt_manip.meshes import corners, obj_vertices
+from bt_manip.meshes import collision_points
 from bt_manip.robot import RobotModel
 from bt_manip.urdf import Link, read_urdf
 
@@ -106,20 +106,12 @@ class HandGeometry:
 
 
 def _geometry_vertices(link: Link) -> FloatArray | None:
-    """Collision vertices (K, 3) of a link in its own frame (boxes: corners; .obj meshes: vertices)."""
-    out = []
-    for shape in link.collisions:
-        t = shape.origin
-        if shape.kind == "box":
-            v = corners(np.zeros(3), np.array(shape.size) / 2)
-        elif shape.kind == "mesh":
-            if shape.mesh is None or shape.mesh.suffix.lower() != ".obj":
-                return None
-            v = obj_vertices(shape.mesh) * np.array(shape.scale)
-        else:
-            return None
-        out.append(v @ t[:3, :3].T + t[:3, 3])
-    return np.concatenate(out) if out else None
+    """Collision vertices (K, 3) of a link in its own frame (boxes: corners; .obj meshes: vertices);
+    None when it has other shapes or none."""
+    if any(shape.kind not in ("box", "mesh") for shape in link.collisions):
+        return None
+    pts = collision_points(link)
+    return pts if pts is not None and len(pts) else None
 
 
 def _hand_from_urdf(robot: RobotModel, approach: FloatArray) -> dict[str, object]:
