@@ -35,8 +35,8 @@ def probe() -> str:
 def fill_cache() -> None:
     """The tables in this session's cache (the suite's ``BT_MANIP_CACHE_DIR``, which children inherit)."""
     from bt_manip.robot import load_robot
-    from bt_manip.services.kinematics import TorchKinematics
     from bt_manip.services.collision import PybulletPlanningScene
+    from bt_manip.services.kinematics import TorchKinematics
 
     robot = load_robot("panda")
     TorchKinematics(robot)

@@ -20,8 +20,8 @@ def planner_setup(robot: str, planner: str, options: dict[str, Any]) -> dict[str
     """The state a process plans problems in: the robot, a planning scene (its compiled kernel
     loaded) and the OMPL planner, and the names of the objects the last problem added."""
     from bt_manip.robot import load_robot
-    from bt_manip.services.motion_planner import OmplMotionPlanner
     from bt_manip.services.collision import PybulletPlanningScene
+    from bt_manip.services.motion_planner import OmplMotionPlanner
 
     model = load_robot(robot)
     scene = PybulletPlanningScene(model, warm_up=True)

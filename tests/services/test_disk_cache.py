@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from bt_manip.services import disk_cache
-from bt_manip.services.kinematics import TorchKinematics
 from bt_manip.services.collision import PybulletPlanningScene
+from bt_manip.services.kinematics import TorchKinematics
 
 
 @pytest.fixture

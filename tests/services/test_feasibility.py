@@ -22,10 +22,10 @@ from bt_manip.msgs import (
 )
 from bt_manip.services.base import CollisionContext
 from bt_manip.services.cartesian import InterpolatedIK
+from bt_manip.services.collision import PybulletPlanningScene
 from bt_manip.services.contexts import stage_context
 from bt_manip.services.feasibility import FeasibilityTester, hand_offset
 from bt_manip.services.kinematics import rotation_angle
-from bt_manip.services.collision import PybulletPlanningScene
 
 C = GraspResultCode
 #: Overhead grasp of the box (hand z, the approach, pointing down), fingers across the box.
