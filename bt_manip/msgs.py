@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 from bt_manip.errors import BtManipError
-from bt_manip.geometry import Pose
+from bt_manip.geometry import FloatArray, Pose
 
 T = TypeVar("T")
 
@@ -422,6 +422,71 @@ MESSAGES: tuple[type, ...] = (AttemptCounts, JointState, Vector3Stamped, Gripper
                               PickupGoal, PickupResult, PlaceGoal, PlaceResult)
 for _cls in MESSAGES:
     _add_from_dict(_cls)
+
+
+# --------------------------------------------------------------------------- records
+# What the pickup and place trees pass between their nodes (not messages of the original: they hold
+# arm configurations, and a tree file cannot give them as literals). Registered as port types by
+# name, so the loader checks ``list[GraspPlan]`` -> ``TryEach.items`` -> ``item`` wiring.
+@dataclass(frozen=True, eq=False)
+class GraspPlan:
+    """A feasible grasp with the configurations found while testing it (arm joint order).
+
+    Attributes:
+        grasp: The candidate.
+        grasp_q: Arm at the grasp.
+        pregrasp_q: Arm at the pregrasp (the start of the approach).
+        lift_q: Arm at the end of the lift.
+        approach_distance: Approach length achieved (m), between min and desired.
+        lift_distance: Lift length achieved (m).
+    """
+
+    grasp: Grasp
+    grasp_q: FloatArray
+    pregrasp_q: FloatArray
+    lift_q: FloatArray
+    approach_distance: float
+    lift_distance: float
+
+
+@dataclass(frozen=True, eq=False)
+class PlacePlan:
+    """A feasible place location with its configurations.
+
+    Attributes:
+        location: The object's pose at the place (robot frame).
+        hand_pose: The hand at the place (location composed with the grasp).
+        place_q, preplace_q, retreat_q: Arm configurations.
+        approach_distance: Descent length achieved (m).
+        retreat_distance: Retreat length achieved (m).
+    """
+
+    location: Pose
+    hand_pose: Pose
+    place_q: FloatArray
+    preplace_q: FloatArray
+    retreat_q: FloatArray
+    approach_distance: float
+    retreat_distance: float
+
+
+class TestedCandidate(typing.NamedTuple):
+    """One candidate of a feasibility test with its result: a Grasp with its GraspResult, or a place
+    location (object Pose) with its PlaceLocationResult."""
+
+    candidate: Grasp | Pose
+    result: GraspResult | PlaceLocationResult
+
+
+class AttemptRecord(typing.NamedTuple):
+    """One executed attempt: the plan tried (a GraspPlan or a PlacePlan) and its result."""
+
+    item: Any
+    result: GraspResult | PlaceLocationResult
+
+
+#: The records, port types by class name (instances only: they are written by nodes).
+RECORDS: tuple[type, ...] = (GraspPlan, PlacePlan, TestedCandidate, AttemptRecord)
 
 
 # --------------------------------------------------------------------------- code reference

@@ -4,7 +4,8 @@ A port type is a *name*: ``int``, ``float``, ``bool``, ``str``, ``list``, ``dict
 ``pose`` (a :class:`~bt_manip.geometry.Pose` from ``{position: [x, y, z], orientation: [x, y, z, w]}``),
 ``status`` (a py_trees status name), every message class of :mod:`bt_manip.msgs` by class name
 (``PickupGoal``, ``Grasp``, ...; literals are converted with ``Cls.from_dict``) and its result-code
-enums, and ``list[T]`` for a list whose elements are converted as ``T``. Each registry holds its own
+enums, the records of :data:`bt_manip.msgs.RECORDS` (``GraspPlan``, ``PlacePlan``, ``TestedCandidate``,
+``AttemptRecord``: values written by nodes, no literals), and ``list[T]`` for a list whose elements are converted as ``T``. Each registry holds its own
 table (:class:`PortTypes`); more types are added with ``registry.add_port_type(name, converter)``.
 """
 
@@ -165,6 +166,14 @@ def _message(cls: type) -> Converter:
     return convert
 
 
+def _record(cls: type) -> Converter:
+    def convert(v: Any) -> Any:
+        if isinstance(v, cls):
+            return v
+        raise ValueError(f"expected a {cls.__name__} (written by a node, not given in a tree file), got {_what(v)}")
+    return convert
+
+
 def _enum(cls: type[enum.Enum]) -> Converter:
     def convert(v: Any) -> Any:
         if isinstance(v, cls):
@@ -195,6 +204,8 @@ def _standard_types() -> dict[str, Converter]:
     }
     for cls in msgs.MESSAGES:
         out[cls.__name__] = _message(cls)
+    for cls in msgs.RECORDS:
+        out[cls.__name__] = _record(cls)
     for enum_cls in (msgs.ManipulationResult, msgs.GraspResultCode, msgs.PlaceLocationResultCode):
         out[enum_cls.__name__] = _enum(enum_cls)
     return out

@@ -1,21 +1,24 @@
-"""Feasibility testing of grasps and place locations, cheapest checks first.
+"""Feasibility testing of grasps and place locations: two declarations of checks, cheapest first.
 
-The original object_manipulator's grasp tester, in its order, each failure with its code:
+The original object_manipulator's grasp tester, in its order, each failure with its code (the
+check's name in brackets, the ``stage`` of a rejected candidate's reason):
 
-1. floating hand at the grasp, open ........................ GRASP_IN_COLLISION
-2. floating hand at the lift pose, closed ................... LIFT_IN_COLLISION
-3. floating hand at the pregrasp, open, object not allowed .. PREGRASP_IN_COLLISION
-4. IK at the grasp (and the arm there collision-free) ....... GRASP_OUT_OF_REACH / GRASP_IN_COLLISION
-5. interpolated IK grasp -> pregrasp (reversed) ............. PREGRASP_{IN_COLLISION,OUT_OF_REACH,UNFEASIBLE}
-6. interpolated IK grasp -> lift ............................ LIFT_{IN_COLLISION,OUT_OF_REACH,UNFEASIBLE}
-7. the pregrasp configuration with default padding .......... PREGRASP_OUT_OF_REACH
-8. the last lift configuration, closed ...................... LIFT_OUT_OF_REACH
+1. floating hand at the grasp, open [floating_hand_grasp] ........... GRASP_IN_COLLISION
+2. floating hand at the lift pose, closed [floating_hand_lift] ...... LIFT_IN_COLLISION
+3. floating hand at the pregrasp, open [floating_hand_pregrasp] ..... PREGRASP_IN_COLLISION
+4. IK at the grasp [ik] ............................................. GRASP_OUT_OF_REACH
+5. the arm there collision-free [arm_at_grasp] ...................... GRASP_IN_COLLISION
+6. interpolated IK grasp -> pregrasp, reversed [approach] ........... PREGRASP_{IN_COLLISION,OUT_OF_REACH,UNFEASIBLE}
+7. interpolated IK grasp -> lift [lift] ............................. LIFT_{IN_COLLISION,OUT_OF_REACH,UNFEASIBLE}
+8. the pregrasp configuration, default padding [pregrasp_configuration] PREGRASP_OUT_OF_REACH
+9. the last lift configuration, closed [lift_configuration] ......... LIFT_OUT_OF_REACH
 
-Place locations mirror it (PLACE / PREPLACE / RETREAT codes). Every stage is batched over the
-candidates still alive, so the cheap floating-hand checks prune before IK and Cartesian paths: IK
-of every target in a few batched calls (cheap seeds first), the approach and lift lines of every
-candidate in one ``CartesianPlanner.lines`` call each, the end configurations in one
-``scene.valid`` query each.
+Place locations mirror it (:meth:`FeasibilityTester.place_checks`: PLACE / PREPLACE / RETREAT
+codes). Both lists are run by the one driver of :mod:`bt_manip.services.stages`: every check is
+batched over the candidates still alive, so the cheap floating-hand checks prune before IK and
+Cartesian paths: IK of every target in a few batched calls (cheap seeds first), the approach and
+lift lines of every candidate in one ``CartesianPlanner.lines`` call each, the end configurations in
+one ``scene.valid`` query each.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,9 +34,9 @@ import numpy as np
 
 from bt_manip.geometry import FloatArray, Pose
 from bt_manip.msgs import (
-    ContactPair,
     FailureReason,
     Grasp,
+    GraspPlan,
     GraspResult,
     GraspResultCode,
     GripperTranslation,
@@ -41,6 +44,7 @@ from bt_manip.msgs import (
     PlaceGoal,
     PlaceLocationResult,
     PlaceLocationResultCode,
+    PlacePlan,
 )
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import (
@@ -54,6 +58,10 @@ from bt_manip.services.base import (
     translation_frame,
 )
 from bt_manip.services.contexts import stage_context
+from bt_manip.services.stages import Check, Code, Evidence, Rejection, explain, run_checks
+
+__all__ = ["FeasibilityReport", "FeasibilityTester", "GraspPlan", "PlacePlan", "hand_offset", "translation_frame",
+           "translation_pose"]
 
 log = logging.getLogger(__name__)
 
@@ -93,46 +101,6 @@ def translation_pose(robot: RobotModel, pose: Pose, translation: GripperTranslat
                   translation.direction.frame_id == robot.hand.hand_frame)
 
 
-@dataclass(frozen=True, eq=False)
-class GraspPlan:
-    """A feasible grasp with the configurations found while testing it (arm joint order).
-
-    Attributes:
-        grasp: The candidate.
-        grasp_q: Arm at the grasp.
-        pregrasp_q: Arm at the pregrasp (the start of the approach).
-        lift_q: Arm at the end of the lift.
-        approach_distance: Approach length achieved (m), between min and desired.
-        lift_distance: Lift length achieved (m).
-    """
-
-    grasp: Grasp
-    grasp_q: FloatArray
-    pregrasp_q: FloatArray
-    lift_q: FloatArray
-    approach_distance: float
-    lift_distance: float
-
-
-@dataclass(frozen=True, eq=False)
-class PlacePlan:
-    """A feasible place location with its configurations.
-
-    Attributes:
-        location: The object's pose at the place (robot frame).
-        hand_pose: The hand at the place (location composed with the grasp).
-        place_q, preplace_q, retreat_q: Arm configurations.
-        approach_distance: Descent length achieved (m).
-        retreat_distance: Retreat length achieved (m).
-    """
-
-    location: Pose
-    hand_pose: Pose
-    place_q: FloatArray
-    preplace_q: FloatArray
-    retreat_q: FloatArray
-    approach_distance: float
-    retreat_distance: float
 
 
 @dataclass
@@ -287,22 +255,88 @@ class FeasibilityTester:
                     out[i] = sol[rows[np.argmin(np.linalg.norm(sol[rows] - near, axis=1))]]
         return out
 
-    def _hand_stage(self, idx: list[int], poses: Sequence[Pose], fingers: Sequence[float], ctx: CollisionContext,
-                    codes: list[Any], why: dict[int, _Evidence], code: Any, stage: str) -> None:
-        """One floating-hand check of candidates ``idx`` (hand at ``poses``, in ``idx`` order) in one
-        batched ``hand_valid_many`` query: the rejected get ``code`` and their evidence, with their
-        contacts from the same pass when ``reasons`` is on."""
-        if not idx:
-            return
-        found: dict[int, list[Contact]] | None = {} if self.reasons else None
-        ok = self.scene.hand_valid_many(poses, fingers, ctx, found)
-        for k in np.flatnonzero(~np.asarray(ok, dtype=bool)).tolist():
-            i = idx[k]
-            codes[i] = code
-            why[i] = _Evidence(stage, poses[k], None, ctx, tuple(fingers),
-                               contacts=None if found is None else tuple(found.get(k, ())))
+    # ------------------------------------------------------------------ check kinds
+    def _hand_check(self, name: str, code: Code, pose: Callable[[int], Pose], fingers: Sequence[float],
+                    ctx: CollisionContext) -> Check:
+        """The floating hand at ``pose(i)`` (with ``fingers``) free in ``ctx``: one batched
+        ``hand_valid_many`` query; with ``reasons`` on, the contacts come from the same pass."""
+        fingers = tuple(fingers)
 
-    def _explain(self, why: dict[int, _Evidence]) -> dict[int, FailureReason]:
+        def run(idx: list[int]) -> dict[int, Rejection]:
+            poses = [pose(i) for i in idx]
+            found: dict[int, list[Contact]] | None = {} if self.reasons else None
+            ok = self.scene.hand_valid_many(poses, fingers, ctx, found)
+            return {idx[k]: Rejection(Evidence(name, poses[k], None, ctx, fingers,
+                                               contacts=None if found is None else tuple(found.get(k, ()))))
+                    for k in np.flatnonzero(~np.asarray(ok, dtype=bool)).tolist()}
+        return Check(name, run, code)
+
+    def _ik_check(self, code: Code, target: Callable[[int], Pose], q: dict[int, FloatArray],
+                  q_near: FloatArray | None, rng: np.random.Generator | None) -> Check:
+        """IK at ``target(i)`` (:meth:`solve_ik`): the solutions go to ``q``; the rejected keep
+        their best residual."""
+        def run(idx: list[int]) -> dict[int, Rejection]:
+            sol, conv = self.solve_ik([target(i) for i in idx], q_near, rng)
+            pos_err, ang_err = self.last_ik_residuals
+            out: dict[int, Rejection] = {}
+            for k, i in enumerate(idx):
+                if conv[k]:
+                    q[i] = sol[k]
+                else:
+                    out[i] = Rejection(Evidence("ik", residual=(float(pos_err[k]), float(ang_err[k]))))
+            return out
+        return Check("ik", run, code)
+
+    def _arm_check(self, name: str, code: Code, target: Callable[[int], Pose], q: dict[int, FloatArray],
+                   ctx: CollisionContext, fingers: tuple[float, ...], q_near: FloatArray | None,
+                   rng: np.random.Generator | None, resolve: bool) -> Check:
+        """The arm at its IK solution ``q[i]`` free in ``ctx`` (one ``scene.valid`` query); with
+        ``resolve``, a colliding one is replaced by :meth:`resolve_in_collision`'s when it finds one.
+        The rejected are ``blocked`` (retested by the collision-aware pass)."""
+        def run(idx: list[int]) -> dict[int, Rejection]:
+            first = np.stack([q[i] for i in idx])
+            free = self._valid(first, ctx, fingers)
+            hit = np.flatnonzero(~free) if resolve else np.zeros(0, dtype=int)
+            for h, found in zip(hit.tolist(), self.resolve_in_collision([target(idx[h]) for h in hit], ctx, fingers,
+                                                                        q_near, rng), strict=True):
+                if found is not None:
+                    q[idx[h]], free[h] = found, True
+            return {i: Rejection(Evidence(name, None, first[k], ctx, fingers), blocked=True)
+                    for k, i in enumerate(idx) if not free[k]}
+        return Check(name, run, code)
+
+    def _line_check(self, name: str, code: Code, q: dict[int, FloatArray], out: dict[int, CartesianResult],
+                    direction: Sequence[float] | FloatArray, distance: Callable[[list[int]], Any],
+                    minimum: Callable[[int], float], frame: str, reverse: bool, ctx: CollisionContext,
+                    fingers: Sequence[float], by_stop: bool) -> Check:
+        """The Cartesian line from ``q[i]`` along ``direction`` (one ``CartesianPlanner.lines`` call),
+        at least ``minimum(i)`` long; the paths go to ``out``. With ``by_stop`` the code's last part
+        follows the path's stop reason (``..._IN_COLLISION``, ``..._OUT_OF_REACH``, ``..._UNFEASIBLE``)."""
+        family = code.name.rsplit("_", 1)[0]
+
+        def run(idx: list[int]) -> dict[int, Rejection]:
+            paths = self.cartesian.lines(np.stack([q[i] for i in idx]), direction, distance(idx), frame=frame,
+                                         reverse=reverse, ctx=ctx, fingers=fingers)
+            rejected: dict[int, Rejection] = {}
+            for i, path in zip(idx, paths, strict=True):
+                if path.distance < minimum(i) - 1e-6:
+                    which = type(code)[f"{family}_{_REASON_SUFFIX.get(path.reason, 'UNFEASIBLE')}"] if by_stop else None
+                    rejected[i] = Rejection(Evidence(name, path=path), which)
+                else:
+                    out[i] = path
+            return rejected
+        return Check(name, run, code)
+
+    def _configuration_check(self, name: str, code: Code, q: Callable[[int], FloatArray], ctx: CollisionContext,
+                             fingers: tuple[float, ...]) -> Check:
+        """The configuration ``q(i)`` valid in ``ctx`` (one ``scene.valid`` query)."""
+        def run(idx: list[int]) -> dict[int, Rejection]:
+            qs = [q(i) for i in idx]
+            ok = self._valid(np.stack(qs), ctx, fingers)
+            return {i: Rejection(Evidence(name, None, qs[k], ctx, fingers)) for k, i in enumerate(idx) if not ok[k]}
+        return Check(name, run, code)
+
+    def _explain(self, why: dict[int, Evidence]) -> dict[int, FailureReason]:
         """The reasons of the rejected candidates (none when ``reasons`` is off)."""
         if not self.reasons:
             return {}
@@ -318,15 +352,28 @@ class FeasibilityTester:
             return np.zeros(0, dtype=bool)
         return np.atleast_1d(np.asarray(self.scene.valid(np.asarray(qs, dtype=float), ctx, fingers), dtype=bool))
 
-    def _end_checks(self, first: list[FloatArray], first_ctx: CollisionContext, first_fingers: Sequence[float],
-                    second: list[FloatArray], second_ctx: CollisionContext,
-                    second_fingers: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-        """The last stage of both tests: each candidate's two end configurations (pregrasp and lift,
-        or preplace and retreat) checked in two batches, the second only where the first is valid."""
-        first_ok = self._valid(np.stack(first), first_ctx, first_fingers)
-        second_ok = np.zeros(len(first), dtype=bool)
-        second_ok[first_ok] = self._valid(np.stack(second)[first_ok], second_ctx, second_fingers)
-        return first_ok, second_ok
+    def _report(self, what: str, checks: Sequence[Check], n: int, plan: Callable[[int], GraspPlan | PlacePlan],
+                result: Callable[[Code, FailureReason | None], GraspResult | PlaceLocationResult],
+                success: Code) -> FeasibilityReport:
+        """Run the checks (:func:`run_checks`), then the plans of the survivors (in candidate order),
+        the rejected candidates' reasons and every candidate's result."""
+        t0 = time.perf_counter()
+        passed = run_checks(checks, n)
+        plans = [plan(i) for i in passed.alive()]
+        t1 = time.perf_counter()
+        reasons = self._explain(passed.evidence)
+        timings = {**passed.timings, "reasons": time.perf_counter() - t1}
+        results = [result(c if c is not None else success, reasons.get(i)) for i, c in enumerate(passed.codes)]
+        log.info("tested %d %s: %d feasible in %.1f ms", n, what, len(plans), 1e3 * (time.perf_counter() - t0))
+        return FeasibilityReport(results, plans, timings, passed.blocked)
+
+    def _retested(self, first: FeasibilityReport, again: Callable[[list[int]], FeasibilityReport]) -> FeasibilityReport:
+        """``first``, or when it has no plan, its candidates whose arm collided at the target tested
+        again with collision-aware IK (``again(idx)``) and merged in."""
+        idx = first.arm_blocked
+        if first.plans or not idx or self.collision_seeds < 1:
+            return first
+        return first.merged(again(idx), idx)
 
     # ------------------------------------------------------------------ pickup
     def test_grasps(self, goal: PickupGoal, grasps: Sequence[Grasp], q_near: FloatArray | None = None,
@@ -335,126 +382,54 @@ class FeasibilityTester:
 
         When no grasp is feasible, the ones whose IK solution at the grasp collided are tested
         again with collision-aware IK (:meth:`resolve_in_collision`): a second pass that costs
-        nothing where a grasp is feasible at once.
+        nothing where a grasp is feasible at once. Feasibility failures are
+        ``continuation_possible=True`` (the next grasp may work). ``report.timings`` holds the
+        seconds of each stage (by check name) and of the reasons.
         """
-        report = self._test_grasps(goal, grasps, q_near, rng, False)
-        idx = report.arm_blocked
-        if report.plans or not idx or self.collision_seeds < 1:
-            return report
-        return report.merged(self._test_grasps(goal, [grasps[i] for i in idx], q_near, rng, True), idx)
+        def one_pass(cands: Sequence[Grasp], resolve: bool) -> FeasibilityReport:
+            q: dict[int, FloatArray] = {}
+            approach: dict[int, CartesianResult] = {}
+            lift: dict[int, CartesianResult] = {}
+            checks = self.pickup_checks(goal, cands, q_near, rng, resolve, q, approach, lift)
+            return self._report("grasps", checks, len(cands),
+                                lambda i: GraspPlan(cands[i], q[i], approach[i].path[0], lift[i].path[-1],
+                                                    approach[i].distance, lift[i].distance),
+                                lambda c, why: GraspResult(c, True, why), GraspResultCode.SUCCESS)
+        return self._retested(one_pass(grasps, False), lambda idx: one_pass([grasps[i] for i in idx], True))
 
-    def _test_grasps(self, goal: PickupGoal, grasps: Sequence[Grasp], q_near: FloatArray | None,
-                     rng: np.random.Generator | None, resolve: bool) -> FeasibilityReport:
-        """One pass of :meth:`test_grasps` (``resolve``: with collision-aware IK).
-
-        Feasibility failures are ``continuation_possible=True`` (the next grasp may work).
-        ``report.timings`` holds the seconds of each stage: floating_hand, ik, cartesian,
-        end_configurations.
-        """
+    def pickup_checks(self, goal: PickupGoal, grasps: Sequence[Grasp], q_near: FloatArray | None,
+                      rng: np.random.Generator | None, resolve: bool, q: dict[int, FloatArray],
+                      approach: dict[int, CartesianResult], lift: dict[int, CartesianResult]) -> list[Check]:
+        """The grasp checks in the original's order (the module docstring); the arm at the grasp goes
+        to ``q``, the approach and lift paths to ``approach`` and ``lift``."""
         r = self.robot
-        n = len(grasps)
-        codes: list[GraspResultCode | None] = [None] * n
-        report = FeasibilityReport()
         opened, closed = r.hand_posture("open"), r.hand_posture("closed")
-        approach = np.asarray(r.hand.hand_approach_direction, dtype=float)
-        grasp_ctx = stage_context(r, goal, "grasp")
-        lift_ctx = stage_context(r, goal, "lift")
-        pre_ctx = stage_context(r, goal, "pregrasp")
-        move_ctx = stage_context(r, goal, "move")
-        t0 = time.perf_counter()
-
-        def alive() -> list[int]:
-            return [i for i in range(n) if codes[i] is None]
-
-        why: dict[int, _Evidence] = {}
-        poses = [g.grasp_pose for g in grasps]
-        self._hand_stage(list(range(n)), poses, opened, grasp_ctx, codes, why, GraspResultCode.GRASP_IN_COLLISION,
-                         "floating_hand_grasp")
-        idx = alive()
-        lift_poses = {i: translation_pose(r, poses[i], goal.lift, goal.lift.desired_distance) for i in idx}
-        self._hand_stage(idx, [lift_poses[i] for i in idx], closed, lift_ctx, codes, why,
-                         GraspResultCode.LIFT_IN_COLLISION, "floating_hand_lift")
-        idx = alive()
-        self._hand_stage(idx, [hand_offset(poses[i], -approach, grasps[i].desired_approach_distance) for i in idx],
-                         opened, pre_ctx, codes, why, GraspResultCode.PREGRASP_IN_COLLISION, "floating_hand_pregrasp")
-        t1 = time.perf_counter()
-        report.timings["floating_hand"] = t1 - t0
-
-        idx = alive()
-        grasp_q: dict[int, FloatArray] = {}
-        if idx:
-            sol, conv = self.solve_ik([grasps[i].grasp_pose for i in idx], q_near, rng)
-            pos_err, ang_err = self.last_ik_residuals
-            free = np.zeros(len(idx), dtype=bool)
-            free[conv] = self._valid(sol[conv], grasp_ctx, opened)
-            first = sol.copy()
-            hit = np.flatnonzero(conv & ~free) if resolve else np.zeros(0, dtype=int)
-            for h, q in zip(hit.tolist(), self.resolve_in_collision([grasps[idx[h]].grasp_pose for h in hit],
-                                                                     grasp_ctx, opened, q_near, rng), strict=True):
-                if q is not None:
-                    sol[h], free[h] = q, True
-            for k, i in enumerate(idx):
-                if not conv[k]:
-                    codes[i] = GraspResultCode.GRASP_OUT_OF_REACH
-                    why[i] = _Evidence("ik", residual=(float(pos_err[k]), float(ang_err[k])))
-                elif not free[k]:
-                    codes[i] = GraspResultCode.GRASP_IN_COLLISION
-                    why[i] = _Evidence("arm_at_grasp", None, first[k], grasp_ctx, opened)
-                    report.arm_blocked.append(i)
-                else:
-                    grasp_q[i] = sol[k]
-        t2 = time.perf_counter()
-        report.timings["ik"] = t2 - t1
-
-        paths: dict[int, tuple[FloatArray, float, FloatArray, float]] = {}
-        idx = alive()
-        if idx:
-            apps = self.cartesian.lines(np.stack([grasp_q[i] for i in idx]), -approach,
-                                        np.array([grasps[i].desired_approach_distance for i in idx], dtype=float),
-                                        frame="hand", reverse=True, ctx=grasp_ctx, fingers=opened)
-            for i, app in zip(idx, apps, strict=True):
-                if app.distance < grasps[i].min_approach_distance - 1e-6:
-                    codes[i] = GraspResultCode[f"PREGRASP_{_REASON_SUFFIX.get(app.reason, 'UNFEASIBLE')}"]
-                    why[i] = _Evidence("approach", path=app)
-            approached = {i: app for i, app in zip(idx, apps, strict=True)}
-            idx = alive()
-            if idx:
-                lifts = self.cartesian.lines(np.stack([grasp_q[i] for i in idx]), goal.lift.direction.vector,
-                                             float(goal.lift.desired_distance), frame=translation_frame(r, goal.lift),
-                                             ctx=lift_ctx, fingers=closed)
-                for i, lift in zip(idx, lifts, strict=True):
-                    if lift.distance < goal.lift.min_distance - 1e-6:
-                        codes[i] = GraspResultCode[f"LIFT_{_REASON_SUFFIX.get(lift.reason, 'UNFEASIBLE')}"]
-                        why[i] = _Evidence("lift", path=lift)
-                        continue
-                    app = approached[i]
-                    paths[i] = (app.path[0], app.distance, lift.path[-1], lift.distance)
-        t3 = time.perf_counter()
-        report.timings["cartesian"] = t3 - t2
-
-        idx = alive()
-        if idx:
-            pre_ok, lift_ok = self._end_checks([paths[i][0] for i in idx], move_ctx, opened,
-                                               [paths[i][2] for i in idx], lift_ctx, closed)
-            for k, i in enumerate(idx):
-                pre_q, app_d, lift_q, lift_d = paths[i]
-                if not pre_ok[k]:
-                    codes[i] = GraspResultCode.PREGRASP_OUT_OF_REACH
-                    why[i] = _Evidence("pregrasp_configuration", None, pre_q, move_ctx, opened)
-                elif not lift_ok[k]:
-                    codes[i] = GraspResultCode.LIFT_OUT_OF_REACH
-                    why[i] = _Evidence("lift_configuration", None, lift_q, lift_ctx, closed)
-                else:
-                    report.plans.append(GraspPlan(grasps[i], grasp_q[i], pre_q, lift_q, app_d, lift_d))
-        t4 = time.perf_counter()
-        report.timings["end_configurations"] = t4 - t3
-        reasons = self._explain(why)
-        report.timings["reasons"] = time.perf_counter() - t4
-        report.results = [GraspResult(c if c is not None else GraspResultCode.SUCCESS, True, reasons.get(i))
-                          for i, c in enumerate(codes)]
-        log.info("tested %d grasps: %d feasible in %.1f ms", n, len(report.plans),
-                 1e3 * (time.perf_counter() - t0))
-        return report
+        back = -np.asarray(r.hand.hand_approach_direction, dtype=float)
+        grasp_ctx, lift_ctx = stage_context(r, goal, "grasp"), stage_context(r, goal, "lift")
+        pre_ctx, move_ctx = stage_context(r, goal, "pregrasp"), stage_context(r, goal, "move")
+        at = [g.grasp_pose for g in grasps]
+        C = GraspResultCode
+        return [
+            self._hand_check("floating_hand_grasp", C.GRASP_IN_COLLISION, lambda i: at[i], opened, grasp_ctx),
+            self._hand_check("floating_hand_lift", C.LIFT_IN_COLLISION,
+                             lambda i: translation_pose(r, at[i], goal.lift, goal.lift.desired_distance), closed,
+                             lift_ctx),
+            self._hand_check("floating_hand_pregrasp", C.PREGRASP_IN_COLLISION,
+                             lambda i: hand_offset(at[i], back, grasps[i].desired_approach_distance), opened, pre_ctx),
+            self._ik_check(C.GRASP_OUT_OF_REACH, lambda i: at[i], q, q_near, rng),
+            self._arm_check("arm_at_grasp", C.GRASP_IN_COLLISION, lambda i: at[i], q, grasp_ctx, opened, q_near, rng,
+                            resolve),
+            self._line_check("approach", C.PREGRASP_UNFEASIBLE, q, approach, back,
+                             lambda idx: np.array([grasps[i].desired_approach_distance for i in idx], dtype=float),
+                             lambda i: grasps[i].min_approach_distance, "hand", True, grasp_ctx, opened, True),
+            self._line_check("lift", C.LIFT_UNFEASIBLE, q, lift, goal.lift.direction.vector,
+                             lambda idx: float(goal.lift.desired_distance), lambda i: goal.lift.min_distance,
+                             translation_frame(r, goal.lift), False, lift_ctx, closed, True),
+            self._configuration_check("pregrasp_configuration", C.PREGRASP_OUT_OF_REACH,
+                                      lambda i: approach[i].path[0], move_ctx, opened),
+            self._configuration_check("lift_configuration", C.LIFT_OUT_OF_REACH, lambda i: lift[i].path[-1],
+                                      lift_ctx, closed),
+        ]
 
     # ------------------------------------------------------------------ place
     def test_places(self, goal: PlaceGoal, locations: Sequence[Pose], object_in_hand: Pose,
@@ -462,18 +437,6 @@ class FeasibilityTester:
                     rng: np.random.Generator | None = None) -> FeasibilityReport:
         """Test place locations (object poses, robot frame); results[i] is location i's. As
         :meth:`test_grasps`, a second pass with collision-aware IK when none is feasible.
-        """
-        report = self._test_places(goal, locations, object_in_hand, held, q_near, rng, False)
-        idx = report.arm_blocked
-        if report.plans or not idx or self.collision_seeds < 1:
-            return report
-        second = self._test_places(goal, [locations[i] for i in idx], object_in_hand, held, q_near, rng, True)
-        return report.merged(second, idx)
-
-    def _test_places(self, goal: PlaceGoal, locations: Sequence[Pose], object_in_hand: Pose,
-                     held: Sequence[float], q_near: FloatArray | None, rng: np.random.Generator | None,
-                     resolve: bool) -> FeasibilityReport:
-        """One pass of :meth:`test_places`.
 
         Args:
             goal: The place goal (approach, retreat distances, names, padding).
@@ -482,164 +445,53 @@ class FeasibilityTester:
             held: The finger joint positions while holding it.
             q_near: Configuration to stay near (dof,).
             rng: Source of IK seeds.
-
-        ``report.timings``: floating_hand, ik, cartesian, end_configurations (s).
         """
+        def one_pass(cands: Sequence[Pose], resolve: bool) -> FeasibilityReport:
+            hand_at = [loc @ object_in_hand.inverse() for loc in cands]
+            q: dict[int, FloatArray] = {}
+            descent: dict[int, CartesianResult] = {}
+            retreat: dict[int, CartesianResult] = {}
+            checks = self.place_checks(goal, hand_at, tuple(held), q_near, rng, resolve, q, descent, retreat)
+            return self._report("place locations", checks, len(cands),
+                                lambda i: PlacePlan(cands[i], hand_at[i], q[i], descent[i].path[0], retreat[i].path[-1],
+                                                    descent[i].distance, retreat[i].distance),
+                                lambda c, why: PlaceLocationResult(c, True, why), PlaceLocationResultCode.SUCCESS)
+        return self._retested(one_pass(locations, False), lambda idx: one_pass([locations[i] for i in idx], True))
+
+    def place_checks(self, goal: PlaceGoal, hand_at: Sequence[Pose], held: tuple[float, ...],
+                     q_near: FloatArray | None, rng: np.random.Generator | None, resolve: bool,
+                     q: dict[int, FloatArray], descent: dict[int, CartesianResult],
+                     retreat: dict[int, CartesianResult]) -> list[Check]:
+        """The place checks, mirroring the grasp checks (hand at ``hand_at[i]`` holding the object
+        with the fingers at ``held``); the arm at the place goes to ``q``, the descent (preplace ->
+        place, computed from the place back up and reversed: ``path[0]`` is the preplace) and the
+        retreat paths to ``descent`` and ``retreat``."""
         r = self.robot
-        n = len(locations)
-        codes: list[PlaceLocationResultCode | None] = [None] * n
-        report = FeasibilityReport()
         opened = r.hand_posture("open")
-        held = tuple(held)
-        approach = np.asarray(r.hand.hand_approach_direction, dtype=float)
-        place_ctx = stage_context(r, goal, "place")
-        move_ctx = stage_context(r, goal, "move")
+        back = -np.asarray(r.hand.hand_approach_direction, dtype=float)
+        place_ctx, move_ctx = stage_context(r, goal, "place"), stage_context(r, goal, "move")
         retreat_ctx = stage_context(r, goal, "retreat")
-        hand_at = [loc @ object_in_hand.inverse() for loc in locations]
-        t0 = time.perf_counter()
-
-        def alive() -> list[int]:
-            return [i for i in range(n) if codes[i] is None]
-
-        why: dict[int, _Evidence] = {}
-        self._hand_stage(list(range(n)), hand_at, held, place_ctx, codes, why,
-                         PlaceLocationResultCode.PLACE_IN_COLLISION, "floating_hand_place")
-        idx = alive()
-        self._hand_stage(idx, [translation_pose(r, hand_at[i], goal.approach, -goal.approach.desired_distance)
-                               for i in idx], held, move_ctx, codes, why,
-                         PlaceLocationResultCode.PREPLACE_IN_COLLISION, "floating_hand_preplace")
-        idx = alive()
-        self._hand_stage(idx, [hand_offset(hand_at[i], -approach, goal.desired_retreat_distance) for i in idx],
-                         opened, retreat_ctx, codes, why, PlaceLocationResultCode.RETREAT_IN_COLLISION,
-                         "floating_hand_retreat")
-        t1 = time.perf_counter()
-        report.timings["floating_hand"] = t1 - t0
-
-        idx = alive()
-        place_q: dict[int, FloatArray] = {}
-        if idx:
-            sol, conv = self.solve_ik([hand_at[i] for i in idx], q_near, rng)
-            pos_err, ang_err = self.last_ik_residuals
-            free = np.zeros(len(idx), dtype=bool)
-            free[conv] = self._valid(sol[conv], place_ctx, held)
-            first = sol.copy()
-            hit = np.flatnonzero(conv & ~free) if resolve else np.zeros(0, dtype=int)
-            for h, q in zip(hit.tolist(), self.resolve_in_collision([hand_at[idx[h]] for h in hit], place_ctx,
-                                                                     held, q_near, rng), strict=True):
-                if q is not None:
-                    sol[h], free[h] = q, True
-            for k, i in enumerate(idx):
-                if not conv[k]:
-                    codes[i] = PlaceLocationResultCode.PLACE_OUT_OF_REACH
-                    why[i] = _Evidence("ik", residual=(float(pos_err[k]), float(ang_err[k])))
-                elif not free[k]:
-                    codes[i] = PlaceLocationResultCode.PLACE_IN_COLLISION
-                    why[i] = _Evidence("arm_at_place", None, first[k], place_ctx, held)
-                    report.arm_blocked.append(i)
-                else:
-                    place_q[i] = sol[k]
-        t2 = time.perf_counter()
-        report.timings["ik"] = t2 - t1
-
-        paths: dict[int, tuple[FloatArray, float, FloatArray, float]] = {}
-        idx = alive()
-        if idx:
-            # The descent preplace -> place, computed from the place back up (against the approach
-            # direction) and reversed: path[0] is the preplace.
-            descents = self.cartesian.lines(np.stack([place_q[i] for i in idx]),
-                                            -np.asarray(goal.approach.direction.vector, dtype=float),
-                                            float(goal.approach.desired_distance),
-                                            frame=translation_frame(r, goal.approach), reverse=True, ctx=place_ctx,
-                                            fingers=held)
-            for i, descent in zip(idx, descents, strict=True):
-                if descent.distance < goal.approach.min_distance - 1e-6:
-                    codes[i] = PlaceLocationResultCode.PLACE_UNFEASIBLE
-                    why[i] = _Evidence("descent", path=descent)
-            descended = {i: dsc for i, dsc in zip(idx, descents, strict=True)}
-            idx = alive()
-            if idx:
-                retreats = self.cartesian.lines(np.stack([place_q[i] for i in idx]), -approach,
-                                                float(goal.desired_retreat_distance), frame="hand", ctx=retreat_ctx,
-                                                fingers=opened)
-                for i, retreat in zip(idx, retreats, strict=True):
-                    if retreat.distance < goal.min_retreat_distance - 1e-6:
-                        codes[i] = PlaceLocationResultCode.RETREAT_UNFEASIBLE
-                        why[i] = _Evidence("retreat", path=retreat)
-                        continue
-                    dsc = descended[i]
-                    paths[i] = (dsc.path[0], dsc.distance, retreat.path[-1], retreat.distance)
-        t3 = time.perf_counter()
-        report.timings["cartesian"] = t3 - t2
-
-        idx = alive()
-        if idx:
-            pre_ok, ret_ok = self._end_checks([paths[i][0] for i in idx], move_ctx, held,
-                                              [paths[i][2] for i in idx], move_ctx, opened)
-            for k, i in enumerate(idx):
-                pre_q, dsc_d, ret_q, ret_d = paths[i]
-                if not pre_ok[k]:
-                    codes[i] = PlaceLocationResultCode.PREPLACE_OUT_OF_REACH
-                    why[i] = _Evidence("preplace_configuration", None, pre_q, move_ctx, held)
-                elif not ret_ok[k]:
-                    codes[i] = PlaceLocationResultCode.RETREAT_OUT_OF_REACH
-                    why[i] = _Evidence("retreat_configuration", None, ret_q, move_ctx, opened)
-                else:
-                    report.plans.append(PlacePlan(locations[i], hand_at[i], place_q[i], pre_q, ret_q, dsc_d, ret_d))
-        t4 = time.perf_counter()
-        report.timings["end_configurations"] = t4 - t3
-        reasons = self._explain(why)
-        report.timings["reasons"] = time.perf_counter() - t4
-        report.results = [PlaceLocationResult(c if c is not None else PlaceLocationResultCode.SUCCESS, True,
-                                              reasons.get(i)) for i, c in enumerate(codes)]
-        log.info("tested %d place locations: %d feasible in %.1f ms", n, len(report.plans),
-                 1e3 * (time.perf_counter() - t0))
-        return report
-
-
-# ---------------------------------------------------------------------- reasons
-#: At most this many colliding pairs per reason (the deepest).
-MAX_PAIRS = 4
-
-
-@dataclass(frozen=True)
-class _Evidence:
-    """What a rejected candidate's reason is built from, kept during the batched pass (cheap
-    references; the contacts are only computed in :func:`explain`)."""
-
-    stage: str
-    hand_pose: Pose | None = None        # floating-hand checks
-    q: FloatArray | None = None          # arm checks
-    ctx: CollisionContext | None = None
-    fingers: tuple[float, ...] = ()
-    residual: tuple[float, float] | None = None
-    path: CartesianResult | None = None
-    contacts: tuple[Contact, ...] | None = None  # kept by the batched pass (floating-hand checks)
-
-
-def _pairs(contacts: Sequence[Contact]) -> tuple[ContactPair, ...]:
-    return tuple(ContactPair(c.a, c.b, round(-1e3 * c.distance, 1)) for c in list(contacts)[:MAX_PAIRS])
-
-
-def explain(scene: PlanningScene, ev: _Evidence, contacts: Sequence[Contact] | None = None) -> FailureReason:
-    """The reason of one rejected candidate: its contacts (given, or computed now), IK residual or
-    path stop."""
-    if ev.path is not None:
-        p = ev.path
-        fraction = p.distance / p.requested if p.requested > 0 else 0.0
-        return FailureReason(stage=ev.stage, contacts=_pairs(p.contacts), fraction=round(float(fraction), 3),
-                             stop=p.stop or p.reason.value.lower(), message=p.message)
-    if ev.residual is not None:
-        return FailureReason(stage=ev.stage, ik_position_error_m=float(ev.residual[0]),
-                             ik_angle_error_rad=float(ev.residual[1]))
-    if contacts is not None:
-        pass
-    elif ev.contacts is not None:
-        contacts = ev.contacts
-    elif ev.hand_pose is not None:
-        contacts = scene.hand_contacts(ev.hand_pose, ev.fingers, ev.ctx)
-    elif ev.q is not None:
-        contacts = scene.contacts(ev.q, ev.ctx, ev.fingers)
-    else:
-        contacts = ()
-    return FailureReason(stage=ev.stage, contacts=_pairs(contacts),
-                         message="" if contacts else "no contact found by the exact check")
+        C = PlaceLocationResultCode
+        return [
+            self._hand_check("floating_hand_place", C.PLACE_IN_COLLISION, lambda i: hand_at[i], held, place_ctx),
+            self._hand_check("floating_hand_preplace", C.PREPLACE_IN_COLLISION,
+                             lambda i: translation_pose(r, hand_at[i], goal.approach, -goal.approach.desired_distance),
+                             held, move_ctx),
+            self._hand_check("floating_hand_retreat", C.RETREAT_IN_COLLISION,
+                             lambda i: hand_offset(hand_at[i], back, goal.desired_retreat_distance), opened,
+                             retreat_ctx),
+            self._ik_check(C.PLACE_OUT_OF_REACH, lambda i: hand_at[i], q, q_near, rng),
+            self._arm_check("arm_at_place", C.PLACE_IN_COLLISION, lambda i: hand_at[i], q, place_ctx, held, q_near,
+                            rng, resolve),
+            self._line_check("descent", C.PLACE_UNFEASIBLE, q, descent,
+                             -np.asarray(goal.approach.direction.vector, dtype=float),
+                             lambda idx: float(goal.approach.desired_distance), lambda i: goal.approach.min_distance,
+                             translation_frame(r, goal.approach), True, place_ctx, held, False),
+            self._line_check("retreat", C.RETREAT_UNFEASIBLE, q, retreat, back,
+                             lambda idx: float(goal.desired_retreat_distance), lambda i: goal.min_retreat_distance,
+                             "hand", False, retreat_ctx, opened, False),
+            self._configuration_check("preplace_configuration", C.PREPLACE_OUT_OF_REACH,
+                                      lambda i: descent[i].path[0], move_ctx, held),
+            self._configuration_check("retreat_configuration", C.RETREAT_OUT_OF_REACH,
+                                      lambda i: retreat[i].path[-1], move_ctx, opened),
+        ]

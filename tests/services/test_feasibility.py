@@ -25,6 +25,12 @@ from bt_manip.services.cartesian import InterpolatedIK
 from bt_manip.services.collision import PybulletPlanningScene
 from bt_manip.services.contexts import stage_context
 from bt_manip.services.feasibility import FeasibilityTester, hand_offset
+
+#: The checks of each test, in order (each timed under its name).
+PICKUP_STAGES = ("floating_hand_grasp", "floating_hand_lift", "floating_hand_pregrasp", "ik", "arm_at_grasp",
+                 "approach", "lift", "pregrasp_configuration", "lift_configuration")
+PLACE_STAGES = ("floating_hand_place", "floating_hand_preplace", "floating_hand_retreat", "ik", "arm_at_place",
+                "descent", "retreat", "preplace_configuration", "retreat_configuration")
 from bt_manip.services.kinematics import rotation_angle
 
 C = GraspResultCode
@@ -94,7 +100,7 @@ def test_reachable_overhead_grasp_succeeds_with_a_consistent_plan(tester, robot,
     assert kin.fk(plan.pregrasp_q)[2, 3] == pytest.approx(TOP.p[2] + 0.10, abs=1.5e-3)
     assert_pose(kin, plan.lift_q, TOP.translated([0.0, 0.0, plan.lift_distance]))
     assert robot.within_limits(np.stack([plan.grasp_q, plan.pregrasp_q, plan.lift_q]))
-    assert set(rep.timings) == {"floating_hand", "ik", "cartesian", "end_configurations", "reasons"}
+    assert set(rep.timings) == {*PICKUP_STAGES, "reasons"}
 
 
 def test_grasp_inside_an_obstacle(tester, robot, scene):
@@ -231,7 +237,7 @@ def test_places_in_order_with_consistent_plans(tester, robot, kin, scene):
     assert [r.result_code for r in rep.results] == [PlaceLocationResultCode.PLACE_OUT_OF_REACH,
                                                     PlaceLocationResultCode.SUCCESS,
                                                     PlaceLocationResultCode.PLACE_IN_COLLISION]
-    assert set(rep.timings) == {"floating_hand", "ik", "cartesian", "end_configurations", "reasons"}
+    assert set(rep.timings) == {*PLACE_STAGES, "reasons"}
     (plan,) = rep.plans
     assert plan.location == free
     hand = free @ in_hand.inverse()
