@@ -2,7 +2,8 @@
 
 A goal file is YAML whose top-level keys are goal sections; each section becomes the tree input
 of the same name (``pickup`` -> a :class:`~bt_manip.msgs.PickupGoal`, ``place`` -> a
-:class:`PlaceGoalSpec`); an ``inputs:`` section gives more tree inputs as they are (checked against
+:class:`PlaceGoalSpec`, the one type of a place goal until the place tree resolves its locations
+into a :class:`~bt_manip.msgs.PlaceGoal`); an ``inputs:`` section gives more tree inputs as they are (checked against
 the tree's declared input types when the tree is built). Names of objects are resolved against what perception saw when the task
 starts (:func:`resolve_pickup`), so a goal naming an object that is not in the scene is reported
 with the goal file's line.
@@ -67,6 +68,20 @@ class PlaceGoalSpec:
     goal: msgs.PlaceGoal = field(default_factory=msgs.PlaceGoal)
     locations: tuple[PlaceLocationSpec, ...] = ()
     region: RegionSpec | None = None
+
+
+def place_section(value: Any) -> PlaceGoalSpec | None:
+    """The port type ``PlaceGoalSpec``: the one type a place goal is passed as before its locations
+    are resolved (a goal file's ``place:`` section, ``MakePlaceGoal``'s output, or a
+    ``PlaceGoalSpec(goal=PlaceGoal(place_locations=...))`` built in code); None: no place section.
+
+    Raises:
+        ValueError: any other value, a resolved PlaceGoal among them.
+    """
+    if value is None or isinstance(value, PlaceGoalSpec):
+        return value
+    hint = " (wrap it: PlaceGoalSpec(goal=...))" if isinstance(value, msgs.PlaceGoal) else ""
+    raise ValueError(f"expected a place section (PlaceGoalSpec), got {type(value).__name__}{hint}")
 
 
 @dataclass(frozen=True)

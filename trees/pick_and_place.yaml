@@ -5,7 +5,7 @@ tree: pick_and_place
 description: pick up the pickup goal's object and place it where the place goal says
 inputs:
   pickup: {type: PickupGoal, required: true, description: the pickup goal}
-  place: {type: any, required: true, description: the place section of the goal}
+  place: {type: PlaceGoalSpec, required: true, description: the place section of the goal}
   seed: {type: int, default: 0, description: motion planner seed}
 outputs:
   pickup_result: {type: PickupResult}

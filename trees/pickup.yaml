@@ -7,7 +7,7 @@ description: pick up the goal's target object (PickupGoal -> PickupResult)
 inputs:
   pickup: {type: PickupGoal, required: true, description: the pickup goal}
   seed: {type: int, default: 0, description: motion planner seed}
-  place: {type: any, default: null, description: the place this pickup is for (pick and place) -- feasible grasps
+  place: {type: PlaceGoalSpec, default: null, description: the place this pickup is for (pick and place) -- feasible grasps
                                                  whose held object has a feasible place go first}
 outputs:
   pickup_result: {type: PickupResult, description: the PickupResult}
@@ -20,7 +20,7 @@ subtrees:
     description: execute one feasible grasp; failures report their GraspResult code
     inputs:
       goal: {type: PickupGoal, required: true}
-      plan: {type: any, required: true, description: a GraspPlan from TestGrasps}
+      plan: {type: GraspPlan, required: true, description: a GraspPlan from TestGrasps}
       seed: {type: int, default: 0}
     outputs:
       object_in_hand: {type: pose}
@@ -103,7 +103,7 @@ subtrees:
     description: approach, close and check one grasp reactively; failures report their GraspResult code
     inputs:
       goal: {type: PickupGoal, required: true}
-      plan: {type: any, required: true, description: a GraspPlan from TestGrasps}
+      plan: {type: GraspPlan, required: true, description: a GraspPlan from TestGrasps}
     root:
       Sequence:
         name: reactive_grasp_steps

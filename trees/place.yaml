@@ -5,7 +5,7 @@
 tree: place
 description: place the held object (PlaceGoal -> PlaceResult)
 inputs:
-  place: {type: any, required: true, description: the place section of the goal (locations or a region)}
+  place: {type: PlaceGoalSpec, required: true, description: the place section of the goal (locations or a region)}
   pickup: {type: PickupGoal, required: true, description: the pickup goal that picked the object}
   grasp: {type: any, default: null, description: the grasp holding the object}
   object_in_hand: {type: pose, required: true, description: the object's pose in the hand frame}
@@ -20,7 +20,7 @@ subtrees:
     description: execute one feasible place location; failures report their PlaceLocationResult code
     inputs:
       goal: {type: PlaceGoal, required: true}
-      plan: {type: any, required: true, description: a PlacePlan from TestPlaceLocations}
+      plan: {type: PlacePlan, required: true, description: a PlacePlan from TestPlaceLocations}
       seed: {type: int, default: 0}
     root:
       Sequence:

@@ -17,6 +17,7 @@ from py_trees.common import Status
 from bt_manip.language import BtDecorator, BtNode, Port, register_node
 from bt_manip.msgs import (
     AttemptCounts,
+    AttemptRecord,
     FailureReason,
     GraspResult,
     GraspResultCode,
@@ -119,7 +120,7 @@ class Attempt(BtDecorator):
                    description="grasp (GraspResult codes) or place (PlaceLocationResult codes)"),
         Port.input("default_code", "str", default="", choices=("", *CODE_NAMES),
                    description="code recorded when the child fails without reporting one"),
-        Port.output("attempts", "list", description="list of (item, result) appended to, in order"),
+        Port.output("attempts", "list[AttemptRecord]", description="list of (item, result) appended to, in order"),
         Port.output("continuation", "bool", description="whether the next candidate may be tried"),
     )
 
@@ -153,7 +154,7 @@ class Attempt(BtDecorator):
                 cont = False
             key = self.bound_key("attempts")
             attempts = list(self.blackboard.get(key, []) or []) if key else []
-            attempts.append((self.read("item"), self._result(code, cont, reason)))
+            attempts.append(AttemptRecord(self.read("item"), self._result(code, cont, reason)))
             self.write("attempts", attempts)
             self.write("continuation", cont)
         return status

@@ -9,11 +9,10 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.behaviours.outcome import attempt_history
+from bt_manip.behaviours.candidates import MakeResult, TestCandidates, result_ports
 from bt_manip.behaviours.reactive import sensing_problem
 from bt_manip.language import BtNode, Port, register_node
-from bt_manip.msgs import Grasp, GraspResult, GraspResultCode, ManipulationResult, PickupGoal, PickupResult
-from bt_manip.reasons import summarise_results
+from bt_manip.msgs import Grasp, ManipulationResult, PickupGoal, PickupResult
 from bt_manip.services.base import FeasibilityTesting, Services
 from bt_manip.services.feasibility import FeasibilityTester
 from bt_manip.services.grasp_surroundings import support_height, surroundings_points
@@ -67,7 +66,7 @@ class PlanGrasps(BtNode):
         Port.input("goal", "PickupGoal", required=True, description="the pickup goal"),
         Port.input("planner", "str", default="auto", choices=PLANNERS, literal_only=True,
                    description="auto: desired_grasps, else database, else cluster; cluster: the cluster planner only"),
-        Port.output("grasps", "list", description="grasp candidates, best first"),
+        Port.output("grasps", "list[Grasp]", description="grasp candidates, best first"),
         Port.output("source", "str", description="where they came from: desired_grasps, database, cluster or none"),
         Port.output("error", "str", description="set when the goal cannot be served (the result is ERROR)"),
     )
@@ -134,78 +133,36 @@ class PlanGrasps(BtNode):
 
 
 @register_node
-class TestGrasps(BtNode):
+class TestGrasps(TestCandidates):
     """Feasibility of every candidate in the original's order; writes results and the feasible plans."""
 
     PORTS = (
         Port.input("goal", "PickupGoal", required=True, description="the pickup goal"),
-        Port.input("grasps", "list", required=True, description="grasp candidates"),
+        Port.input("grasps", "list[Grasp]", required=True, description="grasp candidates"),
         Port.input("append", "bool", default=False,
                    description="add to the tested list already there (a second pass with other candidates)"),
-        Port.output("plans", "list", description="feasible GraspPlans, in candidate order"),
-        Port.output("tested", "list", description="(grasp, GraspResult) for every candidate"),
+        Port.output("plans", "list[GraspPlan]", description="feasible GraspPlans, in candidate order"),
+        Port.output("tested", "list[TestedCandidate]", description="(grasp, GraspResult) for every candidate"),
         Port.output("feasible", "int", description="number of feasible candidates (of this pass)"),
     )
 
-    def update(self) -> Status:
-        s = self.need_services()
-        goal: PickupGoal = self.read("goal")
-        grasps: list[Grasp] = list(self.read("grasps") or [])
-        t0 = time.perf_counter()
-        report = feasibility_tester(s).test_grasps(goal, grasps, q_near=np.asarray(s.arm.joint_positions()),
-                                                   rng=s.rng)
-        s.record("feasibility", time.perf_counter() - t0)
-        key = self.bound_key("tested")
-        before = list(self.blackboard.get(key, []) or []) if key and self.read("append") else []
-        self.write("plans", report.plans)
-        self.write("tested", before + list(zip(grasps, report.results, strict=True)))
-        self.write("feasible", len(report.plans))
-        # the tick log's record of why each candidate was rejected
-        self.feedback_message = f"{len(report.plans)} feasible; {summarise_results(report.results)}"
-        return Status.SUCCESS
+    def candidates(self) -> list[Grasp]:
+        return list(self.read("grasps") or [])
 
+    def appending(self) -> bool:
+        return bool(self.read("append"))
 
-def pickup_result(goal: PickupGoal, tested: list[tuple[Grasp, GraspResult]],
-                  attempts: list[tuple[Any, GraspResult]], error: str | None) -> PickupResult:
-    """The PickupResult from what the tree recorded.
-
-    Attempted grasps are the candidates in candidate order up to the executed attempt that ended
-    the action, each with its feasibility code or its execution result (the original's order; see
-    :class:`~bt_manip.behaviours.outcome.AttemptHistory`): the successful one, if any, is last. A
-    feasibility-only goal reports every candidate with its feasibility code.
-    """
-    if error:
-        return PickupResult(ManipulationResult.ERROR)
-    h = attempt_history(tested, attempts, goal.only_perform_feasibility_test, "grasp")
-    if goal.only_perform_feasibility_test:
-        ok = h.first_feasible is not None
-        return PickupResult(ManipulationResult.SUCCESS if ok else ManipulationResult.UNFEASIBLE, h.first_feasible,
-                            h.candidates, h.results, h.counts)
-    if h.last is not None and h.last[1].result_code is GraspResultCode.SUCCESS:
-        return PickupResult(ManipulationResult.SUCCESS, h.last[0], h.candidates, h.results, h.counts)
-    if h.last is not None and not h.last[1].continuation_possible:
-        lift_failed = h.last[1].result_code is GraspResultCode.LIFT_FAILED
-        final = ManipulationResult.LIFT_FAILED if lift_failed else ManipulationResult.FAILED
-        return PickupResult(final, None, h.candidates, h.results, h.counts)
-    return PickupResult(ManipulationResult.UNFEASIBLE, None, h.candidates, h.results, h.counts)
+    def test(self, s: Services, candidates: list[Grasp]) -> Any:
+        return feasibility_tester(s).test_grasps(self.read("goal"), candidates,
+                                                 q_near=np.asarray(s.arm.joint_positions()), rng=s.rng)
 
 
 @register_node
-class MakePickupResult(BtNode):
-    """Builds the PickupResult; succeeds when it is SUCCESS."""
+class MakePickupResult(MakeResult):
+    """Builds the PickupResult; succeeds when it is SUCCESS. A last attempt that allows no
+    continuation ends it LIFT_FAILED (its code) or FAILED, without a grasp."""
 
-    PORTS = (
-        Port.input("goal", "PickupGoal", required=True, description="the pickup goal"),
-        Port.input("tested", "list", default=None, description="(grasp, GraspResult) from TestGrasps"),
-        Port.input("attempts", "list", default=None, description="(plan, GraspResult) from Attempt"),
-        Port.input("error", "str", default="", description="set when the goal could not be served"),
-        Port.output("result", "PickupResult", description="the PickupResult"),
-    )
-
-    def update(self) -> Status:
-        result = pickup_result(self.read("goal"), list(self.read("tested") or []),
-                               list(self.read("attempts") or []), self.read("error") or None)
-        self.write("result", result)
-        self.feedback_message = result.manipulation_result.name
-        self.failure_code = result.manipulation_result.name  # read by Executive.failure()
-        return Status.SUCCESS if result.manipulation_result is ManipulationResult.SUCCESS else Status.FAILURE
+    PORTS = result_ports("PickupGoal", "the pickup goal", "PickupResult", "(grasp, GraspResult) from TestGrasps")
+    MAKE = PickupResult
+    KIND = "grasp"
+    ENDED = {"LIFT_FAILED": (ManipulationResult.LIFT_FAILED, False)}

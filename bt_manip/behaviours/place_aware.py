@@ -34,15 +34,15 @@ class OrderGraspsByPlace(BtNode):
 
     PORTS = (
         Port.input("goal", "PickupGoal", required=True, description="the pickup goal"),
-        Port.input("place", "any", default=None,
-                   description="the place section (PlaceGoalSpec or PlaceGoal); none: the plans pass unchanged"),
-        Port.input("plans", "list", required=True, description="feasible GraspPlans (from TestGrasps)"),
+        Port.input("place", "PlaceGoalSpec", default=None,
+                   description="the place section; none: the plans pass unchanged"),
+        Port.input("plans", "list[GraspPlan]", required=True, description="feasible GraspPlans (from TestGrasps)"),
         Port.input("mode", "str", default="order", choices=MODES, literal_only=True,
                    description="order: those admitting a place first, then the rest; filter: only those"),
         Port.input("enough", "int", default=2,
                    description="stop testing once this many plans admit a place (0: test every plan)"),
         Port.input("release_height", "float", default=0.003, description="height above resting to release at (m)"),
-        Port.output("ordered", "list", description="the plans in their new order"),
+        Port.output("ordered", "list[GraspPlan]", description="the plans in their new order"),
         Port.output("checks", "list", description="(grasp, feasible place count or None when untested) per plan"),
     )
 

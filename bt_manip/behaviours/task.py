@@ -92,7 +92,7 @@ class MakePlaceGoal(BtNode):
 
     PORTS = (
         Port.input("section", "dict", required=True, description="place-section keys (locations or region, ...)"),
-        Port.output("goal", "any", description="the place goal (PlaceGoalSpec) for the place subtree"),
+        Port.output("goal", "PlaceGoalSpec", description="the place goal (a place section) for the place subtree"),
     )
 
     def update(self) -> Status:

@@ -399,7 +399,7 @@ class TryEach(_ListLoop):
 
     PORTS = (
         Port.input("items", "list", required=True, description="the candidates, best first"),
-        Port.output("item", "any", description="the current candidate"),
+        Port.output("item", "any", description="the current candidate", element_of="items"),
         Port.output("index", "int", description="1-based number of the current candidate"),
         Port.output("count", "int", description="number of candidates"),
         Port.input("continue_if", "bool", default=True,
@@ -433,7 +433,7 @@ class ForEach(_ListLoop):
 
     PORTS = (
         Port.input("items", "list", required=True, description="the items, in order"),
-        Port.output("item", "any", description="the current item"),
+        Port.output("item", "any", description="the current item", element_of="items"),
         Port.output("index", "int", description="1-based number of the current item"),
         Port.output("count", "int", description="number of items"),
         Port.output("failed", "list", description="the items whose child run failed"),

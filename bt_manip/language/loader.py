@@ -354,7 +354,8 @@ class _Loader:
         ports: dict[str, PortValue] = {}
         for p in nt.ports:
             if p.name in args:
-                pv = self._value(args[p.name], p.type, p.is_input, p.choices, p.literal_only, apath + (p.name,),
+                tp = p.type if p.element_of is None else self._element_of(args.get(p.element_of), scope, p.type)
+                pv = self._value(args[p.name], tp, p.is_input, p.choices, p.literal_only, apath + (p.name,),
                                  f"{tpath}.{p.name}", f"port '{p.name}' of {tname}", scope, p.minimum)
                 if pv is not None:
                     ports[p.name] = pv
@@ -405,6 +406,20 @@ class _Loader:
             for msg in nt.check(literal, [c.name for c in children]):
                 self.err(doc, apath, tpath, msg)
         return NodeSpec(tname, name, explicit, ports, children, doc.file, line, col, tpath)
+
+    def _element_of(self, value: Any, scope: _Scope, default: str) -> str:
+        """The element type of the ``list[T]`` key that ``value`` (a port's value) reads, else ``default``."""
+        parsed = parse_ref(value[1:]) if isinstance(value, str) and value.startswith("$") else None
+        if parsed is None:
+            return default
+        key, fields = parsed
+        d = scope.d
+        held = scope.writes.get(key) or (d.inputs[key].type if key in d.inputs else None) or \
+            (d.outputs[key].type if key in d.outputs else None)
+        if held is None or field_problem(held, fields) is not None:
+            return default
+        inner = element_type(held, (*fields, 0))
+        return default if inner is None else inner
 
     def _unique(self, seen: dict[str, int], name: str, ypath: PathT, tpath: str, scope: _Scope, template: str) -> None:
         line = scope.doc.mark(ypath)[0]
@@ -601,7 +616,7 @@ def field_problem(type_name: str, fields: tuple[str | int, ...]) -> str | None:
     return None
 
 
-_MESSAGE_NAMES = {c.__name__ for c in msgs.MESSAGES}
+_MESSAGE_NAMES = {c.__name__ for c in (*msgs.MESSAGES, *msgs.RECORDS)}
 
 
 def _join(tpath: str, key: str) -> str:

@@ -5,7 +5,8 @@ A port type is a *name*: ``int``, ``float``, ``bool``, ``str``, ``list``, ``dict
 ``status`` (a py_trees status name), every message class of :mod:`bt_manip.msgs` by class name
 (``PickupGoal``, ``Grasp``, ...; literals are converted with ``Cls.from_dict``) and its result-code
 enums, the records of :data:`bt_manip.msgs.RECORDS` (``GraspPlan``, ``PlacePlan``, ``TestedCandidate``,
-``AttemptRecord``: values written by nodes, no literals), and ``list[T]`` for a list whose elements are converted as ``T``. Each registry holds its own
+``AttemptRecord``: values written by nodes, no literals), ``PlaceGoalSpec`` (a place section of
+:mod:`bt_manip.goals`), and ``list[T]`` for a list whose elements are converted as ``T``. Each registry holds its own
 table (:class:`PortTypes`); more types are added with ``registry.add_port_type(name, converter)``.
 """
 
@@ -19,7 +20,7 @@ from typing import Any
 
 import py_trees
 
-from bt_manip import msgs
+from bt_manip import goals, msgs
 from bt_manip.errors import BtManipError, choices_text, suggest
 from bt_manip.geometry import Pose
 
@@ -58,6 +59,9 @@ class Port:
             blackboard reference is not allowed.
         minimum: For ``int``/``float`` inputs: the smallest value allowed (checked for literals when
             the tree is loaded).
+        element_of: Outputs only: the name of a ``list`` input whose elements this output holds
+            (``TryEach.item``): the loader gives the key it writes the element type of the key bound
+            to that input (``list[GraspPlan]`` -> ``GraspPlan``), ``type`` when that is unknown.
     """
 
     name: str
@@ -69,6 +73,7 @@ class Port:
     choices: tuple[str, ...] | None = None
     literal_only: bool = False
     minimum: float | None = None
+    element_of: str | None = None
 
     @classmethod
     def input(cls, name: str, type: str = "any", *, required: bool = False, default: Any = None,  # noqa: A002
@@ -79,9 +84,10 @@ class Port:
                    tuple(choices) if choices is not None else None, literal_only, minimum)
 
     @classmethod
-    def output(cls, name: str, type: str = "any", *, description: str = "") -> Port:  # noqa: A002
+    def output(cls, name: str, type: str = "any", *, description: str = "",  # noqa: A002
+               element_of: str | None = None) -> Port:
         """An output port (written by the node, always bound to a blackboard reference)."""
-        return cls(name, "output", type, False, None, description)
+        return cls(name, "output", type, False, None, description, element_of=element_of)
 
     @property
     def is_input(self) -> bool:
@@ -100,6 +106,8 @@ class Port:
             out["literal_only"] = True
         if self.minimum is not None:
             out["minimum"] = self.minimum
+        if self.element_of is not None:
+            out["element_of"] = self.element_of
         out["description"] = self.description
         return out
 
@@ -206,6 +214,7 @@ def _standard_types() -> dict[str, Converter]:
         out[cls.__name__] = _message(cls)
     for cls in msgs.RECORDS:
         out[cls.__name__] = _record(cls)
+    out["PlaceGoalSpec"] = goals.place_section
     for enum_cls in (msgs.ManipulationResult, msgs.GraspResultCode, msgs.PlaceLocationResultCode):
         out[enum_cls.__name__] = _enum(enum_cls)
     return out

@@ -89,7 +89,7 @@ def test_written_locations_rest_on_their_support_raised_by_the_release_height() 
 def test_a_place_goal_keeps_its_locations_takes_the_grasp_and_defaults_to_the_start_support() -> None:
     marker = Grasp(success_probability=0.5)
     where = Pose.of((0.4, -0.2, 0.06))
-    status, bb, _ = plan_locations(PlaceGoal(place_locations=(where,)), services(), grasp=marker)
+    status, bb, _ = plan_locations(PlaceGoalSpec(goal=PlaceGoal(place_locations=(where,))), services(), grasp=marker)
     assert status is Status.SUCCESS and bb["locations"] == [where]
     assert bb["goal"].grasp is marker and bb["goal"].collision_support_surface_name == "table"
 

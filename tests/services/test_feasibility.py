@@ -25,13 +25,13 @@ from bt_manip.services.cartesian import InterpolatedIK
 from bt_manip.services.collision import PybulletPlanningScene
 from bt_manip.services.contexts import stage_context
 from bt_manip.services.feasibility import FeasibilityTester, hand_offset
+from bt_manip.services.kinematics import rotation_angle
 
 #: The checks of each test, in order (each timed under its name).
 PICKUP_STAGES = ("floating_hand_grasp", "floating_hand_lift", "floating_hand_pregrasp", "ik", "arm_at_grasp",
                  "approach", "lift", "pregrasp_configuration", "lift_configuration")
 PLACE_STAGES = ("floating_hand_place", "floating_hand_preplace", "floating_hand_retreat", "ik", "arm_at_place",
                 "descent", "retreat", "preplace_configuration", "retreat_configuration")
-from bt_manip.services.kinematics import rotation_angle
 
 C = GraspResultCode
 #: Overhead grasp of the box (hand z, the approach, pointing down), fingers across the box.
