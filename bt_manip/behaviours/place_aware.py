@@ -8,6 +8,8 @@ subtree). Without a place section (the pickup tree alone) it passes the plans th
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from py_trees.common import Status
@@ -16,9 +18,21 @@ from bt_manip.behaviours.pickup import feasibility_tester
 from bt_manip.behaviours.place import resolve_place_goal
 from bt_manip.errors import ServiceError
 from bt_manip.language import BtNode, Port, register_node
-from bt_manip.msgs import PickupGoal
+from bt_manip.msgs import GraspPlan, PickupGoal
 from bt_manip.services.contexts import object_name
-from bt_manip.services.place_aware import check_places, order_by_place
+
+
+def order_by_place(checks: Sequence[Any], mode: str = "order") -> list[GraspPlan]:
+    """The plans of ``checks`` (:class:`~bt_manip.services.place_aware.PlaceCheck`: ``plan``, and
+    ``feasible`` the number of place locations it admits, None when untested) admitting a place
+    first (in their order), then (``mode`` ``order``) the untested ones and those admitting none;
+    ``filter`` keeps only the plans admitting a place."""
+    with_place = [c.plan for c in checks if c.feasible]
+    if mode == "filter":
+        return with_place
+    untested = [c.plan for c in checks if c.feasible is None]
+    without = [c.plan for c in checks if c.feasible == 0]
+    return with_place + untested + without
 
 
 @register_node
@@ -26,7 +40,7 @@ class OrderGraspsByPlace(BtNode):
     """Feasible grasp plans, those whose held object has a feasible place first (or only those).
 
     Each plan is tested with the place feasibility checks against the place section's locations,
-    the object as that grasp would hold it (``bt_manip.services.place_aware``), before any pickup
+    the object as that grasp would hold it (the tester's ``check_places``), before any pickup
     motion. The time is recorded as the ``place_feasibility`` stage.
     """
 
@@ -71,8 +85,7 @@ class OrderGraspsByPlace(BtNode):
         # as it would be without this node
         seq = s.rng.bit_generator.seed_seq
         rng = np.random.default_rng(seq.spawn(1)[0] if isinstance(seq, np.random.SeedSequence) else 0)
-        checks = check_places(s.robot, s.kinematics, s.scene, feasibility_tester(s), plans, goal, name,
-                              rng=rng, enough=max(0, int(self.read("enough"))))
+        checks = feasibility_tester(s).check_places(plans, goal, name, rng=rng, enough=max(0, int(self.read("enough"))))
         s.record("place_feasibility", time.perf_counter() - t0)
         ordered = order_by_place(checks, str(self.read("mode")))
         self.write("ordered", ordered)

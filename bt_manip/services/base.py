@@ -582,7 +582,15 @@ class PlaceTester(Protocol):
 
 @runtime_checkable
 class FeasibilityTesting(GraspTester, PlaceTester, Protocol):
-    """Both testers in one (what a Services bundle carries)."""
+    """Both testers in one (what a Services bundle carries), and the place test of grasp plans."""
+
+    def check_places(self, plans: Sequence[Any], goal: Any, object_name: str,
+                     rng: np.random.Generator | None = None, enough: int = 0) -> list[Any]:
+        """Per grasp plan, in order, how many of ``goal``'s place locations are feasible with the
+        object held as that plan would hold it (``PlaceCheck`` records of
+        :mod:`bt_manip.services.place_aware`: ``plan``, ``feasible``; None when not tested once
+        ``enough`` plans admit a place)."""
+        ...
 
 
 @runtime_checkable

@@ -58,6 +58,7 @@ from bt_manip.services.base import (
     translation_frame,
 )
 from bt_manip.services.contexts import stage_context
+from bt_manip.services.place_aware import PlaceCheck, check_places
 from bt_manip.services.stages import Check, Code, Evidence, Rejection, explain, run_checks
 
 __all__ = ["FeasibilityReport", "FeasibilityTester", "GraspPlan", "PlacePlan", "hand_offset", "translation_frame",
@@ -457,6 +458,12 @@ class FeasibilityTester:
                                                     descent[i].distance, retreat[i].distance),
                                 lambda c, why: PlaceLocationResult(c, True, why), PlaceLocationResultCode.SUCCESS)
         return self._retested(one_pass(locations, False), lambda idx: one_pass([locations[i] for i in idx], True))
+
+    def check_places(self, plans: Sequence[GraspPlan], goal: PlaceGoal, object_name: str,
+                     rng: np.random.Generator | None = None, enough: int = 0) -> list[PlaceCheck]:
+        """The place locations of ``goal`` tested for each grasp plan, the object held as that plan
+        would hold it (:func:`bt_manip.services.place_aware.check_places`, with :meth:`test_places`)."""
+        return check_places(self.robot, self.kinematics, self.scene, self, plans, goal, object_name, rng, enough)
 
     def place_checks(self, goal: PlaceGoal, hand_at: Sequence[Pose], held: tuple[float, ...],
                      q_near: FloatArray | None, rng: np.random.Generator | None, resolve: bool,

@@ -3,7 +3,8 @@
 MoveIt Task Constructor plans pick and place as one task; the original object_manipulator plans
 them apart, and a pickup can succeed with a grasp that admits no place. Here each feasible grasp
 plan is tested, before the pickup executes, against the place locations with the place feasibility
-checks (:meth:`~bt_manip.services.feasibility.FeasibilityTester.test_places`) and the object as it
+checks (:meth:`~bt_manip.services.feasibility.FeasibilityTester.test_places`, the place declaration
+of the stage driver) and the object as it
 would be held: attached to the hand in the planning scene at the plan's grasp configuration (then
 detached where it was), its pose in the hand ``grasp_pose^-1 @ object_pose``, the fingers where
 they would stop on it (:func:`held_fingers`), the arm starting near the plan's lift configuration.
@@ -20,10 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from bt_manip.geometry import Pose
-from bt_manip.msgs import CollisionObject, PlaceGoal
+from bt_manip.msgs import CollisionObject, GraspPlan, PlaceGoal
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import Kinematics, PlaceTester, PlanningScene
-from bt_manip.services.feasibility import GraspPlan
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +74,8 @@ def check_places(robot: RobotModel, kinematics: Kinematics, scene: PlanningScene
     """Test the place locations of ``goal`` for each grasp plan, in order (see the module docstring).
 
     Args:
+        tester: What tests the place locations (``test_places`` of
+            :class:`~bt_manip.services.feasibility.FeasibilityTester`).
         plans: Feasible grasp plans (from :meth:`FeasibilityTester.test_grasps`).
         goal: The resolved place goal (locations for the object where it rests now).
         object_name: The object's collision name (not attached yet).
@@ -108,14 +110,3 @@ def check_places(robot: RobotModel, kinematics: Kinematics, scene: PlanningScene
     log.info("place checks for '%s': %d of %d grasp plans tested admit a place", object_name, admitted,
              sum(c.feasible is not None for c in out))
     return out
-
-
-def order_by_place(checks: Sequence[PlaceCheck], mode: str = "order") -> list[GraspPlan]:
-    """The plans admitting a place first (in their order), then (``mode`` ``order``) the untested
-    ones and those admitting none; ``filter`` keeps only the plans admitting a place."""
-    with_place = [c.plan for c in checks if c.feasible]
-    if mode == "filter":
-        return with_place
-    untested = [c.plan for c in checks if c.feasible is None]
-    without = [c.plan for c in checks if c.feasible == 0]
-    return with_place + untested + without

@@ -21,6 +21,7 @@ from bt_manip.msgs import CollisionObject, Grasp, GraspableObject, PickupGoal, P
 from bt_manip.msgs import PlaceLocationResultCode as P
 from bt_manip.robot import load_robot
 from bt_manip.services.feasibility import FeasibilityReport
+from bt_manip.services.place_aware import check_places
 from tests.behaviours.test_place import BOX, SHELF, TABLE, StubScene
 
 ROBOT = load_robot("panda")
@@ -49,6 +50,11 @@ class PlacesPerPlan:
     def __init__(self, admits: list[int]) -> None:
         self.admits = list(admits)
         self.calls = 0
+        self.services: Any = None  # set by services()
+
+    def check_places(self, plans: Any, goal: PlaceGoal, object_name: str, rng: Any = None, enough: int = 0) -> Any:
+        s = self.services  # the real per-plan loop, with this tester's test_places
+        return check_places(s.robot, s.kinematics, s.scene, self, plans, goal, object_name, rng, enough)
 
     def test_places(self, goal: PlaceGoal, locations: Any, in_hand: Pose, fingers: Any, q_near: Any,
                     rng: Any) -> FeasibilityReport:
@@ -65,10 +71,13 @@ def plans(n: int) -> list[Any]:
 
 def services(tester: Any, scene: Any = None) -> Any:
     recorded: list[str] = []
-    return SimpleNamespace(robot=ROBOT, scene=scene if scene is not None else AttachingScene(TABLE, SHELF, BOX),
-                           kinematics=SimpleNamespace(fk=lambda q: np.eye(4)), feasibility=tester,
-                           rng=np.random.default_rng(0), recorded=recorded,
-                           record=lambda stage, t: recorded.append(stage))
+    s = SimpleNamespace(robot=ROBOT, scene=scene if scene is not None else AttachingScene(TABLE, SHELF, BOX),
+                        kinematics=SimpleNamespace(fk=lambda q: np.eye(4)), feasibility=tester,
+                        rng=np.random.default_rng(0), recorded=recorded,
+                        record=lambda stage, t: recorded.append(stage))
+    if isinstance(tester, PlacesPerPlan):
+        tester.services = s
+    return s
 
 
 def order(s: Any, given: list[Any], place: Any = SPEC, goal: PickupGoal = PICKUP, **ports: Any) -> tuple[Status, Any, str]:

@@ -12,11 +12,12 @@ import pytest
 import yaml
 
 from bt_manip.api import open_task
+from bt_manip.behaviours.place_aware import order_by_place
 from bt_manip.cli import run
 from bt_manip.geometry import Pose, matrix_to_quat, quat_from_axis_angle, rot_z
 from bt_manip.msgs import CollisionObject, ManipulationResult
 from bt_manip.robot import load_robot
-from bt_manip.services.place_aware import PlaceCheck, held_fingers, order_by_place
+from bt_manip.services.place_aware import PlaceCheck, held_fingers
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures" / "trees"
 TABLE = {"center": [0.55, 0.0], "size": [0.8, 1.2], "top_z": 0.0}
