@@ -13,10 +13,11 @@ registry knows already.
 from __future__ import annotations
 
 from bt_manip.behaviours import hand, motion, outcome, pickup, place, place_aware, reactive, scene_nodes, task
+from bt_manip.goals import place_section
 from bt_manip.language.ports import Converter
 from bt_manip.language.registry import Registry
 
-PORT_TYPES: dict[str, Converter] = {}
+PORT_TYPES: dict[str, Converter] = {"PlaceGoalSpec": place_section}
 """Port types the nodes below use beyond the standard ones, registered before the nodes."""
 
 NODES: tuple[type, ...] = (

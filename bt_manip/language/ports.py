@@ -5,8 +5,7 @@ A port type is a *name*: ``int``, ``float``, ``bool``, ``str``, ``list``, ``dict
 ``status`` (a py_trees status name), every message class of :mod:`bt_manip.msgs` by class name
 (``PickupGoal``, ``Grasp``, ...; literals are converted with ``Cls.from_dict``) and its result-code
 enums, the records of :data:`bt_manip.msgs.RECORDS` (``GraspPlan``, ``PlacePlan``, ``TestedCandidate``,
-``AttemptRecord``: values written by nodes, no literals), ``PlaceGoalSpec`` (a place section of
-:mod:`bt_manip.goals`), and ``list[T]`` for a list whose elements are converted as ``T``. Each registry holds its own
+``AttemptRecord``: values written by nodes, no literals), and ``list[T]`` for a list whose elements are converted as ``T``. Each registry holds its own
 table (:class:`PortTypes`); more types are added with ``registry.add_port_type(name, converter)``.
 """
 
@@ -20,7 +19,7 @@ from typing import Any
 
 import py_trees
 
-from bt_manip import goals, msgs
+from bt_manip import msgs
 from bt_manip.errors import BtManipError, choices_text, suggest
 from bt_manip.geometry import Pose
 
@@ -214,7 +213,6 @@ def _standard_types() -> dict[str, Converter]:
         out[cls.__name__] = _message(cls)
     for cls in msgs.RECORDS:
         out[cls.__name__] = _record(cls)
-    out["PlaceGoalSpec"] = goals.place_section
     for enum_cls in (msgs.ManipulationResult, msgs.GraspResultCode, msgs.PlaceLocationResultCode):
         out[enum_cls.__name__] = _enum(enum_cls)
     return out

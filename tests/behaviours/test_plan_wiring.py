@@ -64,9 +64,10 @@ root:
 
 def test_a_place_goal_is_given_as_a_place_section_only() -> None:
     from bt_manip.goals import PlaceGoalSpec
-    from bt_manip.language.ports import convert
+    from bt_manip.language import default_registry
     from bt_manip.msgs import PlaceGoal
 
+    convert = default_registry().port_types.convert
     spec = PlaceGoalSpec(goal=PlaceGoal())
     assert convert("PlaceGoalSpec", spec) is spec and convert("PlaceGoalSpec", None) is None
     with pytest.raises(ValueError, match=r"expected a place section \(PlaceGoalSpec\), got PlaceGoal \(wrap it"):
