@@ -159,10 +159,7 @@ THIRD_PARTY = ("numpy", "py_trees")
 KNOWN_VIOLATIONS = {
     ("pickup", "bt_manip.services.feasibility"),
     ("pickup", "bt_manip.services.grasp_surroundings"),
-    ("place", "bt_manip.services.contexts"),
     ("place", "bt_manip.services.place_locations"),
-    ("place_aware", "bt_manip.services.contexts"),
-    ("place_aware", "bt_manip.services.place_aware"),
     ("reactive", "bt_manip.robot"),
     ("reactive", "bt_manip.services.contexts"),
     ("reactive", "bt_manip.services.feasibility"),

@@ -16,8 +16,7 @@ from bt_manip.geometry import Pose
 from bt_manip.goals import PlaceGoalSpec
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, ManipulationResult, PickupGoal, PlaceGoal, PlaceResult
-from bt_manip.services.base import Services
-from bt_manip.services.contexts import object_name
+from bt_manip.services.base import Services, object_name
 from bt_manip.services.place_locations import resolve_locations
 
 

@@ -19,7 +19,7 @@ from bt_manip.behaviours.place import resolve_place_goal
 from bt_manip.errors import ServiceError
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import GraspPlan, PickupGoal
-from bt_manip.services.contexts import object_name
+from bt_manip.services.base import object_name
 
 
 def order_by_place(checks: Sequence[Any], mode: str = "order") -> list[GraspPlan]:
