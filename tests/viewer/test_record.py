@@ -19,6 +19,9 @@ def test_recorders_add_fields_and_extra_records_are_kept(tmp_path: Path) -> None
         hooks: list[int] = []
 
         class Ends:
+            def node_entered(self, node: object) -> None:
+                pass
+
             def tick_ended(self, tick: int) -> None:
                 hooks.append(tick)
 
