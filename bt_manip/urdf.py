@@ -16,6 +16,7 @@ then the translation, as the URDF specification defines it.
 
 from __future__ import annotations
 
+import functools
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -100,8 +101,13 @@ class Shape:
     radius: float = 0.0
     length: float = 0.0
     filename: str = ""
-    mesh: Path | None = None
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    urdf_dir: Path = Path(".")
+
+    @functools.cached_property
+    def mesh(self) -> Path | None:
+        """The mesh file (:func:`mesh_file`, looked up at the first use), or None."""
+        return mesh_file(self.filename, self.urdf_dir) if self.kind == "mesh" else None
 
 
 @dataclass(frozen=True)
@@ -241,19 +247,29 @@ class _Reader:
             return Shape("sphere", o, line, radius=self.number(s, "radius", "0"))
         if s.tag == "mesh":
             name = s.get("filename", "")
-            return Shape("mesh", o, line, filename=name, mesh=mesh_file(name, self.path.parent),
-                         scale=self.numbers(s, "scale", "1 1 1", 3))  # type: ignore[arg-type]
+            return Shape("mesh", o, line, filename=name, scale=self.numbers(s, "scale", "1 1 1", 3),  # type: ignore[arg-type]
+                         urdf_dir=self.path.parent)
         return Shape(s.tag, o, line)
 
 
 def read_urdf(path: str | Path) -> Urdf:
-    """Parse a URDF file.
+    """Parse a URDF file (kept per file path, modification time and size: the records are shared,
+    not to be changed).
 
     Raises:
         ServiceError: the file cannot be read, is not XML, has a malformed number (file, line and
             what was expected), a joint without a parent or child, or not exactly one root link.
     """
     path = Path(path)
+    try:
+        st = path.stat()
+    except OSError as exc:
+        raise ServiceError(f"cannot read URDF '{path}': {exc.strerror or exc}") from None
+    return _read(path, st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=16)
+def _read(path: Path, mtime_ns: int, size: int) -> Urdf:
     rd = _Reader(path)
     root = rd.root
     links: dict[str, Link] = {}
