@@ -32,9 +32,11 @@ from bt_manip.yamlio import Checker, YamlDoc, load_yaml, parse_yaml, short
 
 SECTIONS = ("pickup", "place", "inputs")
 PICKUP_KEYS = tuple(f.name for f in msgs.PickupGoal.__dataclass_fields__.values())
-PLACE_KEYS = ("locations", "region", "approach", "desired_retreat_distance", "min_retreat_distance",
+PLACE_KEYS = ("locations", "region", "yaw_order", "approach", "desired_retreat_distance", "min_retreat_distance",
               "place_padding", "allow_gripper_support_collision", "collision_support_surface_name",
               "only_perform_feasibility_test", "additional_link_padding", "use_reactive_place")
+#: The orders of a place section's ``yaw_order`` (see :attr:`PlaceGoalSpec.yaw_order`).
+YAW_ORDERS = ("given", "least_turn")
 REGION_KEYS = ("surface", "min", "max", "yaws", "spacing", "max_locations")
 
 
@@ -67,6 +69,10 @@ class PlaceGoalSpec:
     goal: msgs.PlaceGoal = field(default_factory=msgs.PlaceGoal)
     locations: tuple[PlaceLocationSpec, ...] = ()
     region: RegionSpec | None = None
+    #: ``given``: the locations in the order written; ``least_turn``: at each spot, its yaws in the
+    #: order of how little they turn the object from its pick pose (see
+    #: :func:`~bt_manip.services.place_locations.least_turn_order`).
+    yaw_order: str = "given"
 
 
 @dataclass(frozen=True)
@@ -236,7 +242,11 @@ def _place(c: Checker, sec: Any, frame: str) -> PlaceGoalSpec | None:
     goal = msgs.PlaceGoal(**kwargs)
     if goal.min_retreat_distance > goal.desired_retreat_distance:
         c.error(("place", "min_retreat_distance"), "exceeds desired_retreat_distance")
-    return PlaceGoalSpec(goal, tuple(locs), region)
+    yaw_order = sec.get("yaw_order", "given")
+    if yaw_order not in YAW_ORDERS:
+        c.error(("place", "yaw_order"), f"expected one of {choices_text(YAW_ORDERS)}, got {short(yaw_order)}")
+        return None
+    return PlaceGoalSpec(goal, tuple(locs), region, yaw_order)
 
 
 def goal_from_doc(doc: YamlDoc, robot_frame: str) -> GoalFile:

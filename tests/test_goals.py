@@ -46,6 +46,8 @@ def test_goal_file_converts_to_messages() -> None:
     ("pick:\n  target: box1\n", "goal.yaml:1:1: pick: unknown key 'pick' (did you mean 'pickup'?)"),
     ("place:\n  approach: {direction: [0, 0, -1]}\n", "goal.yaml:1:1: place: give 'locations'"),
     ("place:\n  locations:\n    - {xy: [0.4, 0.1], position: [0, 0, 0]}\n", "place.locations[0]: give either xy"),
+    ("place:\n  locations: [{xy: [0.4, 0.1]}]\n  yaw_order: least\n",
+     "goal.yaml:3:3: place.yaw_order: expected one of 'given', 'least_turn', got 'least'"),
     ("pickup: [1, 2\n", "goal.yaml:2:1: YAML syntax error"),
 ])
 def test_bad_goal_files_are_located(text: str, message: str) -> None:

@@ -403,12 +403,15 @@ def _tight_scene(rng: np.random.Generator, index: int) -> BenchScene:
 
 def goal_for(scene: BenchScene) -> dict[str, Any]:
     """The pick-and-place goal of a bench scene (the README's goal shape): the place location at four
-    yaws a quarter turn apart, tried in order (the wrist may reach only some)."""
+    yaws a quarter turn apart (the wrist may reach only some), the one that turns the object least
+    from its pick pose first (``yaw_order: least_turn``: the hand's turn on the way makes a held
+    object slip in the pads by a share of it)."""
     return {
         "pickup": {"target": scene.target, "allow_gripper_support_collision": True,
                    "lift": {"direction": [0, 0, 1], "desired_distance": 0.10, "min_distance": 0.05}},
         "place": {"locations": [{"xy": list(scene.place_xy), "yaw": round(scene.place_yaw + k * math.pi / 2, 4)}
                                 for k in range(4)],
+                  "yaw_order": "least_turn",
                   "approach": {"direction": [0, 0, -1], "desired_distance": 0.10, "min_distance": 0.05},
                   "desired_retreat_distance": 0.10, "min_retreat_distance": 0.05},
     }

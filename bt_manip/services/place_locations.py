@@ -10,6 +10,10 @@ bounding circle, plus ``clearance``) is free of every other object's footprint (
 an upright box, else a bounding circle) in the planning scene, and
 orders them by distance from the rectangle's centre, each spot with every yaw of the region in
 the order given. Reachability is left to the feasibility test, which follows.
+
+With the place section's ``yaw_order: least_turn`` the yaws at each spot are tried in the order of
+how little they turn the object from its pose at the pickup (:func:`least_turn_order`): the hand
+turns least on the way, and so does a held object that the hand's turn makes slip.
 """
 
 from __future__ import annotations
@@ -167,10 +171,33 @@ def region_locations(support: CollisionObject, held: CollisionObject, start_pose
     return out
 
 
+def turn_angle(a: Pose, b: Pose) -> float:
+    """The angle (rad, in [0, pi]) of the rotation from ``a``'s orientation to ``b``'s."""
+    cos = (float(np.trace(b.rotation @ a.rotation.T)) - 1.0) / 2.0
+    return math.acos(min(1.0, max(-1.0, cos)))
+
+
+def least_turn_order(locations: Sequence[Pose], start_pose: Pose, same_spot: float = 1e-3) -> list[Pose]:
+    """The locations with, at each spot (locations within ``same_spot`` m of one another), the ones
+    that turn the object least from ``start_pose`` (:func:`turn_angle`) first; the spots keep their
+    order (the first location of each), and so do equal turns."""
+    spots: list[FloatArray] = []
+    keys = []
+    for i, loc in enumerate(locations):
+        p = np.asarray(loc.position, dtype=float)
+        spot = next((k for k, q in enumerate(spots) if float(np.linalg.norm(p - q)) <= same_spot), None)
+        if spot is None:
+            spot = len(spots)
+            spots.append(p)
+        keys.append((spot, round(turn_angle(start_pose, loc), 9), i))
+    return [locations[k[2]] for k in sorted(keys)]
+
+
 def resolve_locations(scene: PlanningScene, spec: PlaceGoalSpec, held: str, start_support: str, support: str,
                       start_pose: Pose, lift: float = 0.0) -> list[Pose]:
     """Every place location of a place section, in order: the goal's poses, then the written
-    locations (``xy`` + ``yaw`` resting on ``support``), then the region's generated spots.
+    locations (``xy`` + ``yaw`` resting on ``support``), then the region's generated spots; with
+    ``spec.yaw_order`` ``least_turn``, each spot's yaws reordered by :func:`least_turn_order`.
 
     Args:
         scene: The planning scene (supports' shapes, the other objects' footprints).
@@ -207,4 +234,6 @@ def resolve_locations(scene: PlanningScene, spec: PlaceGoalSpec, held: str, star
         locations += region_locations(scene.object(surface), scene.object(held), start_pose, start_top, others,
                                       lo=region.min, hi=region.max, yaws=region.yaws, spacing=region.spacing,
                                       max_locations=region.max_locations, lift=lift)
+    if spec.yaw_order == "least_turn":
+        return least_turn_order(locations, start_pose)
     return locations

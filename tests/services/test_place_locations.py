@@ -8,7 +8,18 @@ import numpy as np
 
 from bt_manip.geometry import Pose, quat_from_axis_angle
 from bt_manip.msgs import CollisionObject
-from bt_manip.services.place_locations import Footprint, footprint_of, region_locations, resting_location, top_z, yaw_of
+from bt_manip.goals import parse_goal
+from bt_manip.services.place_locations import (
+    Footprint,
+    footprint_of,
+    least_turn_order,
+    region_locations,
+    resolve_locations,
+    resting_location,
+    top_z,
+    turn_angle,
+    yaw_of,
+)
 
 TABLE = CollisionObject("table", "box", (0.8, 1.2, 0.04), Pose.of([0.55, 0.0, -0.02]), is_support=True)
 BOX = CollisionObject("box1", "box", (0.05, 0.05, 0.1), Pose.of([0.5, 0.0, 0.05]))
@@ -66,3 +77,38 @@ def test_a_wall_beside_the_region_blocks_only_its_own_footprint() -> None:
     tilted = CollisionObject("tilted", "box", (0.02, 0.6, 0.3), Pose.of([0.5, 0.15, 0.15], quat_from_axis_angle([1, 0, 0], 0.5)))
     assert not footprint_of(tilted, tilted.pose).rectangle
     assert Footprint(0.0, 0.0, (0.1, 0.1)).distance(np.array([[0.3, 0.4]]))[0] == 0.4
+
+
+class _Scene:
+    """The planning-scene calls of resolve_locations: the table, and the box to place."""
+
+    def object(self, name: str) -> CollisionObject:
+        return {"table": TABLE, "box1": BOX}[name]
+
+    def object_names(self) -> list[str]:
+        return ["table", "box1"]
+
+    def object_pose(self, name: str) -> Pose:
+        return self.object(name).pose
+
+    def attached_objects(self) -> list[str]:
+        return []
+
+
+def test_least_turn_tries_first_at_each_spot_the_yaw_nearest_the_pick_yaw() -> None:
+    start = Pose.of([0.5, 0.0, 0.05], quat_from_axis_angle([0, 0, 1], 2.0))
+    text = ("place:\n  locations:\n" + "".join(f"    - {{xy: [{x}, 0.2], yaw: {k * math.pi / 2:.4f}}}\n"
+                                                 for x in (0.4, 0.3) for k in range(4)))
+    given = resolve_locations(_Scene(), parse_goal(text, "base").place, "box1", "table", "table", start)
+    least = resolve_locations(_Scene(), parse_goal(text + "  yaw_order: least_turn\n", "base").place, "box1",
+                              "table", "table", start)
+    def quarter(p: Pose) -> int:
+        return round(yaw_of(p) / (math.pi / 2)) % 4
+
+    assert [quarter(p) for p in given] == [0, 1, 2, 3] * 2, "as written"
+    # turns from 2.0 rad: 2.0, 0.43, 1.14, 2.71; each spot keeps its place in the order
+    assert [quarter(p) for p in least] == [1, 2, 0, 3] * 2
+    assert [p.position[0] for p in least] == [0.4] * 4 + [0.3] * 4
+    assert [turn_angle(start, p) for p in least[4:]] == sorted(turn_angle(start, p) for p in given[4:])
+    # equal turns keep their order; a single location stays
+    assert least_turn_order(given[:1], start) == given[:1] and least_turn_order([], start) == []
