@@ -14,7 +14,8 @@ What perception reports (the robot's belief, built only from the camera, except 
   (z up, yaw of the minimum-area rectangle around the horizontal spread, from the table top to the
   cluster's top, padded: like a tabletop segmenter, perception assumes that what it sees over the
   table stands on it, up to :data:`RESTING_GAP` above; higher clusters get a box from their own
-  lowest point; the recogniser fits models standing on the table under the same assumption), a
+  lowest point; the recogniser fits models standing on the table under the same assumption; a
+  round footprint gets an upright cylinder instead, see :func:`fit_collision_object`), a
   recognised object's model shape at its fitted pose, the table (``is_support``),
   and the scene's static obstacles exactly as the scene file gives them: perception "knows" the
   static environment (a map), it does not see it.
@@ -170,6 +171,46 @@ def fit_box(points: FloatArray, floor_z: float | None, padding: float = 0.005) -
     return pose, dims
 
 
+#: A cluster gets a cylinder instead of its box when the cylinder's footprint is smaller than this
+#: share of the box's (a round footprint: pi / 4 of its square box; a square's enclosing circle is
+#: pi / 2 of it).
+ROUND_AREA_RATIO = 0.9
+
+
+def fit_circle(xy: FloatArray) -> tuple[FloatArray, float] | None:
+    """The circle (centre (2,), radius) through the convex hull of points (N, 2) in the least-squares
+    sense (the algebraic fit of the hull's vertices), or None for fewer than 3 hull vertices."""
+    hull = convex_hull_2d(xy)
+    if len(hull) < 3:
+        return None
+    a = np.c_[2 * hull, np.ones(len(hull))]
+    sol, *_ = np.linalg.lstsq(a, (hull ** 2).sum(axis=1), rcond=None)
+    centre = sol[:2]
+    return centre, float(math.sqrt(max(float(sol[2] + centre @ centre), 0.0)))
+
+
+def fit_collision_object(name: str, points: FloatArray, floor_z: float | None,
+                         padding: float = 0.005) -> CollisionObject:
+    """The collision object of an unknown object's cluster (world frame): its box (:func:`fit_box`),
+    or, for a round footprint, an upright cylinder about the circle fitted to the cluster's
+    horizontal spread (:func:`fit_circle`) that contains every point, padded alike, with the box's
+    pose (its yaw, the object's frame) moved to the circle's centre. The cylinder when its
+    footprint is under :data:`ROUND_AREA_RATIO` of the box's: a box's corners about a round
+    object reach into the gap to a close neighbour (the fingers' way in, the lifted object's way
+    out)."""
+    pts = np.asarray(points, dtype=float)
+    box_pose, dims = fit_box(pts, floor_z, padding)
+    circle = fit_circle(pts[:, :2])
+    if circle is None:
+        return CollisionObject(name, "box", dims, box_pose)
+    centre, _ = circle
+    radius = float(np.linalg.norm(pts[:, :2] - centre, axis=1).max()) + padding
+    if math.pi * radius ** 2 >= ROUND_AREA_RATIO * dims[0] * dims[1]:
+        return CollisionObject(name, "box", dims, box_pose)
+    z = box_pose.position[2]
+    return CollisionObject(name, "cylinder", (radius, dims[2]), Pose.of([centre[0], centre[1], z], box_pose.orientation))
+
+
 # --------------------------------------------------------------------------- the service
 def spec_collision_object(spec: ObjectSpec, pose: Pose, name: str | None = None) -> CollisionObject:
     """The collision object of a scene object's own shape at ``pose`` (world frame)."""
@@ -266,8 +307,7 @@ class SimPerception:
                 collision.append(model_collision_object(self.recogniser.models[fit.model_id], name, pose))
                 log.info("perception: '%s' recognised as model %d (score %.2f)", name, fit.model_id, fit.score)
             else:
-                box_pose, dims = fit_box(pts, floor, self.box_padding)
-                collision.append(CollisionObject(name, "box", dims, box_pose))
+                collision.append(fit_collision_object(name, pts, floor, self.box_padding))
                 log.info("perception: '%s' not recognised: %s", name, rec.reason)
             objects.append(GraspableObject(reference_frame_id=robot_frame, potential_models=models, cluster=cluster,
                                            collision_name=name))

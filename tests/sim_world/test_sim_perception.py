@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from bt_manip.geometry import Pose, quat_angle
+from bt_manip.msgs import CollisionObject
 from bt_manip.robot import CONFIG_DIR, RobotModel, load_robot
 from bt_manip.services.base import Perception, PerceptionResult
 from sim_world.camera import Frame, SimCamera
-from sim_world.perception import SimPerception, fit_box, model_id_of, model_key
+from sim_world.perception import SimPerception, fit_box, fit_collision_object, model_id_of, model_key
 from sim_world.scene import ObjectSpec, load_scene
 from sim_world.world import SimWorld
 
@@ -36,6 +37,15 @@ def surface_distance(spec: ObjectSpec, pose: Pose, points_world: np.ndarray) -> 
 def in_box(pose: Pose, dims: tuple[float, ...], points_world: np.ndarray, tol: float = 1e-3) -> np.ndarray:
     p = pose.inverse().apply(points_world)
     return np.all(np.abs(p) <= np.asarray(dims) / 2 + tol, axis=1)
+
+
+def in_shape(co: CollisionObject, points_world: np.ndarray, tol: float = 1e-3) -> np.ndarray:
+    """Points inside a box or an upright cylinder collision object."""
+    if co.shape == "box":
+        return in_box(co.pose, co.dimensions, points_world, tol)
+    p = co.pose.inverse().apply(points_world)
+    r, h = co.dimensions
+    return (np.hypot(p[:, 0], p[:, 1]) <= r + tol) & (np.abs(p[:, 2]) <= h / 2 + tol)
 
 
 def by_name(result: PerceptionResult) -> tuple[dict, dict]:
@@ -113,17 +123,21 @@ def test_fitted_boxes_contain_the_unknown_objects(scene: str, request: pytest.Fi
     assert unknown and set(unknown) <= set(objects)
     for name in unknown:
         co = shapes[name]
-        assert co.shape == "box"
+        spec = world.specs[name]
+        # round footprints (a can, a ball) get an upright cylinder, boxes a box
+        if spec.shape in ("box", "cylinder", "sphere"):
+            assert co.shape == ("box" if spec.shape == "box" else "cylinder"), name
         assert abs(co.pose.rotation[2, 2] - 1.0) < 1e-9  # z up
-        assert co.pose.p[2] - co.dimensions[2] / 2 == pytest.approx(world.scene.table.top_z, abs=1e-6)
+        assert co.pose.p[2] - co.dimensions[-1] / 2 == pytest.approx(world.scene.table.top_z, abs=1e-6)
         pose = world.object_pose(name)
         frames = side_views(world, pose.position)
         body = world.body(name)
         pts = np.concatenate([f.points[f.segmentation == body] for f in frames])
         assert len(pts) > 100, name
-        inside = in_box(co.pose, co.dimensions, pts)
+        inside = in_shape(co, pts)
         assert inside.mean() > 0.995, (name, inside.mean())
-        spec = world.specs[name]
+        if spec.shape in ("cylinder", "sphere"):  # not much wider than the object
+            assert co.dimensions[0] < spec.dimensions[0] + 0.01, name
         if spec.shape == "box":  # every corner inside, and the box not much larger than the object
             half = np.asarray(spec.dimensions) / 2
             corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
@@ -211,3 +225,26 @@ def test_fit_box_is_tight_for_a_rotated_rectangle() -> None:
     assert dims == pytest.approx((0.08, 0.02, 0.05), abs=2e-3)
     assert pose.position == pytest.approx((0.5, 0.1, 0.025), abs=2e-3)
     assert quat_angle(pose.q, [0, 0, np.sin(yaw / 2), np.cos(yaw / 2)]) < 0.02
+
+
+def test_a_round_cluster_gets_a_cylinder_and_a_square_one_its_box() -> None:
+    rng = np.random.default_rng(0)
+    # a can's visible surface: the top disc and the near half of its side (r 3 cm, 8 cm tall)
+    t = rng.uniform(0.0, 2 * np.pi, 400)
+    rr = 0.03 * np.sqrt(rng.uniform(0.0, 1.0, 400))
+    top = np.c_[rr * np.cos(t), rr * np.sin(t), np.full(400, 0.08)]
+    a, z = rng.uniform(-np.pi / 2, np.pi / 2, 300), rng.uniform(0.0, 0.08, 300)
+    side = np.c_[0.03 * np.cos(a), 0.03 * np.sin(a), z]
+    can = np.concatenate([top, side]) + [0.5, 0.1, 0.0]
+    co = fit_collision_object("can", can, floor_z=0.0, padding=0.005)
+    assert co.shape == "cylinder"
+    assert co.dimensions == pytest.approx((0.035, 0.085), abs=1.5e-3)
+    assert co.pose.position == pytest.approx((0.5, 0.1, 0.0425), abs=2e-3)
+    assert in_shape(co, can).all()
+    # its box would reach 2 cm further out at the corners
+    box_pose, dims = fit_box(can, floor_z=0.0, padding=0.005)
+    assert np.hypot(dims[0], dims[1]) / 2 > co.dimensions[0] + 0.01
+    # a square block's enclosing circle is larger than its box: the box
+    block = rng.uniform([-0.025, -0.025, 0.0], [0.025, 0.025, 0.05], size=(500, 3)) + [0.5, 0.1, 0.0]
+    co = fit_collision_object("block", block, floor_z=0.0, padding=0.005)
+    assert co.shape == "box" and co.dimensions == pytest.approx((0.06, 0.06, 0.055), abs=2e-3)
