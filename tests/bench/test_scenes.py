@@ -162,6 +162,7 @@ def test_seeded_and_goal_shape():
     yaws = [loc["yaw"] for loc in goal["place"]["locations"]]
     assert len(yaws) == 4 and all(loc["xy"] == list(a.place_xy) for loc in goal["place"]["locations"])
     np.testing.assert_allclose(np.diff(yaws), math.pi / 2, atol=1e-3)
+    assert goal["place"]["yaw_order"] == "least_turn"  # the yaw turning the object least first
 
 
 def test_unknown_kind():
