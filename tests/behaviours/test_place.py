@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 from typing import Any
 
@@ -27,6 +28,7 @@ from bt_manip.msgs import (
 from bt_manip.msgs import PlaceLocationResultCode as P
 from bt_manip.robot import load_robot
 from bt_manip.services.feasibility import FeasibilityReport
+from bt_manip.services.place_locations import yaw_of
 
 ROBOT = load_robot("panda")
 TABLE = CollisionObject("table", "box", (0.8, 1.2, 0.04), Pose.of((0.55, 0.0, -0.02)), is_support=True)
@@ -173,3 +175,15 @@ def test_make_place_result_of_a_feasibility_test_and_of_an_error() -> None:
     status, res, node = result(PlaceGoal(), [], error="the place goal names no support")
     assert status is Status.FAILURE and res.manipulation_result is ManipulationResult.ERROR
     assert node.failure_code == "ERROR"
+
+
+def test_the_least_turn_yaw_order_tries_first_the_yaw_of_the_pickup() -> None:
+    spec = PlaceGoalSpec(goal=PlaceGoal(collision_support_surface_name="shelf"),
+                         locations=tuple(PlaceLocationSpec(xy=(0.3, 0.4), yaw=y) for y in (3.1416, 1.5708, 0.0)))
+    start = yaw_of(BOX.pose)
+    for order, expected in (("given", [3.1416, 1.5708, 0.0]), ("least_turn", [0.0, 1.5708, 3.1416])):
+        status, bb, _ = plan_locations(replace(spec, yaw_order=order), services())
+        assert status is Status.SUCCESS
+        turns = [abs(yaw_of(p) - start) for p in bb["locations"]]
+        assert turns == pytest.approx([abs(y - start) for y in expected], abs=1e-3), order
+        assert list(bb["goal"].place_locations) == bb["locations"]
