@@ -30,7 +30,10 @@ def test_perceive_reports_clusters_recognised_and_unknown(tmp_path: Path, capsys
     assert all(0.9 < r["score"] <= 1.0 and r["coverage"] > 0.9 for r in rec.values())
     unknown = {u["name"]: u for u in report["unknown"]}
     assert set(unknown) == {"box1", "box2", "can2", "ball", "duck"}
-    assert all(u["reason"] and u["collision_object"]["shape"] == "box" for u in unknown.values())
+    assert all(u["reason"] for u in unknown.values())
+    # round clusters (the second can, the ball) get an upright cylinder, the others their box
+    assert {n: u["collision_object"]["shape"] for n, u in unknown.items()} == {
+        "box1": "box", "box2": "box", "can2": "cylinder", "ball": "cylinder", "duck": "box"}
     assert "recognised block: model 662722" in text and "unknown can2:" in text and f"wrote {out}" in text
 
 
