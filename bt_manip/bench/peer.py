@@ -184,7 +184,8 @@ class PybulletPlanningPeer:
                                                      list(obj.pose.orientation), physicsClientId=cid))
 
     def solve(self, start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
-              fingers: Sequence[float], time_budget: float, seed: int) -> PeerResult:
+              fingers: Sequence[float], time_budget: float, seed: int,
+              max_iterations: float = math.inf) -> PeerResult:
         """Plan from ``start`` to ``goal`` ((dof,) rad) among the current obstacles.
 
         Args:
@@ -193,6 +194,9 @@ class PybulletPlanningPeer:
             fingers: Finger positions (m), held fixed.
             time_budget: Seconds (``max_time``; smoothing included).
             seed: Seeds Python's and numpy's global generators, which pybullet-planning samples from.
+            max_iterations: The RRT-Connect iteration cap per restart (none by default: the benchmark
+                gives the peer the same time budget as ours). With a cap and a budget that does not
+                bind, the answer depends on the seed only, not on the machine's speed (the tests).
         """
         import random
 
@@ -212,7 +216,7 @@ class PybulletPlanningPeer:
         t0 = time.perf_counter()
         path = pp.plan_joint_motion(self.body, self.arm, list(goal), obstacles=self.obstacles,
                                     self_collisions=True, disabled_collisions=self.disabled,
-                                    custom_limits=self.limits, max_time=time_budget, max_iterations=math.inf)
+                                    custom_limits=self.limits, max_time=time_budget, max_iterations=max_iterations)
         elapsed = 1e3 * (time.perf_counter() - t0)
         cpu = 1e3 * (time.process_time() - cpu0)
         if path is None:
@@ -228,7 +232,8 @@ class PybulletPlanningPeer:
 
 
 def _serve(conn: Any, setup: PeerSetup) -> None:
-    """The peer process: build the peer, then answer ``(objects, start, goal, fingers, budget, seed)``
+    """The peer process: build the peer, then answer ``(objects, start, goal, fingers, budget, seed,
+    max_iterations)``
     requests (``objects`` None keeps the current ones) until ``None``."""
     logging.getLogger("pybullet_planning").setLevel(logging.ERROR)
     try:
@@ -242,11 +247,11 @@ def _serve(conn: Any, setup: PeerSetup) -> None:
             msg = conn.recv()
             if msg is None:
                 break
-            objects, start, goal, fingers, budget, seed = msg
+            objects, start, goal, fingers, budget, seed, iterations = msg
             try:
                 if objects is not None:
                     peer.set_objects(objects)
-                conn.send(("ok", peer.solve(start, goal, fingers, budget, seed)))
+                conn.send(("ok", peer.solve(start, goal, fingers, budget, seed, iterations)))
             except Exception as exc:
                 conn.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
@@ -289,13 +294,14 @@ class PeerProcess:
             raise PeerError("the pybullet-planning peer process died") from None
 
     def solve(self, objects: Sequence[CollisionObject], start: Sequence[float] | np.ndarray,
-              goal: Sequence[float] | np.ndarray, fingers: Sequence[float], time_budget: float, seed: int) -> PeerResult:
+              goal: Sequence[float] | np.ndarray, fingers: Sequence[float], time_budget: float, seed: int,
+              max_iterations: float = math.inf) -> PeerResult:
         """Solve one problem (see :meth:`PybulletPlanningPeer.solve`); ``objects`` replace the
         obstacles when they differ from the previous call's."""
         objs = tuple(objects)
         send = None if objs == self._objects else objs
         self._conn.send((send, [float(x) for x in start], [float(x) for x in goal],
-                         [float(x) for x in fingers], float(time_budget), int(seed)))
+                         [float(x) for x in fingers], float(time_budget), int(seed), max_iterations))
         self._objects = objs
         kind, value = self._recv(time_budget + self._timeout)
         if kind != "ok":

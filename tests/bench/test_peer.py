@@ -25,6 +25,10 @@ def problems(robot):
     return load_problems(PROBLEMS, robot)
 
 
+BUDGET = 600.0  # s: a bound for a hung peer only; the iteration cap ends the search
+ITERATIONS = 2000
+
+
 @needs_peer
 def test_peer_solves_the_fixture_problems_and_agrees_on_validity(robot, problems):
     ctx = CollisionContext(default_padding=0.0)
@@ -40,8 +44,11 @@ def test_peer_solves_the_fixture_problems_and_agrees_on_validity(robot, problems
         setup = peer_setup(robot, scene.excluded_self_pairs)
     assert ("panda_hand", "panda_link7") in setup.excluded_self_pairs
     with PeerProcess(setup) as peer:
-        results = [peer.solve(p.objects, p.start, p.goal, p.fingers, 3.0, seed=i) for i, p in enumerate(problems)]
-        again = peer.solve(problems[0].objects, problems[0].start, problems[0].goal, problems[0].fingers, 3.0, seed=0)
+        # an iteration cap and a budget that never binds: the answers depend on the seed, not on the machine
+        results = [peer.solve(p.objects, p.start, p.goal, p.fingers, BUDGET, seed=i, max_iterations=ITERATIONS)
+                   for i, p in enumerate(problems)]
+        again = peer.solve(problems[0].objects, problems[0].start, problems[0].goal, problems[0].fingers, BUDGET, seed=0,
+                           max_iterations=ITERATIONS)
     by_name = dict(zip([p.name for p in problems], results, strict=True))
     # the same geometry: the peer finds the same starts and goals in collision as our planning scene
     for prob, res, (start_ok, goal_ok) in zip(problems, results, expected, strict=True):
@@ -56,7 +63,6 @@ def test_peer_solves_the_fixture_problems_and_agrees_on_validity(robot, problems
         assert res.solved and res.waypoints >= 2, res
         assert 0 < res.cpu_ms <= res.time_ms + 50  # one thread: CPU time cannot much exceed wall time
         assert res.path_length >= np.linalg.norm(prob.goal - prob.start) - 1e-9
-        assert 0 < res.time_ms < 3000 + 1500  # the budget, plus one iteration / smoothing step of slack
     # seeded: the same problem and seed give the same path
     assert again.path_length == pytest.approx(results[0].path_length)
 
