@@ -142,6 +142,36 @@ def test_no_module_level_import_cycle() -> None:
     assert not found, "module-level import cycles in bt_manip:\n" + "\n".join(lines)
 
 
+CLI = ("bt_manip.cli", "bt_manip.commands")
+
+
+def _cli_imports(path: Path) -> list[tuple[int, str]]:
+    """``(line, module)`` of each import of the command line in ``path``, at any level."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            names = [node.module] + ([f"bt_manip.{a.name}" for a in node.names] if node.module == "bt_manip" else [])
+        else:
+            continue
+        out += [(node.lineno, n) for n in names if any(n == m or n.startswith(m + ".") for m in CLI)]
+    return out
+
+
+def test_library_code_does_not_import_the_command_line(tmp_path: Path) -> None:
+    """The command line (``cli``, ``commands/``) parses arguments and calls the library; no other
+    module imports it, at any level (the benchmarks' work is in ``bench/``)."""
+    probe = tmp_path / "m.py"
+    probe.write_text("def f():\n    from bt_manip.commands.bench import BENCHES\n    from bt_manip import cli\n")
+    assert _cli_imports(probe) == [(2, "bt_manip.commands.bench"), (3, "bt_manip.cli")]
+    found = [f"{path.relative_to(ROOT.parent)}:{line}: {module}"
+             for path in sorted(ROOT.rglob("*.py"))
+             if path.name not in ("cli.py", "__main__.py") and path.parent.name != "commands"
+             for line, module in _cli_imports(path)]
+    assert not found, "library modules importing the command line:\n" + "\n".join(found)
+
+
 # --------------------------------------------------------------------------- behaviours' imports
 BEHAVIOURS = ROOT / "behaviours"
 
