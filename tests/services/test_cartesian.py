@@ -287,4 +287,4 @@ def test_a_result_copies_and_pickles_with_its_poses_and_without_its_planner(robo
     for twin in (copy.deepcopy(res), pickle.loads(pickle.dumps(res))):
         assert twin.pose_fn is None and np.array_equal(twin.path, res.path)
         assert len(twin.poses) == len(res.poses) == len(res.path)
-        assert all(np.allclose(a.matrix(), b.matrix()) for a, b in zip(twin.poses, res.poses))
+        assert all(np.allclose(a.matrix(), b.matrix()) for a, b in zip(twin.poses, res.poses, strict=True))

@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from bt_manip.geometry import Pose, quat_from_axis_angle
-from bt_manip.msgs import CollisionObject
 from bt_manip.goals import parse_goal
+from bt_manip.msgs import CollisionObject
 from bt_manip.services.place_locations import (
     Footprint,
     footprint_of,
