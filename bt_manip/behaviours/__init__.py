@@ -12,7 +12,21 @@ registry knows already.
 
 from __future__ import annotations
 
-from bt_manip.behaviours import hand, motion, outcome, pickup, place, place_aware, reactive, scene_nodes, task
+from bt_manip.behaviours import (
+    hand,
+    motion,
+    outcome,
+    pickup,
+    place,
+    place_aware,
+    reactive,
+    reactive_grasp,
+    reactive_held,
+    reactive_lift,
+    reactive_place,
+    scene_nodes,
+    task,
+)
 from bt_manip.goals import place_section
 from bt_manip.language.ports import Converter
 from bt_manip.language.registry import Registry
@@ -27,8 +41,10 @@ NODES: tuple[type, ...] = (
     pickup.PlanGrasps, pickup.TestGrasps, pickup.MakePickupResult,
     place.PlanPlaceLocations, place.TestPlaceLocations, place.MakePlaceResult,
     place_aware.OrderGraspsByPlace,
-    reactive.RequireHandSensors, reactive.ReactiveApproach, reactive.CompliantClose, reactive.AdjustGrasp,
-    reactive.ReactiveCheckGrasp, reactive.EstimateHeldPose, reactive.ReactiveLift, reactive.ReactiveDescend,
+    reactive.RequireHandSensors,
+    reactive_grasp.ReactiveApproach, reactive_grasp.CompliantClose, reactive_grasp.AdjustGrasp,
+    reactive_grasp.ReactiveCheckGrasp, reactive_held.EstimateHeldPose, reactive_lift.ReactiveLift,
+    reactive_place.ReactiveDescend,
     scene_nodes.AttachObject, scene_nodes.DetachObject,
     task.ListObjects, task.MakePickupGoal, task.MakePlaceGoal,
 )

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from bt_manip.behaviours.reactive import estimate_held, face_normal
+from bt_manip.behaviours.reactive_held import estimate_held, face_normal
 from bt_manip.geometry import Pose, quat_from_axis_angle, quat_to_matrix
 from bt_manip.services.base import PAD_CELLS, PRESSURE_CELLS, HandSample
 

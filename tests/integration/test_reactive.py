@@ -13,7 +13,7 @@ import yaml
 from py_trees.common import Status
 
 from bt_manip.api import TaskOutcome, open_task
-from bt_manip.behaviours.reactive import ContactWatch
+from bt_manip.behaviours.reactive_place import ContactWatch
 from bt_manip.geometry import Pose, quat_from_axis_angle, quat_to_matrix
 from bt_manip.msgs import ManipulationResult as M
 from bt_manip.robot import CONFIG_DIR

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bt_manip.behaviours.reactive import face_normal
+from bt_manip.behaviours.reactive_held import face_normal
 from bt_manip.geometry import Pose, quat_from_axis_angle, quat_to_matrix
 from bt_manip.robot import RobotModel
 from bt_manip.services.base import ExecStatus, HandPosture, HandSensors, Trajectory

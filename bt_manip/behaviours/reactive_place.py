@@ -1,0 +1,126 @@
+"""The reactive place: :class:`ReactiveDescend` descends with ``place_overshoot`` past the place pose,
+stopped by contact: a finger-side or tip impact, slip, palm contact, a finger effort change or a
+change of the wrist force (the held object meeting the surface), each confirmed over
+``contact_confirm_ticks`` cycles (:class:`ContactWatch`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from py_trees.common import Status
+
+from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode, translation_frame
+from bt_manip.language import Port, register_node
+from bt_manip.msgs import GripperTranslation, from_dict
+from bt_manip.services.base import SIDE_CELLS, TIP_CELLS, HandSample
+
+
+@dataclass
+class ContactWatch:
+    """Confirms a contact signal over consecutive control cycles, after the start transient.
+
+    :meth:`update` takes each cycle's signal (a reason, or "" for none): a signal counts once it has
+    lasted ``confirm`` consecutive cycles; one that stops sooner is ``ignored`` (counted). ``started``
+    is false during the first ``ignore`` cycles, in which the caller reports only impacts.
+    """
+
+    ignore: int
+    confirm: int
+    ticks: int = 0
+    run: int = 0
+    why: str = ""
+    ignored: int = 0
+
+    @property
+    def started(self) -> bool:
+        return self.ticks >= self.ignore
+
+    def update(self, reason: str) -> bool:
+        """One control cycle's signal; True once a contact is confirmed (its reason in ``why``)."""
+        self.ticks += 1
+        if not reason:
+            if self.run:
+                self.ignored += 1
+            self.run = 0
+            return False
+        self.run += 1
+        if self.run == 1:
+            self.why = reason
+        return self.run >= self.confirm
+
+
+@register_node
+class ReactiveDescend(ReactiveNode):
+    """The place descent, past the place pose by ``place_overshoot``, stopped by contact."""
+
+    PORTS = (
+        Port.input("goal", "PlaceGoal", required=True, description="the place goal (its approach)"),
+        Port.input("distance", "float", required=True, description="the planned descent (m)"),
+        Port.input("failure_code", "str", default="PLACE_FAILED", choices=CODES, description="code on failure"),
+        Port.output("contact", "str", description="what stopped the descent ('' when it went the whole way)"),
+    )
+
+    def program(self) -> Program:
+        cfg, s = self.cfg, self.s
+        tr = self.read("goal").approach
+        if isinstance(tr, dict):
+            tr = from_dict(GripperTranslation, tr, self.name)
+        # still first: the held object swings after the transport (pad forces, slip, wrist force); the
+        # baseline is the mean of the settled samples
+        settled: list[HandSample] = []
+        for _ in range(cfg.place_settle_ticks):
+            yield
+            settled.append(self.sample())
+        base = settled[-1]
+        tail = settled[-max(1, min(len(settled), cfg.contact_confirm_ticks * 2)):]
+        e0 = float(np.mean([np.mean(x.finger_efforts) for x in tail]))
+        w0 = np.mean([np.asarray(x.wrist_force, dtype=float) for x in tail], axis=0)
+        edge = [*SIDE_CELLS, *TIP_CELLS]
+        # what touches at the start (the held object on a pad's edge, the palm) is not an impact
+        # (pybullet moves a curved object's contact between a pad and its edge): an impact is a rise of a
+        # finger's edge cells by more than half the grip
+        edge0 = np.mean([x.pressure[:, edge].sum(axis=1) for x in tail], axis=0)
+        palm0 = float(np.mean([x.palm_force for x in tail]))
+        impact = max(base.threshold, 0.5 * base.grip_force)
+        watch = ContactWatch(cfg.contact_ignore_ticks, cfg.contact_confirm_ticks)
+
+        def signal(smp: HandSample, started: bool) -> str:
+            """The contact this sample shows ('' for none); before ``started`` (the start transient) only impacts."""
+            rise = smp.pressure[:, edge].sum(axis=1) - edge0
+            wrist = float(np.linalg.norm(np.asarray(smp.wrist_force, dtype=float) - w0))
+            # a finger's edge or the held object meeting something pushes back on the arm; the held
+            # object's contact moving from a pad onto a finger's edge (a curved or off-centre object: the
+            # pad and edge forces change, slip flags) does not: those two count with a wrist force change
+            pushed = wrist > 0.5 * cfg.wrist_force_change
+            sides = [f for f in range(len(smp.pressure)) if rise[f] > impact]
+            if sides and pushed:
+                return f"impact on the side or tip of finger {sides[0]}"
+            if smp.palm_force > palm0 + smp.threshold:
+                return "palm contact"
+            if not started:
+                return ""
+            change = abs(float(np.mean(smp.finger_efforts)) - e0)
+            if smp.slip and pushed:
+                return "slip"
+            if change > cfg.effort_change * max(abs(e0), 1.0):
+                return f"finger effort changed by {change:.1f} N"
+            if wrist > cfg.wrist_force_change:
+                return f"wrist force changed by {wrist:.1f} N"
+            return ""
+
+        def contact(smp: HandSample) -> bool:
+            return watch.update(signal(smp, watch.started))
+
+        distance = float(self.read("distance")) + cfg.place_overshoot
+        outcome, info = yield from self.line(tr.direction.vector, translation_frame(s.robot, tr), distance, "place",
+                                             cfg.place_velocity_scale, guard=contact)
+        if outcome == "failed":
+            return self.fail(f"descent: the arm failed: {info}")
+        why = watch.why if outcome == "stopped" else ""
+        self.write("contact", why)
+        ignored = f"; {watch.ignored} unconfirmed signals ignored" if watch.ignored else ""
+        self.feedback_message = (f"stopped by contact: {why} (confirmed over {cfg.contact_confirm_ticks} cycles{ignored})"
+                                 if outcome == "stopped" else f"no contact within {distance:.3f} m: releasing there{ignored}")
+        return Status.SUCCESS
