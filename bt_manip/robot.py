@@ -32,8 +32,8 @@ SENSOR_KEYS = ("palm_link", "pad_x", "pad_z", "face_depth", "noise", "contact_th
 REACTIVE_KEYS = ("approach_velocity_scale", "stop_distance", "back_off", "side_step", "max_tries", "close_step",
                  "adjust_forward", "adjust_shift", "max_adjustments", "distal_rows", "grasp_force", "force_gain",
                  "slip_lift_ticks", "hold_margin", "place_overshoot", "place_velocity_scale", "effort_change", "wrist_force_change",
-                 "place_settle_ticks", "contact_ignore_ticks", "contact_confirm_ticks", "held_face_cells",
-                 "held_max_turn")
+                 "place_settle_ticks", "contact_ignore_ticks", "contact_confirm_ticks", "place_back_off",
+                 "release_wrist_force", "held_face_cells", "held_max_turn")
 INTEGER_KEYS = ("max_tries", "max_adjustments", "distal_rows", "slip_lift_ticks", "place_settle_ticks",
                 "contact_ignore_ticks", "contact_confirm_ticks", "held_face_cells")
 LIMIT_KEYS = ("lower", "upper", "velocity", "acceleration", "effort")
@@ -128,6 +128,12 @@ class ReactiveConfig:
         contact_ignore_ticks: Control cycles after the descent starts in which only an impact counts (the
             arm's acceleration shakes the held object: slip, effort and wrist force transients).
         contact_confirm_ticks: Consecutive control cycles a contact signal must last to stop the descent.
+        place_back_off: After a contact stopped the descent, the hand rises at most this far (m) before it
+            opens: at least as far as it went on while the contact was confirmed, and until the wrist
+            force is back within ``release_wrist_force`` of the held baseline (the held object and the
+            fingertips no longer pressed onto the surface).
+        release_wrist_force: The wrist force change (N) from the descent's start below which the hand
+            no longer presses on what stopped it.
         held_face_cells: Pad rows and columns (each) a pad must touch over for a face contact (the held
             pose's re-estimate turns the object's faces onto the pads only then).
         held_max_turn: A re-estimate that turns the held object's pose by more than this (rad) is not
@@ -155,6 +161,8 @@ class ReactiveConfig:
     place_settle_ticks: int
     contact_ignore_ticks: int
     contact_confirm_ticks: int
+    place_back_off: float
+    release_wrist_force: float
     held_face_cells: int
     held_max_turn: float
 

@@ -71,6 +71,8 @@ hand:
     place_settle_ticks: 24           # still cycles before the descent (the transport's swing dies down; baseline)
     contact_ignore_ticks: 12         # cycles after the descent starts with only impacts counted (start transient)
     contact_confirm_ticks: 3         # consecutive cycles a contact signal must last to stop the descent
+    place_back_off: 0.004            # m, at most this far up after the stop, before the release (the hand pressed on)
+    release_wrist_force: 2.0         # N, the back-off ends once the wrist force is this close to the held baseline
     held_face_cells: 2               # pad rows and columns touched (each) that make a face contact
     held_max_turn: 0.3               # rad, a larger correction of the held pose is not believed
 

@@ -2,16 +2,25 @@
 stopped by contact: a finger-side or tip impact, slip, palm contact, a finger effort change or a
 change of the wrist force (the held object meeting the surface), each confirmed over
 ``contact_confirm_ticks`` cycles (:class:`ContactWatch`).
+
+The hand goes on while a contact is confirmed (and while the arm stops), pressing the held object and
+the fingertips onto the surface: opening there, the fingers are blocked or drag the object. So after
+the stop the hand rises, at least as far as it went on since the signal began and until the wrist
+force is back within ``release_wrist_force`` of the held baseline, at most ``place_back_off``; then the
+tree opens, detaches and retreats.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from py_trees.common import Status
 
 from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode, translation_frame
+from bt_manip.geometry import Pose
 from bt_manip.language import Port, register_node
 from bt_manip.msgs import GripperTranslation, from_dict
 from bt_manip.services.base import SIDE_CELLS, TIP_CELLS, HandSample
@@ -60,6 +69,9 @@ class ReactiveDescend(ReactiveNode):
         Port.input("distance", "float", required=True, description="the planned descent (m)"),
         Port.input("failure_code", "str", default="PLACE_FAILED", choices=CODES, description="code on failure"),
         Port.output("contact", "str", description="what stopped the descent ('' when it went the whole way)"),
+        Port.output("back_off", "float", description="how far the hand rose off the contact before the release (m)"),
+        Port.output("wrist_force_change", "float",
+                    description="the wrist force change from the descent's start (N) when the descent ended"),
     )
 
     def program(self) -> Program:
@@ -110,17 +122,71 @@ class ReactiveDescend(ReactiveNode):
                 return f"wrist force changed by {wrist:.1f} N"
             return ""
 
-        def contact(smp: HandSample) -> bool:
-            return watch.update(signal(smp, watch.started))
+        first: list[Pose] = []   # the hand when the signal that stopped the descent began
 
+        def contact(smp: HandSample) -> bool:
+            confirmed = watch.update(signal(smp, watch.started))
+            if watch.run == 1:
+                first[:] = [self.hand_pose()]
+            return confirmed
+
+        def wrist_change(smp: HandSample) -> float:
+            return float(np.linalg.norm(np.asarray(smp.wrist_force, dtype=float) - w0))
+
+        frame = translation_frame(s.robot, tr)
         distance = float(self.read("distance")) + cfg.place_overshoot
-        outcome, info = yield from self.line(tr.direction.vector, translation_frame(s.robot, tr), distance, "place",
+        outcome, info = yield from self.line(tr.direction.vector, frame, distance, "place",
                                              cfg.place_velocity_scale, guard=contact)
         if outcome == "failed":
             return self.fail(f"descent: the arm failed: {info}")
         why = watch.why if outcome == "stopped" else ""
         self.write("contact", why)
         ignored = f"; {watch.ignored} unconfirmed signals ignored" if watch.ignored else ""
-        self.feedback_message = (f"stopped by contact: {why} (confirmed over {cfg.contact_confirm_ticks} cycles{ignored})"
-                                 if outcome == "stopped" else f"no contact within {distance:.3f} m: releasing there{ignored}")
+        if outcome != "stopped":
+            self.write("back_off", 0.0)
+            self.write("wrist_force_change", wrist_change(self.sample()))
+            self.feedback_message = f"no contact within {distance:.3f} m: releasing there{ignored}"
+            return Status.SUCCESS
+        pressed = wrist_change(info)
+        raised, eased = yield from self.ease_off(tr.direction.vector, frame, first[0] if first else self.hand_pose(),
+                                                 wrist_change)
+        self.write("back_off", raised)
+        self.write("wrist_force_change", eased)
+        self.feedback_message = (f"stopped by contact: {why} (confirmed over {cfg.contact_confirm_ticks} cycles{ignored}); "
+                                 f"raised {raised * 1000:.1f} mm, wrist force change {pressed:.1f} -> {eased:.1f} N")
         return Status.SUCCESS
+
+    def ease_off(self, direction: Any, frame: str, start: Pose,
+                 wrist_change: Callable[[HandSample], float]) -> Generator[None, None, tuple[float, float]]:
+        """Raise the stopped hand off what stopped it: at least as far as it went on from ``start`` (while
+        the contact was confirmed, and the arm's stop), and until the wrist force change is below
+        ``release_wrist_force``, at most ``place_back_off``. Returns (the rise in m, the last wrist force
+        change in N)."""
+        cfg = self.cfg
+        down = np.asarray(direction, dtype=float)
+        down = down / np.linalg.norm(down)
+        if frame == "hand":
+            down = start.rotation @ down
+
+        def went_on() -> float:
+            return float((self.hand_pose().p - start.p) @ down)
+
+        for _ in range(cfg.contact_confirm_ticks):   # the stopped arm settles
+            yield
+        smp = self.sample()
+        over = max(0.0, went_on())
+        if over <= 1e-4 and wrist_change(smp) <= cfg.release_wrist_force:
+            return 0.0, wrist_change(smp)
+        below = went_on()
+        eased = [wrist_change(smp)]
+
+        def free(smp: HandSample) -> bool:
+            eased[0] = wrist_change(smp)
+            return below - went_on() >= over and eased[0] <= cfg.release_wrist_force
+
+        up = [-float(v) for v in direction]
+        outcome, info = yield from self.line(up, frame, cfg.place_back_off, "place", cfg.place_velocity_scale, guard=free)
+        if outcome == "stopped":
+            for _ in range(cfg.contact_confirm_ticks):   # the stopped arm settles
+                yield
+        return max(0.0, below - went_on()), wrist_change(self.sample())
