@@ -16,7 +16,7 @@ from bt_manip.api import TaskOutcome, open_task
 from bt_manip.behaviours.reactive_place import ContactWatch
 from bt_manip.geometry import Pose, quat_from_axis_angle, quat_to_matrix
 from bt_manip.msgs import ManipulationResult as M
-from bt_manip.robot import CONFIG_DIR
+from bt_manip.robot import CONFIG_DIR, load_robot
 from sim_world.scene import load_scene
 from tests.integration.conftest import LIFT
 
@@ -178,10 +178,10 @@ class GlitchySensors:
 
 
 def place_on_raised_table(reactive: bool, raise_by: float,
-                          glitch: tuple[int, int] | None = None) -> tuple[TaskOutcome, float, str]:
+                          glitch: tuple[int, int] | None = None) -> tuple[TaskOutcome, float, str, dict[str, Any]]:
     """Pick and place box1 with the world's table raised by ``raise_by`` after the pickup (the
     planning scene keeps the old top); returns the outcome, the box's bottom above the true top at
-    the release, and the descent's feedback. ``glitch``: (first sample, samples) of a spurious contact
+    the release, the descent's feedback and (reactive) its outputs. ``glitch``: (first sample, samples) of a spurious contact
     signal during the descent (see :class:`GlitchySensors`)."""
     goal = {"pickup": {"target": "box1", "lift": LIFT, "allow_gripper_support_collision": True},
             "place": {**PLACE, "use_reactive_place": reactive}}
@@ -202,14 +202,21 @@ def place_on_raised_table(reactive: bool, raise_by: float,
         height = w.object_pose("box1").position[2] - 0.05 - top
         out = task.run()
         name = "reactive_descend_guarded" if reactive else "descend"
-        return out, height, feedback(task, name)
+        node = task.executive.find(name)[-1].behaviour
+        return out, height, feedback(task, name), dict(getattr(node, "outputs", {}))
 
 
 def test_an_early_contact_stops_the_descent() -> None:
-    out, height, fb = place_on_raised_table(True, 0.01)
+    out, height, fb, outputs = place_on_raised_table(True, 0.01)
     assert out.status is Status.SUCCESS, fb
     assert "stopped by contact" in fb
     assert abs(height) < 0.005, height
+    # the hand went on while the contact was confirmed, pressing the box onto the table: it rose off
+    # it (by at most place_back_off) until the wrist force was back near the held baseline, then opened
+    reactive = load_robot(CONFIG_DIR / "panda.yaml").hand.reactive
+    assert reactive is not None
+    assert 0.0 < outputs["back_off"] <= reactive.place_back_off + 1e-3, outputs
+    assert outputs["wrist_force_change"] <= reactive.release_wrist_force, outputs
     assert out.objects["box1"].position[2] == pytest.approx(0.06, abs=0.003), "resting on the raised table"
 
 
@@ -217,12 +224,12 @@ def test_a_spurious_contact_signal_does_not_stop_the_descent() -> None:
     # two cycles of slip, effort and wrist force that nothing caused, well after the start transient:
     # shorter than the confirmation (hand.reactive.contact_confirm_ticks, 3), ignored; the descent goes
     # on to the raised table
-    out, height, fb = place_on_raised_table(True, 0.01, glitch=(60, 2))
+    out, height, fb, _ = place_on_raised_table(True, 0.01, glitch=(60, 2))
     assert out.status is Status.SUCCESS, fb
     assert "stopped by contact" in fb and "1 unconfirmed signals ignored" in fb, fb
     assert abs(height) < 0.005, height
     # the same signal lasting the confirmation stops the descent there, high above the table
-    out, height, fb = place_on_raised_table(True, 0.01, glitch=(60, 3))
+    out, height, fb, _ = place_on_raised_table(True, 0.01, glitch=(60, 3))
     assert "stopped by contact: slip" in fb, fb
     assert height > 0.02, height
 
