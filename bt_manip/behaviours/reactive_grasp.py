@@ -10,7 +10,8 @@
   pushed) until the other touches; then squeezes with the grip force.
 - :class:`AdjustGrasp`: a contact only on the pads' distal rows moves the hand forward, a contact
   on one side of the pads shifts it toward that side (open, move, close again), at most
-  ``max_adjustments`` times; then closes with the goal's force.
+  ``max_adjustments`` times; then closes with the goal's force. A move stops when the fingertips or
+  the palm touch, or the arm is blocked (the fingertips on the table), and is not tried again.
 - :class:`ReactiveCheckGrasp`: holding = fingers apart beyond ``occupied_threshold`` and both pads touching.
 """
 
@@ -21,7 +22,7 @@ from py_trees.common import Status
 
 from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode
 from bt_manip.language import Port, register_node
-from bt_manip.services.base import PAD_CELLS, PAD_COLUMNS, HandPosture, HandSample
+from bt_manip.services.base import PAD_CELLS, PAD_COLUMNS, TIP_CELLS, HandPosture, HandSample
 
 
 @register_node
@@ -119,7 +120,9 @@ class CompliantClose(ReactiveNode):
 @register_node
 class AdjustGrasp(ReactiveNode):
     """Moves the hand forward (contact only at the tips) or sideways (contact on one side of the pads),
-    re-closing each time, at most ``max_adjustments`` times; then closes with the goal's force."""
+    re-closing each time, at most ``max_adjustments`` times; then closes with the goal's force. Each move
+    stops when the fingertips or the palm touch (the table ahead, the object at the palm) or the arm is
+    blocked; a way found blocked is not tried again."""
 
     PORTS = (
         Port.input("goal", "PickupGoal", required=True, description="the pickup goal (max_contact_force)"),
@@ -147,16 +150,32 @@ class AdjustGrasp(ReactiveNode):
         cfg, s = self.cfg, self.s
         force = self.grip_force()
         done: list[str] = []
+        stuck: set[str] = set()
+
+        def blocked(smp: HandSample) -> bool:
+            # the open hand moving on meets something ahead (the table under the fingertips) or the
+            # object reaches the palm
+            return smp.palm_contact or any(smp.touching(f, TIP_CELLS) for f in range(len(smp.pressure)))
+
         for _ in range(cfg.max_adjustments):
             choice = self.decide(self.sample())
             if choice is None:
                 break
             name, direction, distance = choice
+            if name in stuck:
+                break   # that way was blocked already
             s.hand.set_posture(HandPosture.PRE_GRASP)
             yield from self.wait_hand()
-            outcome, info = yield from self.line(direction, "hand", distance, "grasp", cfg.approach_velocity_scale)
-            if outcome == "failed":
-                return self.fail(f"adjustment '{name}': the arm failed: {info}")
+            outcome, info = yield from self.line(direction, "hand", distance, "grasp", cfg.approach_velocity_scale,
+                                                 guard=blocked)
+            if outcome in ("stopped", "failed"):
+                stuck.add(name)
+            if outcome == "stopped":
+                name += " (stopped: the fingertips or the palm touched)"
+            elif outcome == "failed":
+                # blocked before a touch was felt: the arm holds where it stopped; the close and the grasp
+                # check there tell whether the object is held
+                name += f" (the arm stopped: {info})"
             done.append(name)
             yield from self.compliant_close(force)
         self.servo.move_fingers(s.robot.gripper.closed_position, force)
