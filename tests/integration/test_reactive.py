@@ -14,6 +14,8 @@ from py_trees.common import Status
 
 from bt_manip.api import TaskOutcome, open_task
 from bt_manip.behaviours.reactive_place import ContactWatch
+from bt_manip.bench.pick_place import reactive_goal
+from bt_manip.bench.scenes import goal_for, random_scene
 from bt_manip.geometry import Pose, quat_from_axis_angle, quat_to_matrix
 from bt_manip.msgs import ManipulationResult as M
 from bt_manip.robot import CONFIG_DIR, load_robot
@@ -152,6 +154,23 @@ def test_a_drop_while_lifting_is_lift_failed() -> None:
     assert result.attempted_grasp_results[-1].result_code.name == "LIFT_FAILED"
     assert "dropped the object while lifting" in fb["reactive_lift_servo"]
     assert bb["slips"] > 0 and bb["grip_force"] > 10.0, "the servo raised the grip before the drop"
+
+
+@pytest.mark.slow
+def test_a_forward_adjustment_blocked_by_the_table_stops_and_closes_there(tmp_path: Path) -> None:
+    # bench scene 33 (single, seed 0): the cylinder is first touched on the pads' distal rows only, so
+    # the hand opens and moves forward, its fingertips already on the table: the move stops on the tip
+    # contact (before, the arm was driven into the table until it failed: GRASP_FAILED), is not tried
+    # again, and the close there holds the cylinder
+    scene = random_scene(np.random.default_rng([0, 33]), "single", 33)
+    path = tmp_path / "scene.yaml"
+    path.write_text(yaml.safe_dump(scene.data, sort_keys=False))
+    with open_task("pick_and_place", path, reactive_goal(goal_for(scene), True), seed=33,
+                   options={"warm_up": True}) as task:
+        out = task.run()
+        adjust = task.executive.find("adjust_grasp")[-1].behaviour
+        assert out.status is Status.SUCCESS, feedback(task, "adjust_grasp")
+        assert adjust.outputs["adjustments"] == ["forward (stopped: the fingertips or the palm touched)"], adjust.outputs
 
 
 class GlitchySensors:
