@@ -517,7 +517,8 @@ def _write(rows: list[dict[str, Any]], args: argparse.Namespace, where: dict[str
                           reactive=args.reactive, tree=args.tree, first=args.first, planned=planned)
     command = command_from_args(["bench", "pick-place"], args, {
         "scenes": "--scenes", **({"first": "--first"} if args.first else {}), "kind": "--kind", "seed": "--seed",
-        "known": "--known", "workers": "--workers", "ray": "--ray", "faults": "--faults", "json": "--json"},
+        "known": "--known", "workers": "--workers", "ray": "--ray", "faults": "--faults",
+        **({"reactive": "--reactive"} if args.reactive != "off" else {}), "json": "--json"},
         path_options=tuple(o for o in ("--faults", "--json") if os.path.isabs(str(getattr(args, o[2:]) or ""))))
     record = {**{k: v for k, v in record.items() if k != "rows"}, "command": command, **where, "rows": record["rows"]}
     out = Path(args.json)

@@ -257,3 +257,14 @@ def test_a_campaign_section_says_whether_its_target_is_met():
         "motion_s": {"median": 1.0}, "wall_s": {"median": 1.0}}))
     assert "**interrupted**: 400 of the 1000 scenes planned were run" in partial
     assert "at least 97%: **met** (lower bound 99.05%)" in partial
+
+
+def test_pick_place_records_the_reactive_mode_in_its_command(tmp_path):
+    faults = tmp_path / "no_ik.yaml"
+    faults.write_text("faults:\n  - {service: kinematics, call: all, fail: true}\n")
+    out = tmp_path / "pp.json"
+    assert cli.run(["bench", "pick-place", "--scenes", "1", "--seed", "4", "--faults", str(faults),
+                    "--reactive", "on", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["reactive"] == "on" and " --reactive on " in d["command"], d["command"]
+    assert [r["reactive"] for r in d["rows"]] == [True]
