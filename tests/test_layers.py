@@ -192,7 +192,6 @@ KNOWN_VIOLATIONS = {
     ("place", "bt_manip.services.place_locations"),
     ("reactive", "bt_manip.robot"),
     ("reactive", "bt_manip.services.contexts"),
-    ("reactive", "bt_manip.services.feasibility"),
 }
 
 

@@ -19,8 +19,7 @@ from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode, sensing_p
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose, quat_from_axis_angle, quat_to_matrix
 from bt_manip.language import Port, register_node
-from bt_manip.services.base import PAD_CELLS, PAD_COLUMNS, PAD_ROWS, HandSample
-from bt_manip.services.contexts import object_name
+from bt_manip.services.base import PAD_CELLS, PAD_COLUMNS, PAD_ROWS, HandSample, object_name
 
 
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
