@@ -25,7 +25,7 @@ from bt_manip.language.builtins import ForEach, IfThenElse, SubtreeNode, TryEach
 from bt_manip.language.defaults import default_registry
 from bt_manip.language.loader import load_tree, loads_tree, validate_files
 from bt_manip.language.node import Binding, Bindings, Blackboard, BtDecorator, BtNode
-from bt_manip.language.ports import MISSING, Port, PortError, PortTypes, register_port_type
+from bt_manip.language.ports import MISSING, Port, PortError, PortTypes
 from bt_manip.language.registry import ENTRY_POINT_GROUP, NodeType, Registry, RegistryError, register_node
 from bt_manip.language.spec import Literal, NodeSpec, Ref, SubtreeDef, TreeSpec, VarDecl
 
@@ -34,5 +34,5 @@ __all__ = [
     "BuiltTree", "IfThenElse", "Literal", "NodeInfo", "NodeSpec", "NodeType", "Port", "PortError", "PortTypes", "Ref",
     "Registry", "RegistryError", "SubtreeDef", "SubtreeNode", "TreeSpec", "TryEach", "ForEach", "VarDecl", "build",
     "convert_inputs", "default_registry", "load_tree", "loads_tree", "make_node", "register_builtins", "register_node",
-    "register_port_type", "validate_files",
+    "validate_files",
 ]

@@ -218,10 +218,6 @@ def _standard_types() -> dict[str, Converter]:
     return out
 
 
-_LEGACY: dict[str, Converter] = {}
-"""Types added by the deprecated module-level :func:`register_port_type` (every new table includes them)."""
-
-
 class PortTypes:
     """The port type names one registry knows, with their converters.
 
@@ -235,7 +231,7 @@ class PortTypes:
     @classmethod
     def standard(cls) -> PortTypes:
         """A new table of the built-in types."""
-        return cls({**_standard_types(), **_LEGACY})
+        return cls(_standard_types())
 
     def copy(self) -> PortTypes:
         """An independent table with the same types."""
@@ -299,18 +295,3 @@ class PortTypes:
         if minimum is not None and isinstance(result, (int, float)) and not isinstance(result, bool) and result < minimum:
             raise ValueError(f"must be at least {minimum}, got {result}")
         return result
-
-
-def register_port_type(name: str, converter: Converter) -> None:
-    """Deprecated: add a port type to every registry made after the call.
-
-    Port types belong to a registry: use ``registry.add_port_type(name, converter)`` (a node package
-    does so in its ``register(registry)``; a message class in :data:`bt_manip.msgs.MESSAGES` is a port
-    type of every registry already). Kept so that older node modules still load.
-
-    Raises:
-        BtManipError: the name is already a port type.
-    """
-    if name in _LEGACY or name in _standard_types() or name.startswith("list["):
-        raise BtManipError(f"port type '{name}' is already registered")
-    _LEGACY[name] = converter

@@ -23,7 +23,6 @@ from bt_manip.language import (
     loads_tree,
     make_node,
     register_node,
-    register_port_type,
 )
 from bt_manip.language import registry as registry_module
 
@@ -203,16 +202,6 @@ def test_port_types_belong_to_a_registry() -> None:
     assert "odd_test" not in reg.port_types and "even_test" in copy.port_types
     assert "even_test" not in default_registry().port_types and "even_test" not in Registry().port_types
     assert "list[PickupGoal]" in Registry().port_types and "list[nope]" not in Registry().port_types
-
-
-def test_deprecated_module_level_register_port_type() -> None:
-    """The old call still works: the type is in every registry made afterwards."""
-    register_port_type("legacy_even_test", _even)
-    with pytest.raises(BtManipError, match="already registered"):
-        register_port_type("legacy_even_test", _even)
-    with pytest.raises(BtManipError, match="already registered"):
-        register_port_type("int", _even)
-    assert "legacy_even_test" in Registry().port_types
 
 
 def test_default_registry_is_explicit_and_new_each_call() -> None:
