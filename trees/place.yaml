@@ -28,6 +28,17 @@ subtrees:
         children:
           - MoveArmTo: {name: move_to_preplace, joints: $plan.preplace_q, goal: $goal, stage: move, seed: $seed,
                         failure_code: MOVE_ARM_FAILED, continuation: true}
+          # the object may have fallen out of the hand on the way: releasing an empty hand is no place
+          - Selector:
+              name: check_still_held
+              children:
+                - CheckGrasp: {name: still_holding_at_preplace}
+                - Sequence:
+                    name: dropped_on_the_way
+                    children:
+                      - DetachObject: {name: forget_dropped_object, goal: $goal, forget: true}
+                      - Fail: {name: object_dropped_on_the_way, code: PLACE_FAILED,
+                               message: the object fell out of the hand on the way to the place}
           # use_reactive_place: descend past the place pose until the hand's sensors feel the surface
           - Selector:
               name: descend_open_loop_or_reactive

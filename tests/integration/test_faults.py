@@ -130,6 +130,14 @@ def test_descent_aborting_leaves_the_object_reported_in_the_hand_and_so_it_is() 
     assert ep.attached == ["box1"] == ep.truth["held"]
 
 
+def test_target_dropped_on_the_way_to_the_place_is_place_failed_not_a_false_success() -> None:
+    ep = episode({"node": "move_to_preplace", "world": "drop_target", "at": 0.5}, tree="pick_and_place")
+    assert ep.result("pickup") == "SUCCESS"
+    assert ep.place_executed == [("PLACE_FAILED", False)] and ep.result("place") == "FAILED"
+    assert ep.attached == [] == ep.truth["held"]
+    assert ep.reason == "the object fell out of the hand on the way to the place"
+
+
 def test_every_campaign_kind_draws_a_valid_entry_and_the_plan_is_reproducible() -> None:
     from bt_manip.faults import table_of
 
