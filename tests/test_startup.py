@@ -1,4 +1,4 @@
-"""Start-up: the run path without torch once the chain tables are cached; ``bt-manip bench startup``."""
+"""Start-up: the run path without torch (the chain tables come from the URDF); ``bt-manip bench startup``."""
 
 from __future__ import annotations
 
@@ -33,14 +33,12 @@ def probe() -> str:
 
 
 def fill_cache() -> None:
-    """The tables in this session's cache (the suite's ``BT_MANIP_CACHE_DIR``, which children inherit)."""
+    """The self-collision grids in this session's cache (the suite's ``BT_MANIP_CACHE_DIR``, which
+    children inherit)."""
     from bt_manip.robot import load_robot
     from bt_manip.services.collision import PybulletPlanningScene
-    from bt_manip.services.kinematics import TorchKinematics
 
-    robot = load_robot("panda")
-    TorchKinematics(robot)
-    PybulletPlanningScene(robot).close()
+    PybulletPlanningScene(load_robot("panda")).close()
 
 
 def test_run_path_does_not_import_torch() -> None:

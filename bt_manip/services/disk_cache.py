@@ -1,10 +1,9 @@
 """Tables that services compute once per robot description, kept on disk between processes.
 
-The kinematics' compiled chain (:mod:`bt_manip.services.kinematics`) and the planning scene's
-self-collision grids (:mod:`bt_manip.services.collision`) depend only on the robot's URDF
-(and its collision meshes), a few settings and the code that computes them. Building them costs
-seconds (torch and pytorch-kinematics are imported for the chain alone; the grids take tens of
-thousands of pybullet distance queries); reading them back costs milliseconds.
+The planning scene's self-collision grids (:mod:`bt_manip.services.collision`) depend only on the
+robot's URDF (and its collision meshes), a few settings and the code that computes them. Building
+them costs seconds (tens of thousands of pybullet distance queries); reading them back costs
+milliseconds.
 
 An entry is one ``.npz`` file (numpy arrays, no pickles) in :func:`cache_dir`, named by the kind and
 a digest of its key; the key itself is stored in the file and compared when it is read. A
@@ -110,7 +109,7 @@ def load(kind: str, key: Mapping[str, Any], required: tuple[str, ...] = ()) -> d
     """The arrays of an entry, or None (a miss, caching disabled, or a bad entry: logged).
 
     Args:
-        kind: The table's kind (the file name's prefix), e.g. ``"chain"``.
+        kind: The table's kind (the file name's prefix), e.g. ``"self_grids"``.
         key: Plain data (JSON-serialisable; numpy arrays allowed) that determines the table.
         required: Array names the entry must hold; one missing makes it a bad entry.
     """

@@ -1,18 +1,14 @@
-"""Forward and inverse kinematics of the arm (pytorch-kinematics chain, batched numpy kernels).
+"""Forward and inverse kinematics of the arm (compiled joint tables from the URDF, batched numpy kernels).
 
-The kinematic chain ``robot_frame -> hand_frame`` is parsed from the robot's URDF by
-pytorch-kinematics (:func:`pytorch_kinematics.build_serial_chain_from_urdf`, float64, CPU); its
-joint origins and axes are then compiled into a compact batched float64 kernel (one static
-transform and one axis per arm joint) that evaluates FK, the geometric Jacobian and the IK
-iterations. pk's own batched FK/Jacobian costs ~20 ms per call for 800 configurations on this
-machine (torch overhead per frame); the compiled kernel costs ~0.5 ms, which is what makes
-batched IK of ~100 targets with 8 seeds take tens of milliseconds. The chain object stays
-available as :attr:`TorchKinematics.chain` for torch users (autograd, GPU).
-
-The compiled tables are cached on disk (:mod:`bt_manip.services.disk_cache`), keyed by the URDF's
-hash, the chain's ends and joints, this module's code and pytorch-kinematics' version: with a
-cached entry neither torch nor pytorch-kinematics is imported until :attr:`TorchKinematics.chain`
-is asked for (importing them costs seconds).
+The kinematic chain ``robot_frame -> hand_frame`` is taken from the URDF's kinematic tree
+(:class:`bt_manip.kinematic_tree.KinematicTree`: joint origins and axes in float64, exactly as the
+URDF gives them) and compiled into a compact batched float64 kernel (one static transform and one
+axis per arm joint) that evaluates FK, the geometric Jacobian and the IK iterations. Compiling
+needs neither torch nor pytorch-kinematics. pytorch-kinematics' own batched FK/Jacobian costs ~20 ms
+per call for 800 configurations on this machine (torch overhead per frame); the compiled kernel
+costs ~0.5 ms, which is what makes batched IK of ~100 targets with 8 seeds take tens of
+milliseconds. The pytorch-kinematics chain stays available as :attr:`TorchKinematics.chain` for
+torch users (autograd, GPU), built (and torch imported) only when asked for.
 
 IK is Levenberg-Marquardt (damping ``0.1 E + 1e-3``, after Sugihara 2011) on the geometric
 Jacobian, with joint-limit projection after every step (a joint at a limit that the step pushes
@@ -30,24 +26,22 @@ import contextlib
 import io
 import logging
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from bt_manip.errors import ServiceError, choices_text
 from bt_manip.geometry import FloatArray, Pose, quat_to_matrix
+from bt_manip.kinematic_tree import FIXED, REVOLUTE, KinematicTree
 from bt_manip.robot import RobotModel
-from bt_manip.services import disk_cache
 from bt_manip.services.base import IKResult
+from bt_manip.urdf import read_urdf
 
 log = logging.getLogger(__name__)
 
 #: Convergence thresholds of an IK answer (checked by FK).
 POSITION_TOLERANCE = 1e-3  # m
 ORIENTATION_TOLERANCE = 1e-2  # rad
-#: The arrays of a cached chain entry.
-_TABLES = ("static", "tail_name", "tail_joint", "tail_mat")
 #: IK iterations over which a problem must make progress (5% less error) to keep iterating.
 STALL_WINDOW = 8
 
@@ -107,8 +101,6 @@ class TorchKinematics:
         max_iterations: LM iterations of the second round of seeds.
         first_round_iterations: LM iterations of the first round (most targets converge there).
         first_round_seeds: Seeds of the first round without ``q_near`` (home + random ones).
-        cache: Read and write the compiled tables in the disk cache (also off with
-            ``BT_MANIP_NO_CACHE=1``); a bad entry is logged and rebuilt.
         compiled: Run the IK iterations, the IK errors and FK in the compiled loops of
             :mod:`bt_manip.services.ik_kernel` (numba, loaded at the first call); False: the
             numpy reference path (the same iterations; the tests compare the two).
@@ -118,7 +110,7 @@ class TorchKinematics:
     """
 
     def __init__(self, robot: RobotModel, max_iterations: int = 60, first_round_iterations: int = 30,
-                 first_round_seeds: int = 2, cache: bool = True, compiled: bool = True) -> None:
+                 first_round_seeds: int = 2, compiled: bool = True) -> None:
         self.robot = robot
         self.compiled = compiled
         self.max_iterations = max_iterations
@@ -128,15 +120,7 @@ class TorchKinematics:
         self.lower = np.asarray(robot.lower, dtype=float)
         self.upper = np.asarray(robot.upper, dtype=float)
         self._chain: Any = None
-        key = self._cache_key() if cache and disk_cache.enabled() else None
-        tables = None if key is None else disk_cache.load("chain", key, _TABLES)
-        if tables is not None and not self._use_tables(tables):
-            log.warning("cached chain tables of %s do not fit the robot: rebuilding them", robot.urdf_path.name)
-            tables = None
-        if tables is None:
-            self._compile()
-            if key is not None:
-                disk_cache.store("chain", key, self._tables())
+        self._compile()
         self._tip_joint, tail = self._tails[robot.hand.hand_frame]
         self._tip_tail = np.ascontiguousarray(tail, dtype=float)
 
@@ -144,7 +128,8 @@ class TorchKinematics:
     @property
     def chain(self) -> Any:
         """The pytorch-kinematics chain ``robot_frame -> hand_frame`` (float64, CPU), built (and torch
-        imported) on first use: the kernels here run on the compiled tables alone."""
+        imported) on first use: the kernels here run on the compiled tables alone. The tests hold its
+        FK equal to :meth:`fk` to float32 rounding (pytorch-kinematics keeps the origins in float32)."""
         if self._chain is None:
             self._chain = self._build_chain()
         return self._chain
@@ -171,69 +156,52 @@ class TorchKinematics:
                                f"joints {list(names)}, but the robot's arm_joints are {list(robot.arm_joints)}")
         return chain
 
-    def _cache_key(self) -> dict[str, Any]:
-        """What the compiled tables depend on: the URDF, the chain's ends and joints, this module's
-        code and the URDF parser's version."""
-        from importlib.metadata import PackageNotFoundError, version
-
-        try:
-            pk_version = version("pytorch-kinematics")
-        except PackageNotFoundError:
-            pk_version = "none"
-        robot = self.robot
-        return {"urdf": disk_cache.file_digest(robot.urdf_path), "root": robot.hand.robot_frame,
-                "tip": robot.hand.hand_frame, "joints": list(robot.arm_joints),
-                "code": disk_cache.file_digest(Path(__file__)), "pytorch_kinematics": pk_version}
-
     def _compile(self) -> None:
-        """Build the chain with pytorch-kinematics and compile it into the kernels' tables.
+        """Compile the chain ``robot_frame -> hand_frame`` of the URDF's kinematic tree
+        (:class:`~bt_manip.kinematic_tree.KinematicTree`, float64 from the URDF) into the kernels' tables.
 
         Each joint frame is re-expressed with its z along the joint axis (frame' = frame @ align),
         so a joint is a static transform S[i] followed by a rotation about z; every fixed frame is
         composed into S. A link is (index of the last joint before it, or -1, and a tail transform
         from that joint's frame').
         """
+        robot = self.robot
+        root, tip = robot.hand.robot_frame, robot.hand.hand_frame
+        tree = KinematicTree.from_urdf(read_urdf(robot.urdf_path))
+        pos = {n: k for k, n in enumerate(tree.links)}
+        path = [pos[tip]] if tip in pos else []
+        while path and path[-1] != pos.get(root, -2) and tree.parent[path[-1]] >= 0:
+            path.append(int(tree.parent[path[-1]]))
+        if root not in pos or not path or path[-1] != pos[root]:
+            missing = [f for f in (root, tip) if f not in pos]
+            why = (f"no link {choices_text(missing)}; links: {choices_text(tree.links)}" if missing
+                   else f"'{root}' is not an ancestor of '{tip}'")
+            raise ServiceError(f"cannot build the kinematic chain {root} -> {tip} from {robot.urdf_path.name}: {why}")
+        path.reverse()
+        names = [tree.joints[k] for k in path[1:] if tree.jtype[k] != FIXED]
+        if names != list(robot.arm_joints):
+            raise ServiceError(f"the chain {root} -> {tip} of {robot.urdf_path.name} has the movable "
+                               f"joints {names}, but the robot's arm_joints are {list(robot.arm_joints)}")
         static: list[FloatArray] = []
-        tails: dict[str, tuple[int, FloatArray]] = {}
+        tails: dict[str, tuple[int, FloatArray]] = {root: (-1, np.eye(4))}
         acc = np.eye(4)
         prev_align_t = np.eye(4)
         joint = -1
-        for frame in self.chain._serial_frames:
-            lo = np.eye(4) if frame.link.offset is None else frame.link.offset.get_matrix()[0].numpy()
-            jo = np.eye(4) if frame.joint.offset is None else frame.joint.offset.get_matrix()[0].numpy()
-            acc = acc @ lo @ jo
-            jt = frame.joint.joint_type
-            if jt == "revolute":
+        for k in path[1:]:
+            acc = acc @ tree.const[k]
+            if tree.jtype[k] == REVOLUTE:
                 align = np.eye(4)
-                align[:3, :3] = _align_z(frame.joint.axis.numpy().astype(float))
+                align[:3, :3] = _align_z(tree.axis[k])
                 static.append(prev_align_t @ acc @ align)
                 prev_align_t = align.T.copy()
                 acc = np.eye(4)
                 joint += 1
-            elif jt != "fixed":
-                raise ServiceError(f"joint '{frame.joint.name}' of the arm chain is '{jt}'; only revolute "
+            elif tree.jtype[k] != FIXED:
+                raise ServiceError(f"joint '{tree.joints[k]}' of the arm chain is prismatic; only revolute "
                                    "and fixed joints are supported")
-            tails[frame.name.strip()] = (joint, prev_align_t @ acc if joint >= 0 else acc.copy())
+            tails[tree.links[k]] = (joint, prev_align_t @ acc if joint >= 0 else acc.copy())
         self._static = np.ascontiguousarray(np.stack(static), dtype=float)  # (dof, 4, 4)
         self._tails = tails
-
-    def _tables(self) -> dict[str, np.ndarray]:
-        return {"static": self._static, "tail_name": np.array(list(self._tails)),
-                "tail_joint": np.array([j for j, _ in self._tails.values()], dtype=np.int64),
-                "tail_mat": np.stack([t for _, t in self._tails.values()])}
-
-    def _use_tables(self, t: dict[str, np.ndarray]) -> bool:
-        """Take cached tables; False when their shapes do not fit this robot."""
-        static, names, joints, mats = t["static"], t["tail_name"], t["tail_joint"], t["tail_mat"]
-        n = len(names)
-        if (static.shape != (self.dof, 4, 4) or joints.shape != (n,) or mats.shape != (n, 4, 4)
-                or self.robot.hand.hand_frame not in set(names.tolist())
-                or joints.size and (joints.min() < -1 or joints.max() >= self.dof)):
-            return False
-        self._static = np.ascontiguousarray(static, dtype=float)
-        self._tails = {str(name): (int(j), np.asarray(m, dtype=float)) for name, j, m in zip(names, joints, mats,
-                                                                                           strict=True)}
-        return True
 
     # ------------------------------------------------------------------ kernels
     @property

@@ -1,9 +1,8 @@
-"""The disk cache of compiled tables: the kinematics' chain tables and the planning scene's
-self-collision grids, hit, miss, corrupt, stale and disabled entries."""
+"""The disk cache of compiled tables (the planning scene's self-collision grids): hit, miss,
+corrupt, stale and disabled entries."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import shutil
@@ -14,7 +13,6 @@ import pytest
 
 from bt_manip.services import disk_cache
 from bt_manip.services.collision import PybulletPlanningScene
-from bt_manip.services.kinematics import TorchKinematics
 
 
 @pytest.fixture
@@ -30,10 +28,6 @@ def entries(folder: Path, kind: str) -> list[Path]:
     return sorted(folder.glob(f"{kind}-*.npz"))
 
 
-def no_compile(self: TorchKinematics) -> None:
-    raise AssertionError("the chain was compiled although its tables are cached")
-
-
 def test_cache_dir_follows_xdg(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.delenv(disk_cache.ENV_DIR, raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
@@ -42,86 +36,80 @@ def test_cache_dir_follows_xdg(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) 
     assert disk_cache.cache_dir() == tmp_path / "mine"
 
 
-def test_chain_tables_miss_then_hit(cache: Path, robot, monkeypatch: pytest.MonkeyPatch) -> None:
-    built = TorchKinematics(robot)
-    assert len(entries(cache, "chain")) == 1
-    monkeypatch.setattr(TorchKinematics, "_compile", no_compile)
-    loaded = TorchKinematics(robot)
-    q = np.random.default_rng(0).uniform(robot.lower, robot.upper, size=(20, robot.dof))
-    np.testing.assert_array_equal(loaded.fk(q), built.fk(q))
-    assert loaded.link_names == built.link_names
-    target = built.fk(q[:5])
-    np.testing.assert_array_equal(loaded.ik(target).solutions, built.ik(target).solutions)
-    # the torch chain is still there for whoever asks
-    assert tuple(loaded.chain.get_joint_parameter_names()) == tuple(robot.arm_joints)
+KEY = {"urdf": "digest", "joints": ["a", "b"], "limits": np.array([0.5, 1.5])}
+TABLES = {"static": np.arange(24.0).reshape(2, 3, 4), "names": np.array(["x", "y"])}
 
 
-def test_corrupt_chain_entry_is_rebuilt(cache: Path, robot, caplog: pytest.LogCaptureFixture) -> None:
-    reference = TorchKinematics(robot)
-    (entry,) = entries(cache, "chain")
+def test_entry_miss_then_hit(cache: Path) -> None:
+    assert disk_cache.load("table", KEY, ("static",)) is None
+    disk_cache.store("table", KEY, TABLES)
+    assert len(entries(cache, "table")) == 1
+    got = disk_cache.load("table", KEY, ("static", "names"))
+    assert got is not None and got.keys() == TABLES.keys()
+    for name, value in TABLES.items():
+        np.testing.assert_array_equal(got[name], value)
+
+
+def test_corrupt_entry_is_a_logged_miss(cache: Path, caplog: pytest.LogCaptureFixture) -> None:
+    disk_cache.store("table", KEY, TABLES)
+    (entry,) = entries(cache, "table")
     entry.write_bytes(b"PK\x03\x04 not a zip file at all")
     with caplog.at_level(logging.WARNING, logger="bt_manip.services.disk_cache"):
-        kin = TorchKinematics(robot)
+        assert disk_cache.load("table", KEY) is None
     assert "unreadable" in caplog.text and "rebuilding" in caplog.text
-    np.testing.assert_array_equal(kin.fk(robot.home), reference.fk(robot.home))
-    assert disk_cache.load("chain", kin._cache_key(), ("static",)) is not None  # written anew
 
 
-def test_stale_and_misfit_chain_entries_are_rebuilt(cache: Path, robot, caplog: pytest.LogCaptureFixture) -> None:
-    kin = TorchKinematics(robot)
-    key = kin._cache_key()
-    (entry,) = entries(cache, "chain")
+def test_stale_and_incomplete_entries_are_logged_misses(cache: Path, caplog: pytest.LogCaptureFixture) -> None:
+    disk_cache.store("table", KEY, TABLES)
+    (entry,) = entries(cache, "table")
     # an entry at this key's file written for another key (a digest collision or a hand-copied file)
-    other = disk_cache.store("chain", {**key, "tip": "elsewhere"}, kin._tables())
+    other = disk_cache.store("table", {**KEY, "urdf": "elsewhere"}, TABLES)
     assert other is not None
     shutil.copy(other, entry)
     with caplog.at_level(logging.WARNING):
-        TorchKinematics(robot)
+        assert disk_cache.load("table", KEY) is None
     assert "written for another key" in caplog.text
-    # tables of the right key but the wrong shapes
     caplog.clear()
-    disk_cache.store("chain", key, {**kin._tables(), "static": np.zeros((3, 4, 4))})
+    disk_cache.store("table", KEY, {"static": TABLES["static"]})
     with caplog.at_level(logging.WARNING):
-        again = TorchKinematics(robot)
-    assert "do not fit" in caplog.text
-    np.testing.assert_array_equal(again.fk(robot.home), kin.fk(robot.home))
+        assert disk_cache.load("table", KEY, ("static", "names")) is None
+    assert "lacks names" in caplog.text
 
 
-def test_an_edited_urdf_is_a_miss(cache: Path, robot, tmp_path: Path) -> None:
-    TorchKinematics(robot)
+def test_an_edited_urdf_or_mesh_changes_the_digest(robot, tmp_path: Path) -> None:
     copy = tmp_path / "robot" / robot.urdf_path.name
     shutil.copytree(robot.urdf_path.parent, copy.parent)
-    copy.write_text(copy.read_text() + "\n<!-- edited -->\n")
-    TorchKinematics(dataclasses.replace(robot, urdf_path=copy))
-    assert len(entries(cache, "chain")) == 2
-    # a collision mesh is part of the URDF's digest too
     before = disk_cache.urdf_digest(copy)
+    assert before == disk_cache.urdf_digest(robot.urdf_path)
+    copy.write_text(copy.read_text() + "\n<!-- edited -->\n")
+    edited = disk_cache.urdf_digest(copy)
+    assert edited != before
+    # a collision mesh is part of the URDF's digest too
     mesh = next((copy.parent / "meshes" / "collision").glob("*.obj"))
     mesh.write_text(mesh.read_text() + "\n# edited\n")
-    assert disk_cache.urdf_digest(copy) != before
+    assert disk_cache.urdf_digest(copy) != edited
 
 
-def test_disabled_cache_neither_reads_nor_writes(cache: Path, robot, monkeypatch: pytest.MonkeyPatch) -> None:
-    TorchKinematics(robot, cache=False)
-    assert not cache.exists()
+def test_disabled_cache_neither_reads_nor_writes(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(disk_cache.ENV_DISABLE, "1")
-    TorchKinematics(robot)
+    assert disk_cache.store("table", KEY, TABLES) is None
     assert not cache.exists()
     monkeypatch.setenv(disk_cache.ENV_DISABLE, "0")
-    TorchKinematics(robot)
-    assert len(entries(cache, "chain")) == 1
+    disk_cache.store("table", KEY, TABLES)
+    monkeypatch.setenv(disk_cache.ENV_DISABLE, "1")
+    assert disk_cache.load("table", KEY) is None
+    assert len(entries(cache, "table")) == 1
 
 
-def test_unwritable_cache_folder_is_logged(tmp_path: Path, robot, monkeypatch: pytest.MonkeyPatch,
+def test_unwritable_cache_folder_is_logged(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                            caplog: pytest.LogCaptureFixture) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("a file where the folder should be")
     monkeypatch.setenv(disk_cache.ENV_DIR, str(blocker / "cache"))
     monkeypatch.delenv(disk_cache.ENV_DISABLE, raising=False)
     with caplog.at_level(logging.WARNING):
-        kin = TorchKinematics(robot)
+        assert disk_cache.store("table", KEY, TABLES) is None
     assert "cannot write the cache entry" in caplog.text
-    assert kin.fk(robot.home).shape == (4, 4)
 
 
 def test_self_grids_miss_then_hit(cache: Path, robot, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -130,6 +130,21 @@ def test_ik_edge_cases(robot, kin):
         kin.ik([Pose(), Pose()], q_near=np.zeros((3, 7)))
 
 
+def test_fk_matches_pytorch_kinematics_to_float32(robot, kin):
+    """The compiled tables (float64 from the URDF) against pytorch-kinematics' chain, which keeps
+    the joint origins in float32: every chain link equal to float32 rounding (~1e-7 m / rad)."""
+    import torch
+
+    q = random_configs(robot, 20, seed=8)
+    frames = kin.chain.forward_kinematics(torch.as_tensor(q), end_only=False)
+    assert set(kin.link_names) <= set(frames)
+    worst = 0.0
+    for link in kin.link_names:
+        pk_t = frames[link].get_matrix().numpy()
+        worst = max(worst, float(np.max(np.abs(kin.fk(q, link) - pk_t))))
+    assert 0.0 < worst < 1e-6
+
+
 def test_chain_mismatch_is_a_service_error(robot):
     other = dataclasses.replace(robot, hand=dataclasses.replace(robot.hand, arm_joints=robot.arm_joints[:6]))
     with pytest.raises(ServiceError, match="movable joints .* but the robot's arm_joints are"):
