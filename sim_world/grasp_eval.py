@@ -52,7 +52,6 @@ import logging
 import math
 import re
 import tempfile
-import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -65,6 +64,7 @@ from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, quat_angle, quat
 from bt_manip.robot import RobotModel, resolve_asset
 from bt_manip.services.grasp_database import GraspRecord, ModelRecord
 from bt_manip.services.hand_geometry import HandGeometry
+from bt_manip.urdf import read_urdf
 from sim_world._native import new_client, quiet
 from sim_world.perception import model_id_of, model_key
 from sim_world.scene import ObjectSpec, load_scene, scene_names
@@ -187,39 +187,10 @@ def models_of_scene(scene: str) -> list[ModelRecord]:
 def hand_urdf(robot: RobotModel, out_dir: Path) -> Path:
     """Write a URDF of the robot's hand alone (``attach_link`` and every link below it); returns its path.
 
-    Mesh references are made absolute (relative to the robot's URDF directory).
+    Mesh references are made absolute (:meth:`bt_manip.urdf.Urdf.subtree_xml`).
     """
-    root = ET.parse(robot.urdf_path).getroot()
-    links = {e.get("name", ""): e for e in root.findall("link")}
-    joints = root.findall("joint")
-    keep = {robot.hand.attach_link}
-    changed = True
-    kept_joints: list[ET.Element] = []
-    while changed:
-        changed = False
-        for j in joints:
-            parent = j.find("parent").get("link", "")  # type: ignore[union-attr]
-            child = j.find("child").get("link", "")  # type: ignore[union-attr]
-            if parent in keep and child not in keep:
-                keep.add(child)
-                kept_joints.append(j)
-                changed = True
-    new = ET.Element("robot", {"name": f"{robot.name}_hand"})
-    base = robot.urdf_path.parent
-    for name in [robot.hand.attach_link] + [j.find("child").get("link", "") for j in kept_joints]:  # type: ignore[union-attr]
-        link = links[name]
-        for mesh in link.iter("mesh"):
-            fn = mesh.get("filename", "")
-            for prefix in ("package://", "file://"):
-                if fn.startswith(prefix):
-                    fn = fn[len(prefix):]
-            p = Path(fn)
-            mesh.set("filename", str(p if p.is_absolute() else (base / p).resolve()))
-        new.append(link)
-    for j in kept_joints:
-        new.append(j)
     path = out_dir / f"{robot.name}_hand.urdf"
-    ET.ElementTree(new).write(path)
+    path.write_text(read_urdf(robot.urdf_path).subtree_xml(robot.hand.attach_link, f"{robot.name}_hand"))
     return path
 
 

@@ -41,10 +41,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from bt_manip.errors import BtManipError
+from bt_manip.errors import BtManipError, ServiceError
 from bt_manip.geometry import FloatArray, Pose, matrix_to_quat, rot_z
 from bt_manip.robot import resolve_asset
 from bt_manip.services.object_model import ModelRecord
+from bt_manip.urdf import read_urdf
 
 #: Surface sampling step (m) of the model point sets.
 SAMPLE_SPACING = 0.003
@@ -195,28 +196,22 @@ def mesh_file(mesh: str) -> Path:
     return path
 
 
-def _visual_meshes(path: Path, scale: float) -> list[tuple[Path, FloatArray, FloatArray, FloatArray]]:
-    """(mesh file, mesh scale (3,), origin xyz (3,), origin rpy (3,)) of a URDF's visual meshes, scaled
-    by ``scale`` (what the camera sees; the collision geometry may be a coarser decomposition)."""
-    import xml.etree.ElementTree as ET
-
-    out = []
+def _visual_meshes(path: Path, scale: float) -> list[tuple[Path, FloatArray, FloatArray]]:
+    """(mesh file, mesh scale (3,), link frame -> mesh frame (4, 4)) of a URDF's visual meshes
+    (:func:`bt_manip.urdf.read_urdf`), scaled by ``scale`` (what the camera sees; the collision
+    geometry may be a coarser decomposition)."""
     try:
-        root = ET.parse(path).getroot()
-    except (OSError, ET.ParseError) as exc:
+        doc = read_urdf(path)
+    except ServiceError as exc:
         raise RecognitionError(f"recognition: mesh model '{path}': cannot read it ({exc})") from exc
-    for visual in root.iter("visual"):
-        mesh = visual.find("geometry/mesh")
-        if mesh is None:
-            continue
-        f = resolve_asset(mesh.get("filename", ""), path.parent)
-        if f is None:
-            continue
-        origin = visual.find("origin")
-        xyz = np.array([float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()])
-        rpy = np.array([float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()])
-        ms = np.array([float(v) for v in mesh.get("scale", "1 1 1").split()])
-        out.append((f, ms * scale, xyz * scale, rpy))
+    out = []
+    for link in doc.links.values():
+        for visual in link.visuals:
+            if visual.mesh is None:
+                continue
+            origin = visual.origin.copy()
+            origin[:3, 3] *= scale
+            out.append((visual.mesh, np.asarray(visual.scale) * scale, origin))
     return out
 
 
@@ -231,11 +226,11 @@ def _mesh_surface(mesh: str, scale: float, step: float, directions: int = 96) ->
     try:
         bodies = []
         visuals = _visual_meshes(path, scale) if path.suffix.lower() == ".urdf" else []
-        for f, ms, xyz, rpy in visuals:
+        for f, ms, origin in visuals:
             shape = client.createCollisionShape(pybullet.GEOM_MESH, fileName=str(f), meshScale=list(ms),
                                                 flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH)
-            bodies.append(client.createMultiBody(0, shape, basePosition=list(xyz),
-                                                 baseOrientation=list(client.getQuaternionFromEuler(list(rpy)))))
+            bodies.append(client.createMultiBody(0, shape, basePosition=origin[:3, 3].tolist(),
+                                                 baseOrientation=matrix_to_quat(origin[:3, :3]).tolist()))
         if not bodies:
             bodies = [client.loadURDF(str(path), [0, 0, 0], [0, 0, 0, 1], globalScaling=scale)
                       if path.suffix.lower() == ".urdf" else
