@@ -187,7 +187,6 @@ THIRD_PARTY = ("numpy", "py_trees")
 #: Imports not allowed yet, (behaviour module, imported module), for their owners to remove: the
 #: feasibility nodes (pickup, place, place_aware) and the reactive nodes.
 KNOWN_VIOLATIONS = {
-    ("pickup", "bt_manip.services.feasibility"),
     ("pickup", "bt_manip.services.grasp_surroundings"),
     ("place", "bt_manip.services.place_locations"),
     ("reactive", "bt_manip.robot"),

@@ -11,22 +11,24 @@ from py_trees.common import Status
 
 from bt_manip.behaviours.candidates import MakeResult, TestCandidates, result_ports
 from bt_manip.behaviours.reactive import sensing_problem
+from bt_manip.errors import ServiceError
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, ManipulationResult, PickupGoal, PickupResult
 from bt_manip.services.base import FeasibilityTesting, Services
-from bt_manip.services.feasibility import FeasibilityTester
 from bt_manip.services.grasp_surroundings import support_height, surroundings_points
 
 log = logging.getLogger(__name__)
 
 
-def feasibility_tester(s: Services) -> FeasibilityTesting:
-    """The services' feasibility tester (built once per Services bundle)."""
-    tester = s.feasibility
-    if tester is None:
-        tester = FeasibilityTester(s.robot, s.kinematics, s.scene, s.cartesian)
-        s.feasibility = tester
-    return tester
+def feasibility_tester(s: Services, node: str) -> FeasibilityTesting:
+    """The services' feasibility tester.
+
+    Raises:
+        ServiceError: the services have none (``node`` names the asking node).
+    """
+    if s.feasibility is None:
+        raise ServiceError(f"{node}: the services have no feasibility tester (Services.feasibility)")
+    return s.feasibility
 
 
 def _support_z(s: Services, goal: PickupGoal) -> float | None:
@@ -153,8 +155,8 @@ class TestGrasps(TestCandidates):
         return bool(self.read("append"))
 
     def test(self, s: Services, candidates: list[Grasp]) -> Any:
-        return feasibility_tester(s).test_grasps(self.read("goal"), candidates,
-                                                 q_near=np.asarray(s.arm.joint_positions()), rng=s.rng)
+        return feasibility_tester(s, self.name).test_grasps(self.read("goal"), candidates,
+                                                            q_near=np.asarray(s.arm.joint_positions()), rng=s.rng)
 
 
 @register_node

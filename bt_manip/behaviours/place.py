@@ -85,9 +85,9 @@ class TestPlaceLocations(TestCandidates):
         return list(self.read("goal").place_locations)
 
     def test(self, s: Services, candidates: list[Pose]) -> Any:
-        return feasibility_tester(s).test_places(self.read("goal"), candidates, self.read("object_in_hand"),
-                                                 s.hand.finger_positions(),
-                                                 q_near=np.asarray(s.arm.joint_positions()), rng=s.rng)
+        return feasibility_tester(s, self.name).test_places(self.read("goal"), candidates,
+                                                            self.read("object_in_hand"), s.hand.finger_positions(),
+                                                            q_near=np.asarray(s.arm.joint_positions()), rng=s.rng)
 
 
 @register_node

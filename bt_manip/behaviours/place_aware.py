@@ -85,7 +85,7 @@ class OrderGraspsByPlace(BtNode):
         # as it would be without this node
         seq = s.rng.bit_generator.seed_seq
         rng = np.random.default_rng(seq.spawn(1)[0] if isinstance(seq, np.random.SeedSequence) else 0)
-        checks = feasibility_tester(s).check_places(plans, goal, name, rng=rng, enough=max(0, int(self.read("enough"))))
+        checks = feasibility_tester(s, self.name).check_places(plans, goal, name, rng=rng, enough=max(0, int(self.read("enough"))))
         s.record("place_feasibility", time.perf_counter() - t0)
         ordered = order_by_place(checks, str(self.read("mode")))
         self.write("ordered", ordered)

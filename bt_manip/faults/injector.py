@@ -12,6 +12,7 @@ from py_trees.common import Status
 
 from bt_manip.errors import Problem, choices_text
 from bt_manip.faults.table import KINDS, MESSAGE, Fault, FaultError, FaultInjectionError, FaultTable
+from bt_manip.services.defaults import FEASIBILITY_NEEDS, default_feasibility
 
 if TYPE_CHECKING:
     from bt_manip.executive import Executive
@@ -161,17 +162,20 @@ class FaultInjector:
                 if name not in names:
                     raise FaultInjectionError(f"{f.location}: this world offers no world fault '{name}'"
                                               f"; it offers: {choices_text(names) or 'none'}")
-        self.services.feasibility = None  # built with the unwrapped services; again on first use
+        if set(self._proxies) & set(FEASIBILITY_NEEDS):  # the tester holds the unwrapped ones: again on the proxies
+            self.services.feasibility = default_feasibility(self.services)
         if any(f.service == "perception" for f in self.table.faults) and self.services.world_model is not None:
             self.services.world_model.refresh()
 
     def uninstall(self) -> None:
         """Put the wrapped services back in the services bundle (before the world is reset for a reload)."""
+        wrapped = set(self._proxies) & set(FEASIBILITY_NEEDS)
         for name, p in self._proxies.items():
             if getattr(self.services, name) is p:
                 setattr(self.services, name, p.inner)
         self._proxies.clear()
-        self.services.feasibility = None  # built with the proxies; again on first use
+        if wrapped:  # the tester holds the proxies: again on the services
+            self.services.feasibility = default_feasibility(self.services)
 
     def attach(self, executive: Executive) -> None:
         """Check the node names against the executive's tree and observe it.

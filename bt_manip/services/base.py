@@ -634,7 +634,8 @@ class Services:
     #: The hand's sensors, or None when the hand has none (the reactive trees refuse such a robot).
     sensors: HandSensors | None = None
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
-    #: The feasibility tester of grasps and place locations (built on first use when None).
+    #: The feasibility tester of grasps and place locations (None: a bundle of stubs; the
+    #: feasibility nodes refuse it).
     feasibility: FeasibilityTesting | None = None
     #: The collision rules of each stage (None: a bundle of stubs; the motion nodes refuse it).
     collision_rules: CollisionRules | None = None

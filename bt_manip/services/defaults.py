@@ -194,8 +194,16 @@ class PerceptionSync:
         self._perceived = set()
 
 
-def default_feasibility(services: Services) -> FeasibilityTester:
-    """The default feasibility tester on the bundle's kinematics, scene and Cartesian planner."""
+#: The services the default feasibility tester is built on.
+FEASIBILITY_NEEDS = ("kinematics", "scene", "cartesian")
+
+
+def default_feasibility(services: Services) -> FeasibilityTester | UnavailableService:
+    """The default feasibility tester on the bundle's kinematics, scene and Cartesian planner (an
+    :class:`UnavailableService` when one of those is)."""
+    for need in FEASIBILITY_NEEDS:
+        if isinstance(getattr(services, need), UnavailableService):
+            return UnavailableService("feasibility", f"bt_manip.services.feasibility (needs {need})")
     from bt_manip.services.feasibility import FeasibilityTester
 
     return FeasibilityTester(services.robot, services.kinematics, services.scene, services.cartesian)
@@ -211,7 +219,6 @@ def build_services(robot: RobotModel, *, arm: ArmController, hand: HandControlle
     services = Services(robot=robot, arm=arm, hand=hand, perception=perception, clock=clock, sensors=sensors,
                         rng=rng if rng is not None else np.random.default_rng(0), database_planner=database_planner,
                         recogniser=recogniser, collision_rules=StageRules(robot), **planning)
-    if not missing_services(services):
-        services.feasibility = default_feasibility(services)
+    services.feasibility = default_feasibility(services)
     services.world_model = PerceptionSync(services)
     return services

@@ -15,6 +15,7 @@ from py_trees.common import Status
 
 from bt_manip.behaviours import pickup
 from bt_manip.behaviours.pickup import MakePickupResult, PlanGrasps
+from bt_manip.errors import ServiceError
 from bt_manip.language.node import Bindings
 from bt_manip.msgs import (
     Grasp,
@@ -139,6 +140,13 @@ def test_test_grasps_writes_results_in_candidate_order_and_appends_a_second_pass
     assert again.update() is Status.SUCCESS
     assert [g for g, _ in bb["tested"]] == [A, B, C] and [p.grasp for p in bb["plans"]] == [C]
     assert tester.calls == 2 and [stage for stage, _ in s.recorded] == ["feasibility", "feasibility"]
+
+
+def test_test_grasps_without_a_feasibility_tester_names_the_node_and_the_missing_service() -> None:
+    goal = PickupGoal(target=GraspableObject(cluster=CLUSTER))
+    node = pickup.TestGrasps("test", Bindings.of(goal=goal, grasps=[A], plans="$plans", tested="$tested"), services())
+    with pytest.raises(ServiceError, match=r"^test: the services have no feasibility tester \(Services.feasibility\)$"):
+        node.update()
 
 
 def result(goal: PickupGoal, tested: list[Any], attempts: list[Any], error: str = "") -> tuple[Status, Any, Any]:
