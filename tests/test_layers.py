@@ -177,9 +177,11 @@ BEHAVIOURS = ROOT / "behaviours"
 
 #: What a behaviour may import from bt_manip: the contracts (``services/base.py``), the messages
 #: (``msgs``, the goal files of ``goals`` and their located YAML, the failure reasons of ``reasons``),
-#: geometry, errors, the tree language, and the other behaviour modules.
+#: geometry (``geometry``, and ``scene_geometry``: the same over the messages' collision objects, numpy
+#: only), errors, the tree language, and the other behaviour modules.
 ALLOWED = ("bt_manip.services.base", "bt_manip.msgs", "bt_manip.goals", "bt_manip.yamlio", "bt_manip.reasons",
-           "bt_manip.geometry", "bt_manip.errors", "bt_manip.language", "bt_manip.behaviours")
+           "bt_manip.geometry", "bt_manip.scene_geometry", "bt_manip.errors", "bt_manip.language",
+           "bt_manip.behaviours")
 
 #: Besides the standard library: arrays and the behaviour-tree library.
 THIRD_PARTY = ("numpy", "py_trees")
@@ -187,7 +189,6 @@ THIRD_PARTY = ("numpy", "py_trees")
 #: Imports not allowed yet, (behaviour module, imported module), for their owners to remove: the
 #: feasibility nodes (pickup, place, place_aware) and the reactive nodes.
 KNOWN_VIOLATIONS = {
-    ("pickup", "bt_manip.services.grasp_surroundings"),
     ("place", "bt_manip.services.place_locations"),
     ("reactive", "bt_manip.robot"),
     ("reactive", "bt_manip.services.contexts"),

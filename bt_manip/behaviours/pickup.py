@@ -14,8 +14,8 @@ from bt_manip.behaviours.reactive import sensing_problem
 from bt_manip.errors import ServiceError
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, ManipulationResult, PickupGoal, PickupResult
+from bt_manip.scene_geometry import support_height, surroundings_points
 from bt_manip.services.base import FeasibilityTesting, Services
-from bt_manip.services.grasp_surroundings import support_height, surroundings_points
 
 log = logging.getLogger(__name__)
 

@@ -39,8 +39,8 @@ Frames: the cluster's points and every pose are in the robot's ``robot_frame`` (
 base at the origin); lengths in metres.
 
 The bounding box (:mod:`~bt_manip.services.cluster_box`), the hand model
-(:mod:`~bt_manip.services.hand_geometry`) and the surroundings' points and body clearance
-(:mod:`~bt_manip.services.grasp_surroundings`) are in their own modules.
+(:mod:`~bt_manip.services.hand_geometry`), the surroundings' points (:mod:`~bt_manip.scene_geometry`)
+and the body clearance (:mod:`~bt_manip.services.grasp_surroundings`) are in their own modules.
 """
 
 from __future__ import annotations
@@ -154,7 +154,7 @@ class ClusterGraspPlanner:
         tilt: Tilt (rad) of the leaning overhead candidates (0: none).
 
     With ``surroundings`` (the points of the neighbours and walls around the target, see
-    :func:`~bt_manip.services.grasp_surroundings.surroundings_points`) the planner adds the candidates of tight spaces: overhead grasps
+    :func:`~bt_manip.scene_geometry.surroundings_points`) the planner adds the candidates of tight spaces: overhead grasps
     offset across the closing axis in :data:`TIGHT_OFFSET_STEP` steps, round footprints closed every
     10 degrees (:data:`ROUND_YAWS_TIGHT`), leans about the closing axis of half ``tilt`` too, and
     leans towards the closing axis (:data:`TIGHT_LEANS`); candidates whose hand and wrist boxes
@@ -203,7 +203,7 @@ class ClusterGraspPlanner:
         """Grasps for ``target`` from ``target.cluster``, best first (at most ``max_grasps``);
         ``support_z``: the height of the surface it stands on, when known (robot_frame, m);
         ``surroundings``: (M, 3) points (robot_frame) of what stands around it (see
-        :func:`~bt_manip.services.grasp_surroundings.surroundings_points`), when known.
+        :func:`~bt_manip.scene_geometry.surroundings_points`), when known.
 
         Returns:
             Grasps whose ``grasp_pose`` is the hand_frame in robot_frame; empty when the cluster

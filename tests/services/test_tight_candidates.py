@@ -12,8 +12,9 @@ import pytest
 from bt_manip.geometry import Pose, quat_from_axis_angle
 from bt_manip.msgs import CollisionObject
 from bt_manip.robot import load_robot
+from bt_manip.scene_geometry import surface_points, surroundings_points
 from bt_manip.services.grasp_planning import BODY_CLEARANCE, ClusterGraspPlanner
-from bt_manip.services.grasp_surroundings import body_clearance, surface_points, surroundings_points
+from bt_manip.services.grasp_surroundings import body_clearance
 from tests.services.test_grasp_planning import TABLE, box_cluster, cylinder_cluster, target
 
 
