@@ -189,7 +189,6 @@ THIRD_PARTY = ("numpy", "py_trees")
 #: Imports not allowed yet, (behaviour module, imported module), for their owners to remove: the
 #: feasibility nodes (pickup, place, place_aware) and the reactive nodes.
 KNOWN_VIOLATIONS = {
-    ("place", "bt_manip.services.place_locations"),
     ("reactive", "bt_manip.robot"),
     ("reactive", "bt_manip.services.contexts"),
 }

@@ -16,10 +16,23 @@ from typing import Any
 from py_trees.common import Status
 
 from bt_manip.behaviours.outcome import attempt_history
+from bt_manip.errors import ServiceError
 from bt_manip.language import BtNode, Port
 from bt_manip.msgs import AttemptRecord, ManipulationResult, TestedCandidate
 from bt_manip.reasons import summarise_results
 from bt_manip.services.base import Services
+
+
+def required(s: Services, field: str, node: str, what: str) -> Any:
+    """The services' ``field`` (their ``what``, for the message).
+
+    Raises:
+        ServiceError: the services have none (``node`` names the asking node).
+    """
+    value = getattr(s, field)
+    if value is None:
+        raise ServiceError(f"{node}: the services have no {what} (Services.{field})")
+    return value
 
 
 def manipulation_result(make: Callable[..., Any], goal: Any, tested: Sequence[TestedCandidate],

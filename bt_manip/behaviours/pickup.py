@@ -9,9 +9,8 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.behaviours.candidates import MakeResult, TestCandidates, result_ports
+from bt_manip.behaviours.candidates import MakeResult, TestCandidates, required, result_ports
 from bt_manip.behaviours.reactive import sensing_problem
-from bt_manip.errors import ServiceError
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, ManipulationResult, PickupGoal, PickupResult
 from bt_manip.scene_geometry import support_height, surroundings_points
@@ -21,14 +20,8 @@ log = logging.getLogger(__name__)
 
 
 def feasibility_tester(s: Services, node: str) -> FeasibilityTesting:
-    """The services' feasibility tester.
-
-    Raises:
-        ServiceError: the services have none (``node`` names the asking node).
-    """
-    if s.feasibility is None:
-        raise ServiceError(f"{node}: the services have no feasibility tester (Services.feasibility)")
-    return s.feasibility
+    """The services' feasibility tester (a ServiceError naming ``node`` when there is none)."""
+    return required(s, "feasibility", node, "feasibility tester")
 
 
 def _support_z(s: Services, goal: PickupGoal) -> float | None:

@@ -9,22 +9,25 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.behaviours.candidates import MakeResult, TestCandidates, result_ports
+from bt_manip.behaviours.candidates import MakeResult, TestCandidates, required, result_ports
 from bt_manip.behaviours.pickup import feasibility_tester
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose
 from bt_manip.goals import PlaceGoalSpec
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import Grasp, ManipulationResult, PickupGoal, PlaceGoal, PlaceResult
-from bt_manip.services.base import Services, object_name
-from bt_manip.services.place_locations import resolve_locations
+from bt_manip.services.base import PlaceLocator, PlanningScene, Services, object_name
 
 
-def resolve_place_goal(scene: Any, place: PlaceGoalSpec, pickup: PickupGoal, grasp: Grasp | None,
-                       object_pose: Pose, release_height: float) -> PlaceGoal:
+def place_locator(s: Services, node: str) -> PlaceLocator:
+    """The services' place locator (a ServiceError naming ``node`` when there is none)."""
+    return required(s, "place_locations", node, "place locator")
+
+
+def resolve_place_goal(locate: PlaceLocator, scene: PlanningScene, place: PlaceGoalSpec, pickup: PickupGoal,
+                       grasp: Grasp | None, object_pose: Pose, release_height: float) -> PlaceGoal:
     """The PlaceGoal of a place section for the object of ``pickup``, resting at ``object_pose``
-    before it is picked up: its locations resolved (see
-    :func:`~bt_manip.services.place_locations.resolve_locations`), the grasp set when given.
+    before it is picked up: its locations resolved by ``locate`` in ``scene``, the grasp set when given.
 
     Raises:
         ServiceError: an unknown support, or one without a top.
@@ -32,7 +35,7 @@ def resolve_place_goal(scene: Any, place: PlaceGoalSpec, pickup: PickupGoal, gra
     name = object_name(pickup)
     start_support = pickup.collision_support_surface_name
     support = place.goal.collision_support_surface_name or start_support
-    locations = resolve_locations(scene, place, name, start_support, support, object_pose, release_height)
+    locations = locate(scene, place, name, start_support, support, object_pose, release_height)
     goal = replace(place.goal, place_locations=tuple(locations), collision_object_name=name,
                    collision_support_surface_name=support)
     return goal if grasp is None else replace(goal, grasp=grasp)
@@ -54,9 +57,10 @@ class PlanPlaceLocations(BtNode):
 
     def update(self) -> Status:
         s = self.need_services()
+        locate = place_locator(s, self.name)
         t0 = time.perf_counter()
         try:
-            goal = resolve_place_goal(s.scene, self.read("place"), self.read("pickup"), self.read("grasp"),
+            goal = resolve_place_goal(locate, s.scene, self.read("place"), self.read("pickup"), self.read("grasp"),
                                       self.read("object_pose"), float(self.read("release_height")))
         except ServiceError as exc:  # an unknown support, or one without a top: a planning failure
             self.feedback_message = f"cannot resolve the place locations: {exc}"

@@ -15,7 +15,7 @@ import numpy as np
 from py_trees.common import Status
 
 from bt_manip.behaviours.pickup import feasibility_tester
-from bt_manip.behaviours.place import resolve_place_goal
+from bt_manip.behaviours.place import place_locator, resolve_place_goal
 from bt_manip.errors import ServiceError
 from bt_manip.language import BtNode, Port, register_node
 from bt_manip.msgs import GraspPlan, PickupGoal
@@ -71,10 +71,11 @@ class OrderGraspsByPlace(BtNode):
                                      else "feasibility test only: plans unchanged")
             return Status.SUCCESS
         s = self.need_services()
+        locate = place_locator(s, self.name)
         name = object_name(pickup)
         t0 = time.perf_counter()
         try:
-            goal = resolve_place_goal(s.scene, place, pickup, None, s.scene.object_pose(name),
+            goal = resolve_place_goal(locate, s.scene, place, pickup, None, s.scene.object_pose(name),
                                       float(self.read("release_height")))
         except ServiceError as exc:  # the place tree reports it; the pickup goes on as it would alone
             self.write("ordered", plans)

@@ -173,12 +173,13 @@ class Recording:
         """A fresh Services bundle of stubs replaying a copy of the tape."""
         from bt_manip.services.base import Services
         from bt_manip.services.contexts import StageRules
+        from bt_manip.services.place_locations import resolve_locations
 
         tape = copy.deepcopy(self.tape)
         stubs: dict[str, Any] = {f: Replayer(f, tape) if self.present.get(f, True) else None for f in SERVICE_FIELDS}
         return Services(robot=self.robot, clock=StubClock(self.period, self.start_time),
                         rng=np.random.default_rng(self.seed), feasibility=Replayer("feasibility_tester", tape),
-                        collision_rules=StageRules(self.robot), **stubs)
+                        collision_rules=StageRules(self.robot), place_locations=resolve_locations, **stubs)
 
 
 def record(spec: TreeSpec, scene: str, goal: str | Path, seed: int = 0, backend: str = "sim",

@@ -33,6 +33,7 @@ from bt_manip.services.tactile import TIP_CELLS as TIP_CELLS
 from bt_manip.services.tactile import HandSample as HandSample
 
 if TYPE_CHECKING:
+    from bt_manip.goals import PlaceGoalSpec
     from bt_manip.msgs import CollisionObject, Grasp, GraspableObject, GripperTranslation, PickupGoal
     from bt_manip.robot import RobotModel
 
@@ -594,6 +595,23 @@ class FeasibilityTesting(GraspTester, PlaceTester, Protocol):
 
 
 @runtime_checkable
+class PlaceLocator(Protocol):
+    """Where a held object may go: the place locations of a place section, in the order to try them
+    (the default: :func:`bt_manip.services.place_locations.resolve_locations`, the written locations
+    and the free spots of its region in the planning scene)."""
+
+    def __call__(self, scene: PlanningScene, spec: PlaceGoalSpec, held: str, start_support: str, support: str,
+                 start_pose: Pose, lift: float = 0.0) -> list[Pose]:
+        """The object poses (robot_frame) for ``held`` (its collision name), which rested at
+        ``start_pose`` on ``start_support`` before pickup, to go on ``support``, ``lift`` m above resting.
+
+        Raises:
+            ServiceError: an unknown support or object, or a support without a top.
+        """
+        ...
+
+
+@runtime_checkable
 class WorldModel(Protocol):
     """Keeps the planning scene what perception last saw (the robot's belief; the default:
     :class:`bt_manip.services.defaults.PerceptionSync`)."""
@@ -637,6 +655,8 @@ class Services:
     #: The feasibility tester of grasps and place locations (None: a bundle of stubs; the
     #: feasibility nodes refuse it).
     feasibility: FeasibilityTesting | None = None
+    #: Where a held object may go (None: a bundle of stubs; the place nodes refuse it).
+    place_locations: PlaceLocator | None = None
     #: The collision rules of each stage (None: a bundle of stubs; the motion nodes refuse it).
     collision_rules: CollisionRules | None = None
     #: The recogniser perception asks about clusters, when the backend has one.

@@ -3,7 +3,7 @@
 A backend supplies the arm, the hand, its sensors, perception and the clock; everything that plans
 is built here (:func:`build_services`), the same for every backend: kinematics, the planning
 scene, the motion and Cartesian planners, the retimer, the grasp planners, the feasibility tester,
-the collision rules and the world model (:class:`PerceptionSync`).
+the place locations, the collision rules and the world model (:class:`PerceptionSync`).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from bt_manip.services.base import (
     WorldClock,
 )
 from bt_manip.services.contexts import StageRules
+from bt_manip.services.place_locations import resolve_locations
 
 if TYPE_CHECKING:
     from bt_manip.robot import RobotModel
@@ -218,7 +219,8 @@ def build_services(robot: RobotModel, *, arm: ArmController, hand: HandControlle
     planning = build_default_services(robot, times, check_budget)
     services = Services(robot=robot, arm=arm, hand=hand, perception=perception, clock=clock, sensors=sensors,
                         rng=rng if rng is not None else np.random.default_rng(0), database_planner=database_planner,
-                        recogniser=recogniser, collision_rules=StageRules(robot), **planning)
+                        recogniser=recogniser, collision_rules=StageRules(robot), place_locations=resolve_locations,
+                        **planning)
     services.feasibility = default_feasibility(services)
     services.world_model = PerceptionSync(services)
     return services

@@ -28,7 +28,7 @@ from bt_manip.msgs import (
 from bt_manip.msgs import PlaceLocationResultCode as P
 from bt_manip.robot import load_robot
 from bt_manip.services.feasibility import FeasibilityReport
-from bt_manip.services.place_locations import yaw_of
+from bt_manip.services.place_locations import resolve_locations, yaw_of
 
 ROBOT = load_robot("panda")
 TABLE = CollisionObject("table", "box", (0.8, 1.2, 0.04), Pose.of((0.55, 0.0, -0.02)), is_support=True)
@@ -59,7 +59,8 @@ class StubScene:
 
 def services(**kw: Any) -> Any:
     recorded: list[str] = []
-    base = dict(robot=ROBOT, scene=StubScene(TABLE, SHELF, BOX), feasibility=None, rng=np.random.default_rng(0),
+    base = dict(robot=ROBOT, scene=StubScene(TABLE, SHELF, BOX), feasibility=None, place_locations=resolve_locations,
+                rng=np.random.default_rng(0),
                 arm=SimpleNamespace(joint_positions=lambda: ROBOT.home),
                 hand=SimpleNamespace(finger_positions=lambda: (0.025, 0.025)),
                 recorded=recorded, record=lambda stage, t: recorded.append(stage))
@@ -108,6 +109,18 @@ def test_an_unknown_support_fails_naming_it() -> None:
 def test_a_location_with_neither_pose_nor_xy_fails_the_node() -> None:
     status, _, msg = plan_locations(PlaceGoalSpec(locations=(PlaceLocationSpec(),)), services())
     assert status is Status.FAILURE and msg.endswith("a place location gives neither a pose nor an xy")
+
+
+def test_the_place_nodes_without_a_place_locator_or_feasibility_tester_name_the_node_and_the_service() -> None:
+    """A misconfigured bundle is an error of the node (code ERROR), not a place location that fails."""
+    with pytest.raises(ServiceError, match=r"^locations: the services have no place locator \(Services.place_locations\)$"):
+        plan_locations(PlaceGoalSpec(goal=PlaceGoal(place_locations=(Pose.of((0.4, 0.0, 0.06)),))),
+                       services(place_locations=None))
+    goal = PlaceGoal(place_locations=(Pose.of((0.4, 0.0, 0.06)),))
+    node = place.TestPlaceLocations("test", Bindings.of(goal=goal, object_in_hand=Pose.of((0, 0, 0.1)), plans="$p",
+                                                       tested="$t"), services())
+    with pytest.raises(ServiceError, match=r"^test: the services have no feasibility tester \(Services.feasibility\)$"):
+        node.update()
 
 
 class ScriptedTester:

@@ -22,6 +22,7 @@ from bt_manip.msgs import PlaceLocationResultCode as P
 from bt_manip.robot import load_robot
 from bt_manip.services.feasibility import FeasibilityReport
 from bt_manip.services.place_aware import check_places
+from bt_manip.services.place_locations import resolve_locations
 from tests.behaviours.test_place import BOX, SHELF, TABLE, StubScene
 
 ROBOT = load_robot("panda")
@@ -73,6 +74,7 @@ def services(tester: Any, scene: Any = None) -> Any:
     recorded: list[str] = []
     s = SimpleNamespace(robot=ROBOT, scene=scene if scene is not None else AttachingScene(TABLE, SHELF, BOX),
                         kinematics=SimpleNamespace(fk=lambda q: np.eye(4)), feasibility=tester,
+                        place_locations=resolve_locations,
                         rng=np.random.default_rng(0), recorded=recorded,
                         record=lambda stage, t: recorded.append(stage))
     if isinstance(tester, PlacesPerPlan):
