@@ -190,7 +190,6 @@ THIRD_PARTY = ("numpy", "py_trees")
 #: feasibility nodes (pickup, place, place_aware) and the reactive nodes.
 KNOWN_VIOLATIONS = {
     ("reactive", "bt_manip.robot"),
-    ("reactive", "bt_manip.services.contexts"),
 }
 
 

@@ -21,14 +21,13 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
+from bt_manip.behaviours.candidates import required
 from bt_manip.behaviours.outcome import CODE_NAMES, report_failure
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose
 from bt_manip.language import BtNode, Port, register_node
-from bt_manip.msgs import GripperTranslation
-from bt_manip.robot import ReactiveConfig, RobotModel
+from bt_manip.robot import ReactiveConfig
 from bt_manip.services.base import PAD_CELLS, ExecStatus, FingerServo, HandSample, HandSensors, Services
-from bt_manip.services.contexts import stage_context
 
 #: The failure codes a reactive node may report ("" for none).
 CODES = ("", *CODE_NAMES)
@@ -38,11 +37,6 @@ COMMAND_TICKS = 600
 ANCHOR_CONTACT = 0.005
 
 Program = Generator[None, None, Status]
-
-
-def translation_frame(robot: RobotModel, translation: GripperTranslation) -> str:
-    """``"hand"`` or ``"robot"``: the frame a Cartesian planner should read a translation's direction in."""
-    return "hand" if translation.direction.frame_id == robot.hand.hand_frame else "robot"
 
 
 def sensing_problem(s: Services | None) -> str:
@@ -152,9 +146,9 @@ class ReactiveNode(BtNode):
         """
         s = self.s
         start = np.asarray(s.arm.joint_positions(), dtype=float)
+        ctx = required(s, "collision_rules", self.name, "collision rules").context(self.read("goal"), stage)
         t0 = time.perf_counter()
-        res = s.cartesian.line(start, [float(v) for v in direction], float(distance), frame=frame,
-                               ctx=stage_context(s.robot, self.read("goal"), stage),
+        res = s.cartesian.line(start, [float(v) for v in direction], float(distance), frame=frame, ctx=ctx,
                                fingers=s.hand.finger_positions(), anchor_contact=ANCHOR_CONTACT)
         s.record("cartesian_path", time.perf_counter() - t0)
         if len(res.path) < 2:

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode, translation_frame
+from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode
 from bt_manip.language import Port, register_node
 from bt_manip.msgs import GripperTranslation, PickupGoal, from_dict
-from bt_manip.services.base import HandSample
+from bt_manip.services.base import HandSample, translation_frame
 
 
 def drop_reason(node: ReactiveNode, smp: HandSample) -> str:

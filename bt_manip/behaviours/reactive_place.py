@@ -19,11 +19,11 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode, translation_frame
+from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode
 from bt_manip.geometry import Pose
 from bt_manip.language import Port, register_node
 from bt_manip.msgs import GripperTranslation, from_dict
-from bt_manip.services.base import SIDE_CELLS, TIP_CELLS, HandSample
+from bt_manip.services.base import SIDE_CELLS, TIP_CELLS, HandSample, translation_frame
 
 
 @dataclass
