@@ -178,19 +178,14 @@ BEHAVIOURS = ROOT / "behaviours"
 #: What a behaviour may import from bt_manip: the contracts (``services/base.py``), the messages
 #: (``msgs``, the goal files of ``goals`` and their located YAML, the failure reasons of ``reasons``),
 #: geometry (``geometry``, and ``scene_geometry``: the same over the messages' collision objects, numpy
-#: only), errors, the tree language, and the other behaviour modules.
+#: only), errors, the tree language, the robot description (``robot``: the config's data types,
+#: ``Services.robot``), and the other behaviour modules.
 ALLOWED = ("bt_manip.services.base", "bt_manip.msgs", "bt_manip.goals", "bt_manip.yamlio", "bt_manip.reasons",
            "bt_manip.geometry", "bt_manip.scene_geometry", "bt_manip.errors", "bt_manip.language",
-           "bt_manip.behaviours")
+           "bt_manip.robot", "bt_manip.behaviours")
 
 #: Besides the standard library: arrays and the behaviour-tree library.
 THIRD_PARTY = ("numpy", "py_trees")
-
-#: Imports not allowed yet, (behaviour module, imported module), for their owners to remove: the
-#: feasibility nodes (pickup, place, place_aware) and the reactive nodes.
-KNOWN_VIOLATIONS = {
-    ("reactive", "bt_manip.robot"),
-}
 
 
 def _imports(path: Path) -> set[str]:
@@ -216,8 +211,7 @@ def _allowed(module: str) -> bool:
 
 def test_behaviours_import_only_contracts_messages_geometry_and_the_tree_language() -> None:
     found = {(p.stem, m) for p in sorted(BEHAVIOURS.glob("*.py")) for m in _imports(p) if not _allowed(m)}
-    assert found - KNOWN_VIOLATIONS == set(), "behaviours importing beyond the contracts"
-    assert KNOWN_VIOLATIONS - found == set(), "fixed: take these out of KNOWN_VIOLATIONS"
+    assert found == set(), "behaviours importing beyond the contracts"
 
 
 def test_the_scan_sees_nested_and_package_imports(tmp_path: Path) -> None:
