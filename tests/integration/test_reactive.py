@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -230,11 +231,15 @@ def test_an_early_contact_stops_the_descent() -> None:
     assert out.status is Status.SUCCESS, fb
     assert "stopped by contact" in fb
     assert abs(height) < 0.005, height
-    # the hand went on while the contact was confirmed, pressing the box onto the table: it rose off
-    # it (by at most place_back_off) until the wrist force was back near the held baseline, then opened
+    # the stop pressed the box onto the table (the wrist force far from the held baseline); the hand
+    # opened only once the force was back near it: after the stopped arm settled, or after rising off
+    # the table by at most place_back_off (how far depends on how the arm settled)
     reactive = load_robot(CONFIG_DIR / "panda.yaml").hand.reactive
     assert reactive is not None
-    assert 0.0 < outputs["back_off"] <= reactive.place_back_off + 1e-3, outputs
+    pressed = re.search(r"wrist force change ([0-9.]+) -> ([0-9.]+) N", fb)
+    assert pressed is not None, fb
+    assert float(pressed[1]) > reactive.release_wrist_force, fb
+    assert 0.0 <= outputs["back_off"] <= reactive.place_back_off + 1e-3, outputs
     assert outputs["wrist_force_change"] <= reactive.release_wrist_force, outputs
     assert out.objects["box1"].position[2] == pytest.approx(0.06, abs=0.003), "resting on the raised table"
 
