@@ -5,11 +5,10 @@ from __future__ import annotations
 from py_trees.common import Status
 
 from bt_manip.behaviours.outcome import CODE_NAMES, report_failure
-from bt_manip.language import BtNode, Port, register_node
+from bt_manip.language import BtNode, Port
 from bt_manip.services.base import ExecStatus, HandPosture
 
 
-@register_node
 class SetHandPosture(BtNode):
     """Opens (PRE_GRASP, RELEASE) or closes (GRASP, with an effort limit) the hand; RUNNING until done."""
 
@@ -38,7 +37,6 @@ class SetHandPosture(BtNode):
         return report_failure(self, self.read("failure_code"), False, f"hand failed: {why}")
 
 
-@register_node
 class CheckGrasp(BtNode):
     """Succeeds when the hand holds something (fingers stopped apart after closing)."""
 

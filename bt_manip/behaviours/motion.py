@@ -16,7 +16,7 @@ from py_trees.common import Status
 from bt_manip.behaviours.outcome import CODE_NAMES, report_failure
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose
-from bt_manip.language import BtNode, Port, register_node
+from bt_manip.language import BtNode, Port
 from bt_manip.msgs import GripperTranslation, from_dict
 from bt_manip.services.base import (
     ANCHOR_LIMIT_TOLERANCE,
@@ -90,7 +90,6 @@ class ArmMotion(BtNode):
                 self.services.arm.stop()
 
 
-@register_node
 class MoveArmTo(ArmMotion):
     """Plans (OMPL) to a joint goal or a hand pose, times it (TOPP-RA) and executes it."""
 
@@ -147,7 +146,6 @@ def held_start_contacts(s: Services, ctx: CollisionContext, q: np.ndarray) -> Co
     return replace(ctx, allowed=ctx.allowed | frozenset(pairs)) if pairs else ctx
 
 
-@register_node
 class InterpolatedMove(ArmMotion):
     """Moves the hand along a straight line (interpolated IK), honouring min and desired distances."""
 

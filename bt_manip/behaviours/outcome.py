@@ -14,7 +14,7 @@ from typing import Any
 import py_trees
 from py_trees.common import Status
 
-from bt_manip.language import BtDecorator, BtNode, Port, register_node
+from bt_manip.language import BtDecorator, BtNode, Port
 from bt_manip.msgs import (
     AttemptCounts,
     AttemptRecord,
@@ -110,7 +110,6 @@ def attempt_history(tested: list[tuple[Any, Any]], attempts: list[tuple[Any, Any
                           feasible[0] if feasible else None, counts)
 
 
-@register_node
 class Attempt(BtDecorator):
     """Records one candidate's attempt (its result code) in an attempts list; publishes continuation."""
 
@@ -160,7 +159,6 @@ class Attempt(BtDecorator):
         return status
 
 
-@register_node
 class Fail(BtNode):
     """Fails, reporting a result code to the enclosing Attempt."""
 

@@ -11,7 +11,7 @@ from py_trees.common import Status
 
 from bt_manip.behaviours.candidates import MakeResult, TestCandidates, required, result_ports
 from bt_manip.behaviours.reactive import sensing_problem
-from bt_manip.language import BtNode, Port, register_node
+from bt_manip.language import BtNode, Port
 from bt_manip.msgs import Grasp, ManipulationResult, PickupGoal, PickupResult
 from bt_manip.scene_geometry import support_height, surroundings_points
 from bt_manip.services.base import FeasibilityTesting, Services
@@ -47,7 +47,6 @@ def _surroundings(s: Services, goal: PickupGoal) -> np.ndarray | None:
     return surroundings_points(objects, s.robot.base_pose, pts.mean(axis=0))
 
 
-@register_node
 class PlanGrasps(BtNode):
     """Grasp candidates: the goal's desired_grasps, else the database planner, else the cluster planner.
 
@@ -127,7 +126,6 @@ class PlanGrasps(BtNode):
         return Status.SUCCESS
 
 
-@register_node
 class TestGrasps(TestCandidates):
     """Feasibility of every candidate in the original's order; writes results and the feasible plans."""
 
@@ -152,7 +150,6 @@ class TestGrasps(TestCandidates):
                                                             q_near=np.asarray(s.arm.joint_positions()), rng=s.rng)
 
 
-@register_node
 class MakePickupResult(MakeResult):
     """Builds the PickupResult; succeeds when it is SUCCESS. A last attempt that allows no
     continuation ends it LIFT_FAILED (its code) or FAILED, without a grasp."""

@@ -14,7 +14,7 @@ from bt_manip.behaviours.pickup import feasibility_tester
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose
 from bt_manip.goals import PlaceGoalSpec
-from bt_manip.language import BtNode, Port, register_node
+from bt_manip.language import BtNode, Port
 from bt_manip.msgs import Grasp, ManipulationResult, PickupGoal, PlaceGoal, PlaceResult
 from bt_manip.services.base import PlaceLocator, PlanningScene, Services, object_name
 
@@ -41,7 +41,6 @@ def resolve_place_goal(locate: PlaceLocator, scene: PlanningScene, place: PlaceG
     return goal if grasp is None else replace(goal, grasp=grasp)
 
 
-@register_node
 class PlanPlaceLocations(BtNode):
     """Place locations of the goal (poses, or xy + yaw resting on the support), or generated in its region."""
 
@@ -73,7 +72,6 @@ class PlanPlaceLocations(BtNode):
         return Status.SUCCESS
 
 
-@register_node
 class TestPlaceLocations(TestCandidates):
     """Feasibility of every place location in the original's order; writes results and feasible plans."""
 
@@ -94,7 +92,6 @@ class TestPlaceLocations(TestCandidates):
                                                             q_near=np.asarray(s.arm.joint_positions()), rng=s.rng)
 
 
-@register_node
 class MakePlaceResult(MakeResult):
     """Builds the PlaceResult; succeeds when it is SUCCESS. A last attempt that allows no
     continuation ends it RETREAT_FAILED with its location (placed, but the retreat fell short) or

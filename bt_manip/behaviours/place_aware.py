@@ -17,7 +17,7 @@ from py_trees.common import Status
 from bt_manip.behaviours.pickup import feasibility_tester
 from bt_manip.behaviours.place import place_locator, resolve_place_goal
 from bt_manip.errors import ServiceError
-from bt_manip.language import BtNode, Port, register_node
+from bt_manip.language import BtNode, Port
 from bt_manip.msgs import GraspPlan, PickupGoal
 from bt_manip.services.base import object_name
 
@@ -35,7 +35,6 @@ def order_by_place(checks: Sequence[Any], mode: str = "order") -> list[GraspPlan
     return with_place + untested + without
 
 
-@register_node
 class OrderGraspsByPlace(BtNode):
     """Feasible grasp plans, those whose held object has a feasible place first (or only those).
 

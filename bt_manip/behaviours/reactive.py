@@ -25,7 +25,7 @@ from bt_manip.behaviours.candidates import required
 from bt_manip.behaviours.outcome import CODE_NAMES, report_failure
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose
-from bt_manip.language import BtNode, Port, register_node
+from bt_manip.language import BtNode, Port
 from bt_manip.robot import ReactiveConfig
 from bt_manip.services.base import PAD_CELLS, ExecStatus, FingerServo, HandSample, HandSensors, Services
 
@@ -230,7 +230,6 @@ class ReactiveNode(BtNode):
         return "both fingers touch" if first is None else f"finger {first} touched first; the arm followed it"
 
 
-@register_node
 class RequireHandSensors(BtNode):
     """SUCCESS when ``when`` is false or the hand has sensors; else writes ``error`` and fails."""
 

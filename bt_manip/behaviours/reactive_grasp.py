@@ -21,11 +21,10 @@ import numpy as np
 from py_trees.common import Status
 
 from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode
-from bt_manip.language import Port, register_node
+from bt_manip.language import Port
 from bt_manip.services.base import PAD_CELLS, PAD_COLUMNS, TIP_CELLS, HandPosture, HandSample
 
 
-@register_node
 class ReactiveApproach(ReactiveNode):
     """The guarded approach to a grasp with side-steps on one-finger contacts (see the module)."""
 
@@ -99,7 +98,6 @@ class ReactiveApproach(ReactiveNode):
         return Status.SUCCESS
 
 
-@register_node
 class CompliantClose(ReactiveNode):
     """Closes without pushing the object: the arm follows the first touching finger (see the module)."""
 
@@ -117,7 +115,6 @@ class CompliantClose(ReactiveNode):
         return Status.SUCCESS
 
 
-@register_node
 class AdjustGrasp(ReactiveNode):
     """Moves the hand forward (contact only at the tips) or sideways (contact on one side of the pads),
     re-closing each time, at most ``max_adjustments`` times; then closes with the goal's force. Each move
@@ -185,7 +182,6 @@ class AdjustGrasp(ReactiveNode):
         return Status.SUCCESS
 
 
-@register_node
 class ReactiveCheckGrasp(ReactiveNode):
     """Holding: the fingers stopped apart (beyond ``occupied_threshold``) and both pads touch."""
 

@@ -18,7 +18,7 @@ from py_trees.common import Status
 from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode, sensing_problem
 from bt_manip.errors import ServiceError
 from bt_manip.geometry import Pose, quat_from_axis_angle, quat_to_matrix
-from bt_manip.language import Port, register_node
+from bt_manip.language import Port
 from bt_manip.services.base import PAD_CELLS, PAD_COLUMNS, PAD_ROWS, HandSample, object_name
 
 
@@ -113,7 +113,6 @@ def estimate_held(held: Pose, shape: str, closing: np.ndarray, centre: float, fa
     return HeldEstimate(new, angle, float(np.linalg.norm(p - held.p)), why)
 
 
-@register_node
 class EstimateHeldPose(ReactiveNode):
     """Re-estimates the held object's pose in the hand from the pads and the opening (see the module),
     and moves the attached object of the planning scene to it."""

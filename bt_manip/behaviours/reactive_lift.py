@@ -11,7 +11,7 @@ import numpy as np
 from py_trees.common import Status
 
 from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode
-from bt_manip.language import Port, register_node
+from bt_manip.language import Port
 from bt_manip.msgs import GripperTranslation, PickupGoal, from_dict
 from bt_manip.services.base import HandSample, translation_frame
 
@@ -36,7 +36,6 @@ class _ServoState:
     drop: str = ""
 
 
-@register_node
 class ReactiveLift(ReactiveNode):
     """Lifts while servoing the grip force on slip; a drop fails with LIFT_FAILED."""
 

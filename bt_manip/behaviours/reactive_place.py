@@ -21,7 +21,7 @@ from py_trees.common import Status
 
 from bt_manip.behaviours.reactive import CODES, Program, ReactiveNode
 from bt_manip.geometry import Pose
-from bt_manip.language import Port, register_node
+from bt_manip.language import Port
 from bt_manip.msgs import GripperTranslation, from_dict
 from bt_manip.services.base import SIDE_CELLS, TIP_CELLS, HandSample, translation_frame
 
@@ -60,7 +60,6 @@ class ContactWatch:
         return self.run >= self.confirm
 
 
-@register_node
 class ReactiveDescend(ReactiveNode):
     """The place descent, past the place pose by ``place_overshoot``, stopped by contact."""
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from py_trees.common import Status
 
 from bt_manip.geometry import Pose
-from bt_manip.language import BtNode, Port, register_node
+from bt_manip.language import BtNode, Port
 from bt_manip.services.base import object_name
 
 _PORTS = (
@@ -21,7 +21,6 @@ def _name(node: BtNode) -> str:
     return str(name)
 
 
-@register_node
 class AttachObject(BtNode):
     """Attaches an object to the hand's attach_link in the planning scene, where it is now."""
 
@@ -42,7 +41,6 @@ class AttachObject(BtNode):
         return Status.SUCCESS
 
 
-@register_node
 class DetachObject(BtNode):
     """Detaches an attached object; it stays in the planning scene where the hand left it (or, with
     ``forget``, leaves the planning scene: it slipped out of the hand and where it went is unknown)."""

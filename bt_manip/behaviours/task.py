@@ -12,7 +12,7 @@ from py_trees.common import Status
 
 from bt_manip.errors import InputError
 from bt_manip.goals import GoalFile, goal_from_doc, resolve_pickup
-from bt_manip.language import BtNode, Port, register_node
+from bt_manip.language import BtNode, Port
 from bt_manip.msgs import GraspableObject
 from bt_manip.yamlio import YamlDoc
 
@@ -26,7 +26,6 @@ def _section(node: BtNode, key: str, section: dict[str, Any]) -> GoalFile | None
         return None
 
 
-@register_node
 class ListObjects(BtNode):
     """Perceives the scene and lists the graspable objects, nearest to the robot first."""
 
@@ -55,7 +54,6 @@ class ListObjects(BtNode):
         return Status.SUCCESS
 
 
-@register_node
 class MakePickupGoal(BtNode):
     """A PickupGoal for one object from a pickup-section template (the goal file's keys)."""
 
@@ -86,7 +84,6 @@ class MakePickupGoal(BtNode):
         return Status.SUCCESS
 
 
-@register_node
 class MakePlaceGoal(BtNode):
     """A place goal (locations or a region, approach, retreat) from a place-section template."""
 
