@@ -77,9 +77,8 @@ class PlanGrasps(BtNode):
             self.feedback_message = (f"'{target.collision_name}' has no point cluster" if s.cluster_planner is not None
                                      else "no cluster grasp planner is configured")
             return Status.FAILURE
-        t0 = time.perf_counter()
-        grasps = s.cluster_planner.plan(target, support_z=_support_z(s, goal), surroundings=_surroundings(s, goal))
-        s.record("grasp_planning", time.perf_counter() - t0)
+        with s.rec.timed("grasp_planning"):
+            grasps = s.cluster_planner.plan(target, support_z=_support_z(s, goal), surroundings=_surroundings(s, goal))
         log.info("cluster planner for '%s': %d grasps", target.collision_name, len(grasps))
         self.write("grasps", grasps)
         self.write("source", "cluster")

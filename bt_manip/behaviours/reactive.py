@@ -14,7 +14,6 @@ re-estimated), :mod:`~bt_manip.behaviours.reactive_lift` and :mod:`~bt_manip.beh
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Generator
 from typing import Any
 
@@ -147,16 +146,14 @@ class ReactiveNode(BtNode):
         s = self.s
         start = np.asarray(s.arm.joint_positions(), dtype=float)
         ctx = required(s, "collision_rules", self.name, "collision rules").context(self.read("goal"), stage)
-        t0 = time.perf_counter()
-        res = s.cartesian.line(start, [float(v) for v in direction], float(distance), frame=frame, ctx=ctx,
-                               fingers=s.hand.finger_positions(), anchor_contact=ANCHOR_CONTACT)
-        s.record("cartesian_path", time.perf_counter() - t0)
+        with s.rec.timed("cartesian_path"):
+            res = s.cartesian.line(start, [float(v) for v in direction], float(distance), frame=frame, ctx=ctx,
+                                   fingers=s.hand.finger_positions(), anchor_contact=ANCHOR_CONTACT)
         if len(res.path) < 2:
             return "short", f"{res.reason.name}: {res.message}"
-        t0 = time.perf_counter()
-        traj = s.retimer.retime(res.path, velocity_scale, 1.0)
-        s.record("timing", time.perf_counter() - t0)
-        s.executed.append((self.name, traj))
+        with s.rec.timed("timing"):
+            traj = s.retimer.retime(res.path, velocity_scale, 1.0)
+        s.rec.executed_trajectory(self.name, traj)
         s.arm.execute(traj)
         for _ in range(int(traj.duration / s.robot.control_period) + COMMAND_TICKS):
             yield

@@ -29,6 +29,7 @@ from bt_manip.msgs import (
 from bt_manip.msgs import GraspResultCode as G
 from bt_manip.robot import load_robot
 from bt_manip.services.feasibility import FeasibilityReport
+from bt_manip.services.recorder import Recorder
 
 ROBOT = load_robot("panda")
 CLUSTER = PointCluster("base", ((0.5, 0.0, 0.05), (0.52, 0.01, 0.06)))
@@ -60,10 +61,10 @@ class ScriptedTester:
 
 
 def services(**kw: Any) -> Any:
-    recorded: list[tuple[str, float]] = []
+    rec = Recorder()  # the nodes time through rec.timed or record(): both land in rec.timings
     base = dict(robot=ROBOT, scene=None, database_planner=None, cluster_planner=None, feasibility=None, sensors=None,
                 rng=np.random.default_rng(0), arm=SimpleNamespace(joint_positions=lambda: ROBOT.home),
-                recorded=recorded, record=lambda stage, t: recorded.append((stage, t)))
+                rec=rec, recorded=rec.timings, record=rec.add_timing)
     return SimpleNamespace(**{**base, **kw})
 
 
